@@ -1,0 +1,204 @@
+"""Shared pytest fixtures of the slosh workspace.
+
+ROS tests run real node processes, each in its own process group, in a ``ROS_DOMAIN_ID``
+reserved for the session (unique on the machine, see
+:func:`slosh_bringup.processes.allocate_domain_id`), with DDS on loopback only.
+
+Fixtures
+--------
+ros_domain : int (session)
+    The session's domain ID.
+ros_env : dict (session)
+    Environment for ROS processes: :func:`slosh_bringup.processes.ros_environment`.
+launch : callable
+    ``launch(executable, *args, name=None, env=None, ros_args=None) -> ManagedProcess``
+    starts a console script (``slosh-plant-sim``...) or any command, logging to the test's
+    tmp dir; every process is stopped by group in teardown.
+ros_node : callable
+    ``ros_node(name='test_node', domain_id=None) -> rclpy.node.Node`` in a fresh
+    ``rclpy.context.Context`` of the session's domain, shut down in teardown.
+wait_for : callable
+    ``wait_for(predicate, timeout, what)``: polls, fails the test naming ``what``.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import sys
+import time
+import uuid
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from slosh_bringup.processes import (
+    ManagedProcess,
+    ProcessGroup,
+    allocate_domain_id,
+    cleanup_fastdds_shm,
+    find_processes_with_env,
+    release_domain_id,
+    ros_environment,
+    wait_until,
+)
+
+#: Marks every process a test session starts, to find orphans at the end.
+RUN_TOKEN_ENV = 'SLOSH_TEST_RUN'
+_RUN_TOKEN = uuid.uuid4().hex
+_SESSION_START = time.time()
+_state: dict[str, Any] = {'domains': set(), 'cleanup_ran': False}
+
+
+def _wait_for(predicate: Callable[[], Any], timeout: float, what: str, interval: float = 0.02):
+    try:
+        return wait_until(predicate, timeout, what, interval)
+    except TimeoutError as error:
+        pytest.fail(str(error), pytrace=False)
+
+
+@pytest.fixture
+def wait_for() -> Callable[..., Any]:
+    """``wait_for(predicate, timeout, what)``: poll until truthy, else fail naming ``what``."""
+    return _wait_for
+
+
+@pytest.fixture(scope='session')
+def ros_domain() -> Iterator[int]:
+    """Domain ID reserved for the whole session (unique on the machine)."""
+    domain_id = allocate_domain_id()
+    _state['domains'].add(domain_id)
+    yield domain_id
+    release_domain_id(domain_id)
+
+
+@pytest.fixture(scope='session')
+def ros_log_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Directory for the ROS logs (``ROS_LOG_DIR``) of the session."""
+    return tmp_path_factory.mktemp('ros_log')
+
+
+@pytest.fixture(scope='session')
+def ros_env(ros_domain: int, ros_log_dir: Path) -> dict[str, str]:
+    """Environment for ROS processes of the session: its domain, loopback only."""
+    env = ros_environment(ros_domain, log_dir=ros_log_dir)
+    env[RUN_TOKEN_ENV] = _RUN_TOKEN
+    return env
+
+
+def _resolve(executable: str) -> str:
+    found = shutil.which(executable)
+    if found is None:
+        pytest.fail(f'{executable!r} is not on PATH (did `make setup` run, is env.sh sourced?)')
+    return found
+
+
+@pytest.fixture
+def launch(
+    ros_env: dict[str, str], tmp_path: Path
+) -> Iterator[Callable[..., ManagedProcess]]:
+    """Start real processes in their own process groups; stop them all in teardown.
+
+    ``launch(executable, *args, name=None, env=None, ros_args=None)``:
+
+    - ``executable``: a console script on PATH (``slosh-plant-sim``, ``slosh-controller``,
+      ``slosh-tuner``...), an absolute path, or ``'python'`` (this interpreter);
+    - ``args``: further arguments;
+    - ``env``: extra variables, merged over the session's ROS environment (e.g.
+      ``{'ROS_DOMAIN_ID': '7'}`` for another domain);
+    - ``ros_args``: e.g. ``['-p', 'rate:=200.0']``, appended after ``--ros-args``.
+
+    Output goes to ``<tmp_path>/logs/<name>.log`` (``process.log_text()``).
+    """
+    group = ProcessGroup(log_dir=tmp_path / 'logs', stop_timeout=5.0)
+
+    def start(
+        executable: str,
+        *args: str,
+        name: str | None = None,
+        env: dict[str, str] | None = None,
+        ros_args: list[str] | None = None,
+    ) -> ManagedProcess:
+        program = sys.executable if executable == 'python' else _resolve(executable)
+        argv = [program, *map(str, args)]
+        if ros_args:
+            argv += ['--ros-args', *map(str, ros_args)]
+        process_env = dict(ros_env)
+        if env:
+            process_env.update(env)
+        if 'ROS_DOMAIN_ID' in (env or {}):
+            _state['domains'].add(int(process_env['ROS_DOMAIN_ID']))
+        return group.start(argv, name=name or os.path.basename(executable), env=process_env)
+
+    yield start
+    group.stop_all()
+    alive = group.alive()
+    assert not alive, f'processes still alive after stop: {alive}'
+
+
+@pytest.fixture
+def ros_node(ros_domain: int) -> Iterator[Callable[..., Any]]:
+    """Create rclpy nodes in fresh contexts; shut them down in teardown.
+
+    ``ros_node(name='test_node', domain_id=None)`` returns a node of a new
+    ``rclpy.context.Context`` initialised with the session's domain (or ``domain_id``).
+    Spin it with a ``rclpy.executors.SingleThreadedExecutor(context=node.context)`` and
+    always pass ``timeout_sec``.
+    """
+    import rclpy
+    from rclpy.context import Context
+
+    made: list[tuple[Any, Any]] = []
+
+    def make(name: str = 'test_node', domain_id: int | None = None) -> Any:
+        context = Context()
+        domain = ros_domain if domain_id is None else domain_id
+        _state['domains'].add(domain)
+        rclpy.init(context=context, domain_id=domain)
+        node = rclpy.create_node(name, context=context)
+        made.append((context, node))
+        return node
+
+    yield make
+    for context, node in reversed(made):
+        node.destroy_node()
+        context.try_shutdown()
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Keep this process's own DDS traffic on loopback, like the processes it starts."""
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    os.environ['RMW_IMPLEMENTATION'] = 'rmw_fastrtps_cpp'
+    os.environ.pop('ROS_STATIC_PEERS', None)
+
+
+def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
+    """Check that no process of the run outlives it, and clean its Fast DDS files."""
+    leftovers = wait_until_gone()
+    removed = cleanup_fastdds_shm(_state['domains'], since=_SESSION_START, min_age=0.0)
+    _state['cleanup_ran'] = True
+    reporter = session.config.pluginmanager.get_plugin('terminalreporter')
+    if reporter is not None and removed:
+        reporter.write_line(f'slosh: removed {len(removed)} stale /dev/shm/fastrtps_* files')
+    if leftovers:
+        if reporter is not None:
+            reporter.write_line(f'slosh: processes outlived the test run: {leftovers}', red=True)
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED
+
+
+def wait_until_gone(timeout: float = 3.0) -> list[int]:
+    """Return the processes of this run still alive after ``timeout`` s (killed, then)."""
+    try:
+        wait_until(lambda: not find_processes_with_env(RUN_TOKEN_ENV, _RUN_TOKEN), timeout,
+                   'the processes of the test run to exit')
+        return []
+    except TimeoutError:
+        leftovers = find_processes_with_env(RUN_TOKEN_ENV, _RUN_TOKEN)
+        for pid in leftovers:
+            try:
+                os.kill(pid, 9)
+            except OSError:
+                pass
+        return leftovers

@@ -1,0 +1,3 @@
+# Parameters of the slosh nodes, overriding their defaults. Empty for now.
+/**:
+  ros__parameters: {}

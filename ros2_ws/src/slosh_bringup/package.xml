@@ -1,0 +1,28 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>slosh_bringup</name>
+  <version>0.1.0</version>
+  <description>Orchestration of the slosh nodes (the pour script) and the shared process handling, without ROS launch.</description>
+  <maintainer email="slosh@example.com">slosh maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>slosh_msgs</exec_depend>
+  <exec_depend>slosh_model</exec_depend>
+  <exec_depend>slosh_plant_sim</exec_depend>
+  <exec_depend>slosh_controller</exec_depend>
+  <exec_depend>slosh_tuner</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

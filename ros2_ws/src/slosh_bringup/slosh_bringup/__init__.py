@@ -1,0 +1,1 @@
+"""Orchestration of the slosh nodes: process handling and the pour script."""

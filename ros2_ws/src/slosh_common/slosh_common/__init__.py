@@ -1,0 +1,1 @@
+"""slosh_common: node plumbing shared by the slosh nodes (parameters, QoS, main loop)."""

@@ -1,0 +1,31 @@
+"""Setup script of the slosh_controller package."""
+
+from setuptools import find_packages, setup
+
+package_name = 'slosh_controller'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=False,
+    maintainer='slosh maintainers',
+    maintainer_email='slosh@example.com',
+    description=(
+        'Sloshing controller: partial inverse dynamics plus PID on the tank angle, with '
+        'the Tilt action.'
+    ),
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [
+            'controller = slosh_controller.node:main',
+            'slosh-controller = slosh_controller.node:main',
+        ],
+    },
+)

@@ -1,0 +1,1 @@
+"""ROS 2 node simulating the two-link arm with the liquid-filled tank."""

@@ -1,0 +1,1 @@
+"""ROS 2 service node and client for the metaheuristic PID tuning."""
