@@ -1,0 +1,53 @@
+"""The spill criteria: constraints (8) and (9) of Section III.
+
+- (8): ``|eta| <= eta_c`` with ``eta = q_p - q_t``, the free surface against the tank bottom;
+- (9): ``|q_t| <= eta_c``, the tank angle itself.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def surface_tank_angle(q: np.ndarray) -> np.ndarray:
+    """Angle eta = q_p - q_t of the free surface against the tank bottom, rad.
+
+    ``q`` has shape (..., 4).
+    """
+    return q[..., 3] - q[..., 2]
+
+
+def eta_margin(q: np.ndarray, critical_angle: float) -> np.ndarray:
+    """Margin of constraint (8), eta_c - |eta|; negative while liquid spills, rad."""
+    return critical_angle - np.abs(surface_tank_angle(q))
+
+
+def tank_margin(q: np.ndarray, critical_angle: float) -> np.ndarray:
+    """Margin of constraint (9), eta_c - |q_t|, rad."""
+    return critical_angle - np.abs(q[..., 2])
+
+
+def is_spilling(q: np.ndarray, critical_angle: float) -> np.ndarray:
+    """Tell where |eta| > eta_c: liquid outpours (constraint (8) violated)."""
+    return eta_margin(q, critical_angle) < 0.0
+
+
+def settling_time(t: np.ndarray, signal: np.ndarray, final_value: np.ndarray | float,
+                  band: float) -> np.ndarray:
+    """Settling time: the last time that ``|signal(t) - final_value| > band`` (NOTES).
+
+    Parameters
+    ----------
+    t : (n,) array, s — sample times.
+    signal : (..., n) array — e.g. eta.
+    final_value : float or (...) array — the signal's value at t = inf.
+    band : float — e.g. 0.02 eta_c.
+
+    Returns
+    -------
+    (...) array, s: ``t[0]`` if never outside the band, ``inf`` if outside at the horizon.
+    """
+    outside = np.abs(signal - np.asarray(final_value)[..., None]) > band
+    last_outside = outside.shape[-1] - 1 - np.argmax(outside[..., ::-1], axis=-1)
+    settled = np.where(outside.any(axis=-1), t[last_outside], t[0])
+    return np.where(outside[..., -1], np.inf, settled)

@@ -1,0 +1,334 @@
+r"""Euler-Lagrange dynamics of eq. (1) for the arm, tank and pendulum (closed form).
+
+.. math:: D(q)\ddot q + C(q, \dot q)\dot q + G(q) = u + [0, 0, 0, \tau_c]^T
+
+with ``q = [q1, q2, q_t, q_p]`` (docs/CONVENTIONS.md) and the viscous torque
+``tau_c = -c l_p^2 cos^2(q_t) (dq_p - dq_t)`` on the pendulum row.
+
+Closed form (derivation in docs/DYNAMICS.md). Every body point is a sum of segment vectors
+``a_bj e(phi_j)`` along four absolute segment angles ``phi = S q + phi_0``:
+``phi = (q1, q1 + q2, q_t - pi/2, q_p - pi/2)``. With the constant matrix
+``P_jk = sum_b m_b a_bj a_bk``, the moments ``w_j = sum_b m_b a_bj`` and the rotational
+inertias ``J = (I1, I2, I_t, 0)``, in absolute angles
+
+- ``M(phi)_jk = P_jk cos(phi_j - phi_k) + J_j delta_jk``,
+- ``C(phi, dphi)_jk = P_jk sin(phi_j - phi_k) dphi_k``,
+- ``g(phi)_j = g w_j cos(phi_j)``,
+
+and in ``q``: ``D = S^T M S``, ``C = S^T C_phi S``, ``G = S^T g``. The 1 kHz functions trust
+their inputs; they accept any leading batch shape ``(..., 4)``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from slosh_model._kernels import (
+    arm_tank_inverse_dynamics_kernel,
+    forward_dynamics_kernel,
+    plant_rk4_kernel,
+)
+from slosh_model.parameters import PouringSystem
+
+SEGMENT_MAP = np.array([[1.0, 0.0, 0.0, 0.0],
+                        [1.0, 1.0, 0.0, 0.0],
+                        [0.0, 0.0, 1.0, 0.0],
+                        [0.0, 0.0, 0.0, 1.0]])
+"""S: absolute segment angles phi = S q + phi_0."""
+
+SEGMENT_OFFSET = np.array([0.0, 0.0, -0.5 * np.pi, -0.5 * np.pi])
+"""phi_0: the tank axis and the pendulum hang along -y when q_t = q_p = 0."""
+
+
+
+
+@dataclass(frozen=True)
+class ChainCoefficients:
+    """Constant coefficients of the closed-form dynamics, for one plant or a batch of plants.
+
+    A batch adds a leading axis to every field.
+    """
+
+    inertia_products: np.ndarray
+    """P, (..., 4, 4) kg m^2."""
+    gravity_torques: np.ndarray
+    """g w, (..., 4) N m: gravity moment of each segment."""
+    rotational_inertia: np.ndarray
+    """diag(I1, I2, I_t, 0), (..., 4, 4) kg m^2."""
+    viscous_coefficient: np.ndarray
+    """c l_p^2, (...) N m s."""
+
+    kernel_arguments: tuple[np.ndarray, ...] = dataclasses.field(init=False, repr=False)
+    """The same arrays with an explicit plant axis, as the compiled kernels take them."""
+
+    def __post_init__(self) -> None:
+        """Freeze the arrays and lay them out for the kernels once."""
+        arrays = (self.inertia_products.reshape(-1, 4, 4), self.gravity_torques.reshape(-1, 4),
+                  self.rotational_inertia.reshape(-1, 4, 4),
+                  self.viscous_coefficient.reshape(-1))
+        for array in arrays:
+            array.setflags(write=False)
+        object.__setattr__(self, 'kernel_arguments', arrays)
+
+
+SystemLike = PouringSystem | tuple[PouringSystem, ...] | ChainCoefficients
+"""One parameter set, a tuple of them for a batch of plants (leading axis), or their
+precomputed coefficients (the fast path for loops)."""
+
+
+def _lever_arms(s: PouringSystem) -> np.ndarray:
+    # Rows: bodies (link 1 CM, link 2 CM, tank CM, pendulum bob); columns: segments.
+    return np.array([
+        [s.lc1, 0.0, 0.0, 0.0],
+        [s.l1, s.lc2, 0.0, 0.0],
+        [s.l1, s.l2, s.l_t + s.l_ct, 0.0],
+        [s.l1, s.l2, s.l_t, s.l_p],
+    ])
+
+
+def chain_coefficients(system: SystemLike) -> ChainCoefficients:
+    """P, g w, J and c l_p^2 of the closed form for Table I, a tuple of tables, or as given."""
+    if isinstance(system, ChainCoefficients):
+        return system
+    return _build_coefficients(system)
+
+
+@lru_cache(maxsize=64)
+def _build_coefficients(system: PouringSystem | tuple[PouringSystem, ...]) -> ChainCoefficients:
+    systems = system if isinstance(system, tuple) else (system,)
+    lever_arms = np.array([_lever_arms(s) for s in systems])
+    masses = np.array([[s.m1, s.m2, s.m_t, s.m_p] for s in systems])
+    gravity = np.array([s.g for s in systems])
+    squeeze = (lambda a: a) if isinstance(system, tuple) else (lambda a: a[0])
+    coefficients = ChainCoefficients(
+        inertia_products=squeeze(np.einsum('nb,nbj,nbk->njk', masses, lever_arms, lever_arms)),
+        gravity_torques=squeeze(gravity[:, None] * np.einsum('nb,nbj->nj', masses, lever_arms)),
+        rotational_inertia=squeeze(np.array([np.diag([s.I1, s.I2, s.I_t, 0.0])
+                                             for s in systems])),
+        viscous_coefficient=squeeze(np.array([s.c * s.l_p ** 2 for s in systems])),
+    )
+    return coefficients
+
+
+def segment_angles(q: np.ndarray) -> np.ndarray:
+    """Absolute segment angles phi = S q + phi_0, shape (..., 4)."""
+    return q @ SEGMENT_MAP.T + SEGMENT_OFFSET
+
+
+def _angle_differences(phi: np.ndarray) -> np.ndarray:
+    return phi[..., :, None] - phi[..., None, :]
+
+
+def _congruence(matrix: np.ndarray) -> np.ndarray:
+    """S^T X S for a batch of (4, 4) matrices."""
+    return SEGMENT_MAP.T @ matrix @ SEGMENT_MAP
+
+
+def mass_matrix(q: np.ndarray, system: SystemLike) -> np.ndarray:
+    """Inertia matrix D(q) of eq. (1), shape (..., 4, 4), kg m^2."""
+    k = chain_coefficients(system)
+    phi = segment_angles(q)
+    absolute = k.inertia_products * np.cos(_angle_differences(phi)) + k.rotational_inertia
+    return _congruence(absolute)
+
+
+def coriolis_matrix(q: np.ndarray, q_dot: np.ndarray, system: SystemLike) -> np.ndarray:
+    """Coriolis/centrifugal matrix C(q, dq) of eq. (1), shape (..., 4, 4).
+
+    This factorization makes ``dD/dt - 2 C`` skew-symmetric.
+    """
+    k = chain_coefficients(system)
+    phi_dot = q_dot @ SEGMENT_MAP.T
+    absolute = (k.inertia_products * np.sin(_angle_differences(segment_angles(q)))
+                * phi_dot[..., None, :])
+    return _congruence(absolute)
+
+
+def gravity_vector(q: np.ndarray, system: SystemLike) -> np.ndarray:
+    """Gravity vector G(q) of eq. (1), shape (..., 4), N m."""
+    k = chain_coefficients(system)
+    absolute = k.gravity_torques * np.cos(segment_angles(q))
+    return absolute @ SEGMENT_MAP
+
+
+def viscous_torque(q: np.ndarray, q_dot: np.ndarray, system: SystemLike) -> np.ndarray:
+    """Viscous torque on the pendulum, -c l_p^2 cos^2(q_t) (dq_p - dq_t), shape (...)."""
+    k = chain_coefficients(system)
+    return -k.viscous_coefficient * np.cos(q[..., 2]) ** 2 * (q_dot[..., 3] - q_dot[..., 2])
+
+
+def kinetic_energy(q: np.ndarray, q_dot: np.ndarray, system: SystemLike) -> np.ndarray:
+    """Kinetic energy 1/2 dq^T D(q) dq, J."""
+    return 0.5 * np.einsum('...i,...ij,...j->...', q_dot, mass_matrix(q, system), q_dot)
+
+
+def potential_energy(q: np.ndarray, system: SystemLike) -> np.ndarray:
+    """Potential energy sum_j g w_j sin(phi_j), J (zero at the base height)."""
+    k = chain_coefficients(system)
+    return np.sum(k.gravity_torques * np.sin(segment_angles(q)), axis=-1)
+
+
+def forward_dynamics(q: np.ndarray, q_dot: np.ndarray, u: np.ndarray,
+                     system: SystemLike) -> np.ndarray:
+    """Accelerations d2q/dt2 of eq. (1) under the generalized forces u = (u1, u2, u3).
+
+    Solved in the absolute angles, where the forces are ``S^{-T} u``:
+    ``M(phi) d2phi = S^{-T}[u, tau_c] - h(phi, dphi) - g(phi)`` with
+    ``h_j = sum_k P_jk sin(phi_j - phi_k) dphi_k^2``, then ``d2q = S^{-1} d2phi``; compiled
+    (:mod:`slosh_model._kernels`).
+
+    Parameters
+    ----------
+    q, q_dot : (..., 4) arrays — rad and rad/s.
+    u : (..., 3) array — generalized forces, N m.
+    system : SystemLike — one plant, or one plant per state along the leading axis.
+
+    Returns
+    -------
+    (..., 4) array, rad/s^2.
+    """
+    k = chain_coefficients(system)
+    batch = q.shape[:-1]
+    if q_dot.shape[:-1] != batch or u.shape[:-1] != batch:
+        batch = np.broadcast_shapes(batch, q_dot.shape[:-1], u.shape[:-1])
+        q, q_dot, u = (np.broadcast_to(a, batch + a.shape[-1:]) for a in (q, q_dot, u))
+    count = q.size // 4
+    out = np.empty((count, 4))
+    forward_dynamics_kernel(q.reshape(count, 4), q_dot.reshape(count, 4), u.reshape(count, 3),
+                            *k.kernel_arguments, out)
+    return out.reshape(batch + (4,))
+
+
+def arm_tank_inverse_dynamics(q_bar: np.ndarray, q_bar_dot: np.ndarray,
+                              q_bar_ddot: np.ndarray, system: SystemLike) -> np.ndarray:
+    """Rows 1-3 of eq. (1) with the pendulum at rest: ``D-bar a + C-bar dq_bar + G-bar``.
+
+    D-bar, C-bar, G-bar are the 3x3 blocks of D, C, G at ``q_p = dq_p = 0`` (eq. (3)). They do
+    not depend on q_p, and in absolute angles the product is
+    ``S3^T [M3(phi) d2phi + (P3 sin(phi_j - phi_k)) dphi^2 + g w3 cos(phi)]`` (compiled).
+
+    Parameters
+    ----------
+    q_bar, q_bar_dot, q_bar_ddot : (..., 3) arrays — [q1, q2, q_t] and its rates.
+
+    Returns
+    -------
+    (..., 3) array, N m.
+    """
+    k = chain_coefficients(system)
+    batch = q_bar.shape[:-1]
+    if q_bar_dot.shape[:-1] != batch or q_bar_ddot.shape[:-1] != batch:
+        batch = np.broadcast_shapes(q_bar.shape, q_bar_dot.shape, q_bar_ddot.shape)[:-1]
+        q_bar, q_bar_dot, q_bar_ddot = (np.broadcast_to(a, batch + (3,))
+                                        for a in (q_bar, q_bar_dot, q_bar_ddot))
+    count = q_bar.size // 3
+    out = np.empty((count, 3))
+    arm_tank_inverse_dynamics_kernel(q_bar.reshape(count, 3), q_bar_dot.reshape(count, 3),
+                                     q_bar_ddot.reshape(count, 3), *k.kernel_arguments[:3], out)
+    return out.reshape(batch + (3,))
+
+
+def plant_vector_field(t: float, x: np.ndarray, u: np.ndarray,
+                       system: SystemLike) -> np.ndarray:
+    """State derivative of eq. (1), ``x = [q, dq]`` of shape (..., 8), u of shape (..., 3).
+
+    The ``(t, x, u, params)`` signature of python-control; the plant is time invariant.
+    """
+    q = x[..., :4]
+    q_dot = x[..., 4:]
+    return np.concatenate([q_dot, forward_dynamics(q, q_dot, u, system)], axis=-1)
+
+
+def liquid_acceleration(q: np.ndarray, q_dot: np.ndarray, actuated_acceleration: np.ndarray,
+                        system: SystemLike) -> np.ndarray:
+    """Pendulum acceleration d2q_p when (q1, q2, q_t) follow prescribed accelerations.
+
+    The 4th row of eq. (1) with ``d2q_1..3`` given:
+    ``P_44 d2phi_4 = tau_c - sum_{k<=3} M_4k d2phi_k - h_4 - g_4``. With zero actuated
+    acceleration and rates this is the liquid under locked (braked) joints.
+
+    Parameters
+    ----------
+    q, q_dot : (..., 4) arrays.
+    actuated_acceleration : (..., 3) array — d2(q1, q2, q_t)/dt2, rad/s^2.
+
+    Returns
+    -------
+    (...) array, rad/s^2.
+    """
+    k = chain_coefficients(system)
+    phi = segment_angles(q)
+    phi_dot = q_dot @ SEGMENT_MAP.T
+    to_liquid = phi[..., 3:4] - phi
+    actuated_phi_ddot = actuated_acceleration @ SEGMENT_MAP[:3, :3].T
+    liquid_row = k.inertia_products[..., 3, :]
+    coupling = np.sum(liquid_row[..., :3] * np.cos(to_liquid[..., :3]) * actuated_phi_ddot,
+                      axis=-1)
+    velocity_term = np.sum(liquid_row * np.sin(to_liquid) * phi_dot ** 2, axis=-1)
+    rhs = (viscous_torque(q, q_dot, system) - coupling - velocity_term
+           - k.gravity_torques[..., 3] * np.cos(phi[..., 3]))
+    return rhs / liquid_row[..., 3]
+
+
+def braked_vector_field(t: float, x: np.ndarray, u: np.ndarray,
+                        system: SystemLike) -> np.ndarray:
+    """State derivative with the actuated joints braked: only the liquid moves.
+
+    ``u`` is ignored (the brakes hold whatever the motors do). The actuated rates in ``x``
+    should be zero, as an ideal brake makes them when it engages.
+    """
+    q = x[..., :4]
+    q_dot = x[..., 4:]
+    derivative = np.zeros_like(x)
+    derivative[..., 3] = q_dot[..., 3]
+    derivative[..., 7] = liquid_acceleration(q, q_dot, np.zeros(q.shape[:-1] + (3,)), system)
+    return derivative
+
+
+def holding_forces(q: np.ndarray, q_dot: np.ndarray, system: SystemLike) -> np.ndarray:
+    """Generalized forces (u1, u2, u3) that hold the actuated joints still (brake torque).
+
+    Rows 1-3 of eq. (1) with ``d2q_1..3 = 0`` and the liquid's current acceleration.
+    """
+    zeros = np.zeros(q.shape[:-1] + (3,))
+    q_ddot = np.concatenate([zeros, liquid_acceleration(q, q_dot, zeros, system)[..., None]],
+                            axis=-1)
+    full = (np.einsum('...ij,...j->...i', mass_matrix(q, system), q_ddot)
+            + np.einsum('...ij,...j->...i', coriolis_matrix(q, q_dot, system), q_dot)
+            + gravity_vector(q, system))
+    return full[..., :3]
+
+
+def plant_step(x: np.ndarray, u: np.ndarray, dt: float, system: SystemLike, *,
+               substeps: int = 1) -> np.ndarray:
+    """Advance eq. (1) by ``dt`` with u held (zero-order hold): compiled classical RK4.
+
+    Equal to ``integrator.rk4_step(plant_vector_field, t, x, u, dt, system)`` up to rounding,
+    at a fraction of its cost; the 1 kHz plant and the offline closed loop use it.
+
+    Parameters
+    ----------
+    x : (..., 8) array — [q, dq].
+    u : (..., 3) array — generalized forces, N m.
+    dt : float, s.
+    system : SystemLike.
+    substeps : int, keyword-only — RK4 substeps of dt / substeps.
+
+    Returns
+    -------
+    (..., 8) array.
+    """
+    k = chain_coefficients(system)
+    batch = x.shape[:-1]
+    if u.shape[:-1] != batch:
+        batch = np.broadcast_shapes(batch, u.shape[:-1])
+        x, u = np.broadcast_to(x, batch + (8,)), np.broadcast_to(u, batch + (3,))
+    count = x.size // 8
+    x, u = x.reshape(count, 8), u.reshape(count, 3)
+    out = np.empty((count, 8))
+    plant_rk4_kernel(x, u, float(dt), int(substeps), *k.kernel_arguments, out)
+    return out.reshape(batch + (8,))

@@ -1,0 +1,32 @@
+"""Map between the generalized coordinates of eq. (1) and physical joint space.
+
+A robot driver measures the relative joint angles ``theta = (q1, q2, q_t - q1 - q2)`` and takes
+motor torques ``tau``. By virtual work, ``u = A^T tau`` with ``theta = A q``, so
+``tau = (u1 + u3, u2 + u3, u3)``. The liquid angle q_p is not a robot joint.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def joint_positions(q: np.ndarray) -> np.ndarray:
+    """Physical joint angles (q1, q2, q_t - q1 - q2) from q of shape (..., >=3), rad."""
+    return np.stack([q[..., 0], q[..., 1], q[..., 2] - q[..., 0] - q[..., 1]], axis=-1)
+
+
+def generalized_arm_tank(theta: np.ndarray) -> np.ndarray:
+    """(q1, q2, q_t) from physical joint angles or rates theta of shape (..., 3)."""
+    return np.stack([theta[..., 0], theta[..., 1],
+                     theta[..., 0] + theta[..., 1] + theta[..., 2]], axis=-1)
+
+
+def motor_torques(u: np.ndarray) -> np.ndarray:
+    """Motor torques tau = (u1 + u3, u2 + u3, u3) from generalized forces u, N m."""
+    return np.stack([u[..., 0] + u[..., 2], u[..., 1] + u[..., 2], u[..., 2]], axis=-1)
+
+
+def generalized_forces(tau: np.ndarray) -> np.ndarray:
+    """Generalized forces u = (tau1 - tau3, tau2 - tau3, tau3) from motor torques, N m."""
+    return np.stack([tau[..., 0] - tau[..., 2], tau[..., 1] - tau[..., 2], tau[..., 2]],
+                    axis=-1)

@@ -1,0 +1,264 @@
+"""Table I, the paper's design constants, and eqs. (2) and (7).
+
+Everything physical is loaded from ``pouring_system.yaml`` next to this module, the single
+source of truth that the ROS nodes read as well.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+PARAMETER_FILE = 'pouring_system.yaml'
+
+
+def parameter_file_path() -> Path:
+    """Path of the YAML file that holds Table I and the paper's constants."""
+    return Path(str(resources.files('slosh_model').joinpath(PARAMETER_FILE)))
+
+
+def critical_angle(tank_height: float, liquid_level: float, wall_distance: float) -> float:
+    r"""Critical angle eta_c of eq. (7): the free surface reaches the rim.
+
+    .. math:: \eta_c = \tan^{-1}\left(\frac{2 (h_t - h_s)}{R}\right)
+
+    Parameters
+    ----------
+    tank_height : float, m — h_t.
+    liquid_level : float, m — h_s at rest.
+    wall_distance : float, m — R.
+
+    Returns
+    -------
+    float, rad.
+
+    Examples
+    --------
+    >>> round(critical_angle(0.17, 0.14, 0.14), 4)
+    0.4049
+    """
+    return math.atan(2.0 * (tank_height - liquid_level) / wall_distance)
+
+
+def natural_frequency(liquid_level: float, wall_distance: float, gravity: float) -> float:
+    r"""First sloshing mode's natural frequency f_s of eq. (2), in Hz.
+
+    .. math:: f_s = \frac{1}{2\pi}\sqrt{\frac{g\pi}{R}\tanh\frac{\pi h_s}{R}}
+
+    Examples
+    --------
+    >>> round(natural_frequency(0.14, 0.14, 9.81), 4)
+    2.357
+    """
+    omega_squared = gravity * math.pi / wall_distance * math.tanh(math.pi * liquid_level
+                                                                  / wall_distance)
+    return math.sqrt(omega_squared) / (2.0 * math.pi)
+
+
+def pendulum_length(liquid_level: float, wall_distance: float, gravity: float) -> float:
+    """Equivalent pendulum length l_p = g / (4 pi^2 f_s^2), with f_s from eq. (2).
+
+    Examples
+    --------
+    >>> round(pendulum_length(0.14, 0.14, 9.81), 4)
+    0.0447
+    """
+    frequency = natural_frequency(liquid_level, wall_distance, gravity)
+    return gravity / (4.0 * math.pi ** 2 * frequency ** 2)
+
+
+@dataclass(frozen=True)
+class PouringSystem:
+    """Table I: the physical parameters of the liquid transfer structure (SI units).
+
+    Symbols are the paper's. Inertias are about each body's center of mass.
+    """
+
+    m1: float
+    m2: float
+    l1: float
+    l2: float
+    I1: float
+    I2: float
+    lc1: float
+    lc2: float
+    m_t: float
+    l_t: float
+    l_ct: float
+    I_t: float
+    R: float
+    h_t: float
+    h_s: float
+    m_p: float
+    l_p: float
+    c: float
+    g: float
+
+    def __post_init__(self) -> None:
+        """Reject non-finite or non-physical values, naming the field."""
+        for field in dataclasses.fields(self):
+            value = getattr(self, field.name)
+            if not math.isfinite(value):
+                raise ValueError(f'PouringSystem.{field.name} must be finite, got {value!r}')
+            if value < 0.0:
+                raise ValueError(f'PouringSystem.{field.name} must be >= 0, got {value!r}')
+
+    def replace(self, **changes: float) -> PouringSystem:
+        """Return a copy with some parameters changed (e.g. ``m_p=0.0``)."""
+        return dataclasses.replace(self, **changes)
+
+    def with_liquid_level(self, liquid_level: float) -> PouringSystem:
+        """Copy with another liquid level h_s, scaling m_p and l_p consistently.
+
+        The liquid mass scales with the level. The pendulum length is scaled by the ratio of
+        eq. (2)'s lengths, so the nominal level keeps Table I's l_p.
+        """
+        if not (math.isfinite(liquid_level) and 0.0 < liquid_level < self.h_t):
+            raise ValueError(f'liquid_level must lie in (0, h_t={self.h_t}), got {liquid_level}')
+        length_ratio = (pendulum_length(liquid_level, self.R, self.g)
+                        / pendulum_length(self.h_s, self.R, self.g))
+        return dataclasses.replace(self, h_s=liquid_level,
+                                   m_p=self.m_p * liquid_level / self.h_s,
+                                   l_p=self.l_p * length_ratio)
+
+    @property
+    def critical_angle_eq7(self) -> float:
+        """eta_c computed from eq. (7) with this table's h_t, h_s and R (rad)."""
+        return critical_angle(self.h_t, self.h_s, self.R)
+
+    @property
+    def pendulum_length_eq2(self) -> float:
+        """l_p computed from eq. (2) with this table's h_s, R and g (m)."""
+        return pendulum_length(self.h_s, self.R, self.g)
+
+
+@dataclass(frozen=True)
+class DesignConstants:
+    """Section III: the paper's controller and tuning constants."""
+
+    critical_angle: float
+    """eta_c, rad: the value the paper sets (0.404)."""
+    torque_limits: tuple[float, float, float]
+    """u_p,i, N m: bounds on the generalized forces u of eq. (1)."""
+    k1: float
+    """Inverse-dynamics derivative gain of eq. (3), 1/s."""
+    k2: float
+    """Inverse-dynamics proportional gain of eq. (3), 1/s^2."""
+    max_imag: float
+    """i_m, rad/s: bound on |Im| of the closed-loop poles, constraint (b)."""
+    paper_gains: tuple[float, float, float]
+    """(f1, f2, f3) of eq. (4) as found by the paper: p, d, i."""
+
+    @property
+    def torque_limit_array(self) -> np.ndarray:
+        """u_p as a (3,) array, N m."""
+        return np.asarray(self.torque_limits, dtype=float)
+
+
+@dataclass(frozen=True)
+class InitialValues:
+    """Initial states of the paper's simulations, q = [q1, q2, q_t, q_p]."""
+
+    section_iv_q: tuple[float, float, float, float]
+    section_iv_q_dot: tuple[float, float, float, float]
+    tuning_tank_offset_fraction: float
+    tuning_liquid_angle_fraction: float
+    tuning_tank_rate: float
+    tuning_liquid_rate: float
+
+
+@dataclass(frozen=True)
+class GraspPath:
+    """Section IV's straight grasp-point path: start and end (x, y) in m, duration in s."""
+
+    start: tuple[float, float]
+    end: tuple[float, float]
+    duration: float
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Everything in ``pouring_system.yaml``."""
+
+    system: PouringSystem
+    design: DesignConstants
+    initial_values: InitialValues
+    grasp_path: GraspPath
+
+
+def load_config(path: str | Path | None = None) -> ModelConfig:
+    """Load Table I and the paper's constants from YAML (default: the packaged file)."""
+    if path is None:
+        return _packaged_config()
+    return _parse_config(Path(path))
+
+
+@lru_cache(maxsize=1)
+def _packaged_config() -> ModelConfig:
+    return _parse_config(parameter_file_path())
+
+
+def _parse_config(path: Path) -> ModelConfig:
+    with path.open(encoding='utf-8') as stream:
+        raw = yaml.safe_load(stream)
+    design = raw['design']
+    initial = raw['initial_values']
+    tuning = initial['tuning']
+    path_raw = raw['grasp_path']
+    return ModelConfig(
+        system=PouringSystem(**{k: float(v) for k, v in raw['table1'].items()}),
+        design=DesignConstants(
+            critical_angle=float(design['critical_angle']),
+            torque_limits=tuple(float(v) for v in design['torque_limits']),
+            k1=float(design['k1']),
+            k2=float(design['k2']),
+            max_imag=float(design['max_imag']),
+            paper_gains=tuple(float(v) for v in design['paper_gains']),
+        ),
+        initial_values=InitialValues(
+            section_iv_q=tuple(float(v) for v in initial['section_iv']['q']),
+            section_iv_q_dot=tuple(float(v) for v in initial['section_iv']['q_dot']),
+            tuning_tank_offset_fraction=float(tuning['tank_offset_fraction']),
+            tuning_liquid_angle_fraction=float(tuning['liquid_angle_fraction']),
+            tuning_tank_rate=float(tuning['tank_rate']),
+            tuning_liquid_rate=float(tuning['liquid_rate']),
+        ),
+        grasp_path=GraspPath(
+            start=tuple(float(v) for v in path_raw['start']),
+            end=tuple(float(v) for v in path_raw['end']),
+            duration=float(path_raw['duration']),
+        ),
+    )
+
+
+def table_one() -> PouringSystem:
+    """Table I as printed in the paper."""
+    return load_config().system
+
+
+def paper_design() -> DesignConstants:
+    """Return the paper's Section III constants."""
+    return load_config().design
+
+
+INITIAL_STATE_PRESETS = ('section_iv', 'rest')
+"""Named initial states: Section IV's disturbed start, or at rest on the same pose."""
+
+
+def initial_state(preset: str = 'section_iv') -> tuple[np.ndarray, np.ndarray]:
+    """(q, dq) of a named preset, each a (4,) array: ``'section_iv'`` or ``'rest'``."""
+    values = load_config().initial_values
+    q = np.array(values.section_iv_q)
+    if preset == 'section_iv':
+        return q, np.array(values.section_iv_q_dot)
+    if preset == 'rest':
+        q[2:] = 0.0
+        return q, np.zeros(4)
+    raise ValueError(f'preset must be one of {INITIAL_STATE_PRESETS}, got {preset!r}')
