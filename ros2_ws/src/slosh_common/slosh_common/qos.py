@@ -1,0 +1,24 @@
+"""QoS profiles of the slosh topics.
+
+- State and command *writers* are RELIABLE: a reliable writer matches both reliable and
+  best-effort readers, and ros2_control's forward-command controllers read reliably.
+- State and command *readers* are BEST_EFFORT: a best-effort reader matches both kinds of
+  writer, so a real driver of either kind can be swapped in.
+- KEEP_LAST keeps a 1 kHz loop from blocking on a slow peer.
+"""
+
+from __future__ import annotations
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+STREAM_DEPTH = 10
+
+STREAM_WRITER = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                           history=HistoryPolicy.KEEP_LAST, depth=STREAM_DEPTH,
+                           durability=DurabilityPolicy.VOLATILE)
+"""For /joint_states, /effort_controller/commands, status and monitoring topics."""
+
+STREAM_READER = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT,
+                           history=HistoryPolicy.KEEP_LAST, depth=STREAM_DEPTH,
+                           durability=DurabilityPolicy.VOLATILE)
+"""For subscriptions that must accept both reliable and best-effort writers."""

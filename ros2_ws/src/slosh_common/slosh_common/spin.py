@@ -1,0 +1,58 @@
+"""The main loop of every slosh node, after ros2/examples' composed.py.
+
+``rclpy.init``, build the nodes inside ``try``, spin with a timeout (rclpy 7.1's
+EventsExecutor hangs in a bare ``spin()``), shut the executor down and destroy the nodes in
+``finally``, quiet on Ctrl-C, exit code 1 on an external shutdown, ``rclpy.try_shutdown()``
+last.
+"""
+
+from __future__ import annotations
+
+import gc
+from collections.abc import Callable, Sequence
+
+import rclpy
+from rclpy.executors import Executor, ExternalShutdownException
+from rclpy.node import Node
+
+SPIN_TIMEOUT = 0.1
+"""s: the longest a spin_once blocks, so shutdown is noticed promptly."""
+
+
+def events_executor() -> Executor:
+    """Create rclpy's EventsExecutor (3-4x faster than the single-threaded one here)."""
+    from rclpy.experimental import EventsExecutor
+    return EventsExecutor()
+
+
+def run_nodes(make_nodes: Callable[[], Sequence[Node]], args: list[str] | None = None, *,
+              make_executor: Callable[[], Executor] = events_executor,
+              freeze_gc: bool = True) -> int:
+    """Create the nodes, spin them until shutdown, and clean up; returns an exit code.
+
+    With ``freeze_gc`` the objects that survive start-up are moved out of the cyclic
+    collector's reach (``gc.freeze()``), which removes its 15-40 ms stalls at 1 kHz.
+    """
+    rclpy.init(args=args)
+    try:
+        nodes = list(make_nodes())
+        executor = make_executor()
+        for node in nodes:
+            executor.add_node(node)
+        if freeze_gc:
+            gc.collect()
+            gc.freeze()
+        try:
+            while rclpy.ok():
+                executor.spin_once(timeout_sec=SPIN_TIMEOUT)
+        except KeyboardInterrupt:
+            pass
+        except ExternalShutdownException:
+            return 1
+        finally:
+            executor.shutdown(timeout_sec=SPIN_TIMEOUT)
+            for node in nodes:
+                node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+    return 0
