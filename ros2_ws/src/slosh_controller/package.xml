@@ -13,9 +13,13 @@
   <exec_depend>action_msgs</exec_depend>
   <exec_depend>slosh_msgs</exec_depend>
   <exec_depend>slosh_model</exec_depend>
+  <exec_depend>slosh_common</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>slosh_plant_sim</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

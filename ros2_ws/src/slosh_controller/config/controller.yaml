@@ -1,0 +1,27 @@
+# Parameters of /slosh_controller with their defaults (the spec table in
+# slosh_controller/parameters.py is the source of truth; test_node_parameters.py checks that
+# they agree).
+# Use: slosh-controller --ros-args --params-file $(ros2 pkg prefix slosh_controller)/share/slosh_controller/config/controller.yaml
+slosh_controller:
+  ros__parameters:
+    gains:
+      p: 1.8566                   # paper's f1 (1)
+      i: 0.5634                   # paper's f3 (1/s)
+      d: 2.4191                   # paper's f2 (s)
+    k1: 11.0                      # 1/s, eq. (3)
+    k2: 30.0                      # 1/s^2, eq. (3)
+    torque_limits: [572.79, 191.69, 12.96]  # N m, on the generalized forces u
+    joint_names: [arm_joint_1, arm_joint_2, tank_joint]  # read-only
+    settle_tolerance: 0.01        # rad, |e_t| bound of the settle rule
+    settle_rate_tolerance: 0.05   # rad/s, |dq_t| bound of the settle rule
+    settle_dwell: 0.2             # s of phase time the settle conditions must hold
+    default_tilt_timeout: 30.0    # s of phase time, for a goal with timeout 0
+    state_timeout: 0.1            # wall s without a valid state -> stop commanding
+    nominal_period: 0.001         # s, integration step before the plant period is known
+    anti_windup: conditional      # 'conditional' | 'back_calculation' | 'none'
+    tracking_time: 0.1            # s, back-calculation time constant
+    derivative_on_measurement: false
+    status_decimation: 1          # ~/status every N cycles
+    feedback_period: 0.04         # wall s between Tilt feedback messages
+    state_queue_depth: 1          # /joint_states reader depth (read-only)
+    executor: events              # 'events' | 'multi_threaded' (read-only)

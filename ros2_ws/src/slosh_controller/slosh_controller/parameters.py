@@ -1,0 +1,220 @@
+"""Parameters of ``/slosh_controller``: the spec table, the settings object, validation.
+
+One :class:`~slosh_common.parameter_spec.ParameterSpec` per parameter is the single source
+of truth: the node declares them in one loop, ``config/controller.yaml`` lists the same
+defaults (a test checks it), and the docs render :data:`PARAMETERS` with ``markdown_table``.
+This module does not import rclpy, so validation is tested without ROS.
+
+Validation (:func:`validate`) merges the proposed values over the current ones and checks the
+whole candidate: every spec rule (type, finite, range, array length), then the cross-field
+rule that the linearized closed loop of eqs. (5)-(6) (``closed_loop.linearize``, the
+``'locked'`` model at ``q_t0 = -eta_c``, with the candidate ``k1``, ``k2``) augmented with the
+PID integral has every pole in the open left half plane.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+from slosh_common.parameter_spec import ParameterSpec, check_all
+
+from slosh_controller.law import ANTI_WINDUP_STRATEGIES, LawSettings, PidGains
+from slosh_model.parameters import load_config
+
+_DESIGN = load_config().design
+_F1, _F2, _F3 = _DESIGN.paper_gains
+
+EXECUTORS: tuple[str, ...] = ('events', 'multi_threaded')
+
+PARAMETERS: tuple[ParameterSpec, ...] = (
+    ParameterSpec('gains.p', float, float(_F1),
+                  "PID proportional gain on e_t = q_dt - q_t, eq. (4); the paper's f1 "
+                  '(w3 in rad per rad of e_t). Live: next cycle.', unit='1',
+                  minimum=-1e3, maximum=1e3,
+                  constraints='closed loop linearized at q_t0 = -eta_c must be stable'),
+    ParameterSpec('gains.i', float, float(_F3),
+                  "PID integral gain on the integral of e_t, eq. (4); the paper's f3. "
+                  'Live: next cycle; the integral state is kept.', unit='1/s',
+                  minimum=-1e3, maximum=1e3,
+                  constraints='closed loop linearized at q_t0 = -eta_c must be stable'),
+    ParameterSpec('gains.d', float, float(_F2),
+                  "PID derivative gain on de_t/dt, eq. (4); the paper's f2. Live: next cycle.",
+                  unit='s', minimum=-1e3, maximum=1e3,
+                  constraints='closed loop linearized at q_t0 = -eta_c must be stable'),
+    ParameterSpec('k1', float, float(_DESIGN.k1),
+                  'Derivative gain of the inverse-dynamics PD, eq. (3). Live: next cycle.',
+                  unit='1/s', minimum=1e-6, maximum=1e4),
+    ParameterSpec('k2', float, float(_DESIGN.k2),
+                  'Proportional gain of the inverse-dynamics PD, eq. (3). Live: next cycle.',
+                  unit='1/s^2', minimum=1e-6, maximum=1e6),
+    ParameterSpec('torque_limits', float, tuple(float(v) for v in _DESIGN.torque_limits),
+                  'Limits u_p,i on the generalized forces u (Section III); u is saturated '
+                  'there, then mapped to motor torques.', unit='N m', minimum=1e-9,
+                  maximum=1e6, array=True, length=3, constraints='3 finite values > 0'),
+    ParameterSpec('joint_names', str, ('arm_joint_1', 'arm_joint_2', 'tank_joint'),
+                  'JointState names of (arm joint 1, arm joint 2, tank joint), in command '
+                  'order; other joints in the message are ignored.', read_only=True,
+                  array=True, length=3),
+    ParameterSpec('settle_tolerance', float, 0.01,
+                  'A tilt settles when |e_t| <= this (and |dq_t| <= settle_rate_tolerance) '
+                  'for settle_dwell, after the arm motion.', unit='rad', minimum=1e-9,
+                  maximum=1.0),
+    ParameterSpec('settle_rate_tolerance', float, 0.05,
+                  '|dq_t| bound of the settle rule.', unit='rad/s', minimum=1e-9,
+                  maximum=10.0),
+    ParameterSpec('settle_dwell', float, 0.2,
+                  'Phase time the settle conditions must hold without a break.', unit='s',
+                  minimum=0.0, maximum=10.0),
+    ParameterSpec('default_tilt_timeout', float, 30.0,
+                  'Phase-time (plant s) limit of a Tilt goal whose timeout is 0.', unit='s',
+                  minimum=1e-3, maximum=3600.0),
+    ParameterSpec('state_timeout', float, 0.1,
+                  'Wall time without a valid joint state after which the controller stops '
+                  'commanding and reports state_stale.', unit='s', minimum=1e-3,
+                  maximum=60.0),
+    ParameterSpec('nominal_period', float, 1e-3,
+                  'Integration step assumed before two valid states gave the plant period.',
+                  unit='s', minimum=1e-6, maximum=1.0),
+    ParameterSpec('anti_windup', str, 'conditional',
+                  'Integrator policy while u_3 saturates.', choices=ANTI_WINDUP_STRATEGIES),
+    ParameterSpec('tracking_time', float, 0.1,
+                  'Back-calculation time constant T_t (anti_windup = back_calculation).',
+                  unit='s', minimum=1e-6, maximum=1e3),
+    ParameterSpec('derivative_on_measurement', bool, False,
+                  'PID derivative on -dq_t instead of de_t/dt (same for a constant target).'),
+    ParameterSpec('status_decimation', int, 1,
+                  'Publish ~/status every N control cycles (1 = every cycle).',
+                  minimum=1, maximum=10000),
+    ParameterSpec('feedback_period', float, 0.04,
+                  'Wall time between Tilt feedback messages (25 Hz).', unit='s',
+                  minimum=1e-3, maximum=10.0),
+    ParameterSpec('state_queue_depth', int, 1,
+                  'Depth of the /joint_states reader: 1 answers the newest state after a late '
+                  'cycle; more queues bursts (e.g. states published back to back by a test).',
+                  minimum=1, maximum=1000, read_only=True),
+    ParameterSpec('executor', str, 'events',
+                  'Executor of the node process: the EventsExecutor (one thread) or a '
+                  'two-thread MultiThreadedExecutor.', choices=EXECUTORS, read_only=True),
+)
+"""The controller's parameters (names of INTERFACES.md plus the node's own)."""
+
+_BY_NAME = {spec.name: spec for spec in PARAMETERS}
+GAIN_NAMES = ('gains.p', 'gains.i', 'gains.d', 'k1', 'k2')
+"""Parameters the stability rule depends on."""
+
+
+@dataclass(frozen=True)
+class ControllerSettings:
+    """All parameter values in force, as one immutable object swapped in a single step."""
+
+    gain_p: float
+    gain_i: float
+    gain_d: float
+    k1: float
+    k2: float
+    torque_limits: tuple[float, float, float]
+    joint_names: tuple[str, str, str]
+    settle_tolerance: float
+    settle_rate_tolerance: float
+    settle_dwell: float
+    default_tilt_timeout: float
+    state_timeout: float
+    nominal_period: float
+    anti_windup: str
+    tracking_time: float
+    derivative_on_measurement: bool
+    status_decimation: int
+    feedback_period: float
+    state_queue_depth: int
+    executor: str
+
+    @classmethod
+    def from_values(cls, values: Mapping[str, Any]) -> ControllerSettings:
+        """Build from parameter name -> value; missing names take the spec default."""
+        merged = {spec.name: spec.coerce(values.get(spec.name, spec.default))
+                  for spec in PARAMETERS}
+        kwargs = {_field_name(name): value for name, value in merged.items()}
+        return cls(**kwargs)
+
+    def values(self) -> dict[str, Any]:
+        """Parameter name -> value (the inverse of :meth:`from_values`)."""
+        return {_parameter_name(f.name): getattr(self, f.name) for f in fields(self)}
+
+    def merged(self, changes: Mapping[str, Any]) -> ControllerSettings:
+        """Return a copy with ``changes`` (parameter names) applied; others are ignored."""
+        values = self.values()
+        values.update({k: v for k, v in changes.items() if k in _BY_NAME})
+        return ControllerSettings.from_values(values)
+
+    @property
+    def gains(self) -> PidGains:
+        """The PID gains of eq. (4)."""
+        return PidGains(p=self.gain_p, i=self.gain_i, d=self.gain_d)
+
+    def law_settings(self) -> LawSettings:
+        """Build the :class:`~slosh_controller.law.LawSettings` of these values."""
+        return LawSettings(gains=self.gains, k1=self.k1, k2=self.k2,
+                           torque_limits=self.torque_limits, anti_windup=self.anti_windup,
+                           tracking_time=self.tracking_time,
+                           derivative_on_measurement=self.derivative_on_measurement)
+
+
+def _field_name(parameter: str) -> str:
+    return parameter.replace('gains.', 'gain_')
+
+
+def _parameter_name(field_name: str) -> str:
+    return field_name.replace('gain_', 'gains.')
+
+
+@lru_cache(maxsize=32)
+def _linear_loop(k1: float, k2: float) -> Any:
+    from slosh_controller.closed_loop import linearize
+    return linearize(model='locked', k1=k1, k2=k2)
+
+
+def unstable_reason(p: float, i: float, d: float, k1: float, k2: float) -> str:
+    """'' if the linearized closed loop with these gains is stable, else the reason.
+
+    The loop is eqs. (5)-(6) (``linearize(model='locked', k1=k1, k2=k2)``, around
+    ``q_t0 = -eta_c``) augmented with the PID integral; stable means every pole has a
+    negative real part.
+    """
+    poles = _linear_loop(k1, k2).poles(PidGains(p=p, i=i, d=d))
+    worst = float(np.max(poles.real))
+    if not math.isfinite(worst) or worst >= 0.0:
+        return (f'gains.p={p!r}, gains.i={i!r}, gains.d={d!r} with k1={k1!r}, k2={k2!r}: '
+                f'the linearized closed loop is unstable (rule: every pole real part < 0; '
+                f'max real part {worst:.4g})')
+    return ''
+
+
+def validate(changes: Mapping[str, Any], current: ControllerSettings) -> str:
+    """'' if ``changes`` merged over ``current`` is a valid set, else the first reason.
+
+    Names this node does not own are left alone (rclpy warns against rejecting them).
+    """
+    own = {name: value for name, value in changes.items() if name in _BY_NAME}
+    reason = check_all(PARAMETERS, own)
+    if reason:
+        return reason
+    candidate = current.merged(own)
+    if any(name in own for name in GAIN_NAMES):
+        reason = unstable_reason(candidate.gain_p, candidate.gain_i, candidate.gain_d,
+                                 candidate.k1, candidate.k2)
+        if reason:
+            return reason
+    try:
+        candidate.law_settings()
+    except ValueError as error:
+        return str(error)
+    return ''
+
+
+__all__ = ['EXECUTORS', 'GAIN_NAMES', 'PARAMETERS', 'ControllerSettings', 'unstable_reason',
+           'validate']

@@ -1,0 +1,308 @@
+"""Controller node tests with real processes over DDS on loopback (root conftest fixtures).
+
+Numbers are asserted against a lockstep plant, where each step waits for the controller's
+answer, so the run is the offline closed loop's. The bad-input, parameter and stale-state
+tests run the controller alone and feed it JointStates from the test node.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import pytest
+from rclpy.action import ActionClient
+from rclpy.experimental import EventsExecutor
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from slosh_controller.closed_loop import forward_tilt, simulate_tilt
+from slosh_controller.law import PidGains
+from slosh_model import joint_space
+from slosh_model.parameters import initial_state, load_config
+from slosh_msgs.action import Tilt
+from slosh_msgs.msg import ControllerStatus, LiquidState
+
+pytestmark = pytest.mark.ros
+
+CONFIG = load_config()
+PAPER = PidGains.from_paper(*CONFIG.design.paper_gains)
+JOINTS = ['arm_joint_1', 'arm_joint_2', 'tank_joint']
+LOCKSTEP = ['-p', 'clock_mode:=lockstep']
+# Fast settle for the suite: |e_t| <= 0.05 rad for 0.1 s ends the forward tilt at ~3.7 s.
+SETTLE_DWELL = 0.1
+FAST_SETTLE = ['-p', 'settle_tolerance:=0.05', '-p', f'settle_dwell:={SETTLE_DWELL}',
+               '-p', 'status_decimation:=50']
+# Lockstep waits for each answer: a loaded CI machine may pause it longer than the default.
+PATIENT = ['-p', 'state_timeout:=1.0']
+TRAJECTORY_TOLERANCE = 1e-6  # rad, issue 4: "the plumbing adds no error"
+
+
+def stamp_ns(msg: Any) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+class Harness:
+    """A test node that records the controller's and the plant's topics."""
+
+    def __init__(self, node: Any) -> None:
+        self.node = node
+        self.executor = EventsExecutor(context=node.context)
+        self.executor.add_node(node)
+        reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        best_effort = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
+        self.joint_states: dict[int, JointState] = {}
+        self.liquid: dict[int, LiquidState] = {}
+        self.status: list[ControllerStatus] = []
+        self.commands: list[list[float]] = []
+        node.create_subscription(JointState, '/joint_states',
+                                 lambda m: self.joint_states.__setitem__(stamp_ns(m), m),
+                                 reliable)
+        node.create_subscription(LiquidState, '/slosh_plant_sim/liquid_state',
+                                 lambda m: self.liquid.__setitem__(stamp_ns(m), m), reliable)
+        node.create_subscription(ControllerStatus, '/slosh_controller/status',
+                                 self.status.append, reliable)
+        node.create_subscription(Float64MultiArray, '/effort_controller/commands',
+                                 lambda m: self.commands.append(list(m.data)), best_effort)
+        self.state_pub = node.create_publisher(JointState, '/joint_states', reliable)
+        self.tilt = ActionClient(node, Tilt, '/slosh_controller/tilt')
+        self.parameters = AsyncParameterClient(node, 'slosh_controller')
+
+    def spin_until(self, predicate: Callable[[], Any], timeout: float, what: str) -> Any:
+        deadline = time.monotonic() + timeout
+        while True:
+            result = predicate()
+            if result:
+                return result
+            if time.monotonic() > deadline:
+                pytest.fail(f'timed out after {timeout:g} s waiting for {what}', pytrace=False)
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def spin_for(self, seconds: float) -> None:
+        """Process callbacks for a while (to show that something does NOT happen)."""
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def wait_controller(self, controller: Any, timeout: float = 30.0) -> None:
+        self.spin_until(lambda: not controller.running() or (
+            self.tilt.server_is_ready() and self.parameters.wait_for_services(0.0)
+            and self.status), timeout, 'the controller to come up')
+        assert controller.running(), f'the controller exited:\n{controller.log_text()}'
+
+    def send_goal(self, goal: Tilt.Goal, feedback: list | None = None) -> Any:
+        future = self.tilt.send_goal_async(
+            goal, feedback_callback=None if feedback is None else
+            (lambda m: feedback.append(m.feedback)))
+        self.spin_until(future.done, 10.0, 'the goal response')
+        handle = future.result()
+        assert handle.accepted
+        return handle
+
+    def result(self, handle: Any, timeout: float) -> Any:
+        future = handle.get_result_async()
+        self.spin_until(future.done, timeout, 'the Tilt result')
+        return future.result()
+
+    def publish_state(self, stamp: int, position: list[float], velocity: list[float],
+                      names: list[str] | None = None) -> None:
+        msg = JointState(name=names or JOINTS, position=position, velocity=velocity)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+        self.state_pub.publish(msg)
+
+
+@pytest.fixture
+def harness(ros_node: Callable[..., Any]) -> Harness:
+    return Harness(ros_node('controller_test'))
+
+
+def last_status(harness: Harness) -> ControllerStatus:
+    return harness.status[-1]
+
+
+def test_forward_tilt_matches_the_offline_closed_loop(launch, harness):
+    plant = launch('slosh-plant-sim', name='plant', ros_args=LOCKSTEP)
+    controller = launch('slosh-controller', name='controller',
+                        ros_args=FAST_SETTLE + PATIENT)
+    harness.wait_controller(controller)
+    harness.spin_until(lambda: any(not s.state_stale for s in harness.status), 30.0,
+                       'a status computed from a plant state')
+    assert plant.running(), plant.log_text()
+
+    # The controller reads nothing of the liquid: its subscriptions are the joint states only.
+    harness.spin_until(lambda: 'slosh_controller' in harness.node.get_node_names(), 10.0,
+                       'the controller in the node graph')
+    topics = dict(harness.node.get_subscriber_names_and_types_by_node('slosh_controller', '/'))
+    assert '/joint_states' in topics
+    assert not [name for name in topics if 'liquid' in name or 'slosh_plant_sim' in name], topics
+
+    # An invalid goal is aborted with its reason and leaves the hold alone.
+    bad = harness.result(harness.send_goal(Tilt.Goal(direction=7)), 10.0).result
+    assert not bad.success and 'direction' in bad.message
+
+    feedback: list[Any] = []
+    handle = harness.send_goal(Tilt.Goal(direction=Tilt.Goal.FORWARD), feedback)
+    result = harness.result(handle, 60.0).result
+    assert result.success, result.message
+    assert result.torque_limits_held
+    assert 2.0 < result.settle_time < 10.0 and abs(result.final_tank_error) <= 0.05
+    assert feedback and feedback[-1].phase_time > 2.0
+
+    # Phase start: any FORWARD status gives it (stamp - phase_time, both from stamps); the
+    # phase ends at the first state at least settle_dwell after settle_time.
+    forward = [s for s in harness.status if s.phase == ControllerStatus.FORWARD]
+    assert forward, 'no status of the forward phase'
+    start = stamp_ns(forward[0]) - round(forward[0].phase_time * 1e9)
+    steps = math.ceil(round((result.settle_time + SETTLE_DWELL) * 1e9) / 1e6)
+    end = start + steps * 1_000_000
+    harness.spin_until(lambda: max(harness.joint_states) >= end, 10.0,
+                       'the plant states of the whole phase')
+    assert start in harness.joint_states and start in harness.liquid, (
+        'the test node missed the plant state at the phase start (overloaded machine?)')
+
+    # The plant's full state at the phase start: joints from /joint_states, liquid from
+    # ~/liquid_state (only the test reads it).
+    first, liquid = harness.joint_states[start], harness.liquid[start]
+    q_bar0 = joint_space.generalized_arm_tank(np.array(first.position))
+    q_bar_dot0 = joint_space.generalized_arm_tank(np.array(first.velocity))
+    q0 = np.array([*q_bar0, liquid.liquid_angle])
+    q_dot0 = np.array([*q_bar_dot0, liquid.liquid_rate])
+    offline = simulate_tilt(PAPER, forward_tilt(CONFIG, q0=q0, q_dot0=q_dot0,
+                                                horizon=steps * 1e-3))
+    # Compare at every recorded state (a loaded test process may miss a few samples).
+    indices = [k for k in range(steps + 1) if start + k * 1_000_000 in harness.joint_states]
+    assert len(indices) >= 0.9 * (steps + 1), f'only {len(indices)} of {steps + 1} recorded'
+    recorded = np.array([joint_space.generalized_arm_tank(np.array(
+        harness.joint_states[start + k * 1_000_000].position)) for k in indices])
+    error = np.abs(recorded - offline.q[indices, :3])
+    assert error.max() <= TRAJECTORY_TOLERANCE, (
+        f'max |q_node - q_offline| = {error.max():.3g} rad at step {error.argmax() // 3}')
+    np.testing.assert_allclose(result.max_abs_tank_angle,
+                               np.max(np.abs(offline.q[:, 2])), atol=TRAJECTORY_TOLERANCE)
+    # The initial state counts in both, so the maxima of u agree too.
+    np.testing.assert_allclose(result.max_abs_generalized_force,
+                               offline.max_abs_generalized_force, rtol=1e-5)
+    assert controller.running() and plant.running()
+
+
+def test_preempt_and_cancel(launch, harness):
+    launch('slosh-plant-sim', name='plant', ros_args=LOCKSTEP)
+    controller = launch('slosh-controller', name='controller', ros_args=PATIENT)
+    harness.wait_controller(controller)
+    harness.spin_until(lambda: any(not s.state_stale for s in harness.status), 30.0,
+                       'a status computed from a plant state')
+    feedback: list[Any] = []
+    first = harness.send_goal(Tilt.Goal(direction=Tilt.Goal.FORWARD), feedback)
+    harness.spin_until(lambda: feedback, 20.0, 'feedback of the first goal')
+    second = harness.send_goal(Tilt.Goal(direction=Tilt.Goal.BACKWARD, timeout=20.0))
+    preempted = harness.result(first, 10.0)
+    assert not preempted.result.success and 'preempted' in preempted.result.message
+    harness.spin_until(lambda: last_status(harness).phase == ControllerStatus.BACKWARD, 10.0,
+                       'the backward phase')
+    cancel = second.cancel_goal_async()
+    harness.spin_until(cancel.done, 10.0, 'the cancel response')
+    canceled = harness.result(second, 10.0)
+    assert canceled.status == 5, canceled  # GoalStatus.STATUS_CANCELED
+    assert 'canceled' in canceled.result.message
+    harness.spin_until(lambda: last_status(harness).phase == ControllerStatus.IDLE, 10.0,
+                       'the hold after the cancel')
+
+
+def test_bad_states_are_skipped_and_stale_state_stops_commanding(launch, harness):
+    controller = launch('slosh-controller', name='controller',
+                        ros_args=['-p', 'state_timeout:=0.2', '-p', 'state_queue_depth:=10'])
+    harness.wait_controller(controller)
+    assert last_status(harness).state_stale, 'stale before any state arrived'
+    q, q_dot = initial_state('section_iv')
+    position = joint_space.joint_positions(q).tolist()
+    velocity = joint_space.joint_positions(q_dot).tolist()
+    harness.spin_until(lambda: harness.state_pub.get_subscription_count() > 0, 20.0,
+                       'the controller to subscribe to /joint_states')
+
+    stamp = 1_000_000_000
+    harness.publish_state(stamp, position, velocity)
+    harness.spin_until(lambda: harness.commands, 10.0, 'a command for a valid state')
+    reference = harness.commands[-1]
+    assert all(math.isfinite(v) for v in reference)
+
+    bad = [
+        (stamp + 1_000_000, position[:2], velocity[:2], JOINTS[:2]),           # joint missing
+        (stamp + 2_000_000, [math.nan, *position[1:]], velocity, None),        # NaN
+        (stamp + 3_000_000, position, [*velocity[:2], math.inf], None),        # inf
+        (stamp + 4_000_000, position, velocity[:2], None),                     # unequal lengths
+        (stamp, position, velocity, None),                                     # stamp not newer
+    ]
+    for state in bad:
+        harness.publish_state(*state)
+    # Extra joints, any order: accepted. Same state as the first, hold pose unchanged, no PID,
+    # so the same command comes back.
+    names = ['gripper', 'tank_joint', 'arm_joint_2', 'arm_joint_1']
+    harness.publish_state(stamp + 5_000_000, [9.9, position[2], position[1], position[0]],
+                          [math.nan, velocity[2], velocity[1], velocity[0]], names)
+    harness.spin_until(lambda: len(harness.commands) >= 2, 10.0, 'the command for the last')
+    harness.spin_until(lambda: last_status(harness).rejected_states == len(bad), 10.0,
+                       f'rejected_states == {len(bad)}')
+    harness.spin_for(0.1)
+    assert len(harness.commands) == 2, 'a skipped state produced a command'
+    assert harness.commands[-1] == reference
+    assert controller.running(), controller.log_text()
+
+    # Stale: no state for state_timeout -> reported, and no command without a state.
+    harness.spin_until(lambda: last_status(harness).state_stale, 5.0, 'state_stale')
+    assert len(harness.commands) == 2
+    harness.publish_state(stamp + 6_000_000, position, velocity)
+    harness.spin_until(lambda: len(harness.commands) == 3, 10.0, 'commanding to resume')
+    harness.spin_until(lambda: not last_status(harness).state_stale, 5.0,
+                       'state_stale to clear')
+    assert controller.running(), controller.log_text()
+
+
+def test_parameter_sets_are_checked(launch, harness):
+    controller = launch('slosh-controller', name='controller')
+    harness.wait_controller(controller)
+
+    def call(future: Any, what: str) -> Any:
+        harness.spin_until(future.done, 10.0, what)
+        return future.result()
+
+    def set_one(name: str, value: Any) -> Any:
+        return call(harness.parameters.set_parameters([Parameter(name, value=value)]),
+                    f'setting {name}').results[0]
+
+    # NaN fails the descriptor's range first (rclpy's reason names parameter and value).
+    cases = [('gains.p', math.nan, ['gains.p', 'nan']),
+             # A wrong type fails rclpy's own type check, whose reason names the types.
+             ('gains.i', 'large', ['expected', 'DOUBLE', 'STRING']),
+             ('gains.p', -5.0, ['gains.p=-5.0', 'unstable']),
+             ('torque_limits', [1.0, 2.0], ['torque_limits', '3 elements']),
+             ('torque_limits', [1.0, -2.0, 3.0], ['torque_limits', '>=']),
+             ('joint_names', ['a', 'b', 'c'], ['read-only'])]
+    for name, value, words in cases:
+        outcome = set_one(name, value)
+        assert not outcome.successful, (name, value)
+        for word in words:
+            assert word in outcome.reason, outcome.reason
+    values = call(harness.parameters.get_parameters(
+        ['gains.p', 'gains.i', 'gains.d', 'torque_limits']), 'getting the gains').values
+    assert [v.double_value for v in values[:3]] == [1.8566, 0.5634, 2.4191]
+    assert list(values[3].double_array_value) == [572.79, 191.69, 12.96]
+
+    # The tuner's way: all three gains at once, or none.
+    atomic = call(harness.parameters.set_parameters_atomically(
+        [Parameter('gains.p', value=2.0), Parameter('gains.i', value=0.5),
+         Parameter('gains.d', value=2.5)]), 'an atomic set').result
+    assert atomic.successful, atomic.reason
+    rejected = call(harness.parameters.set_parameters_atomically(
+        [Parameter('gains.p', value=-5.0), Parameter('gains.d', value=3.0)]),
+        'a rejected atomic set').result
+    assert not rejected.successful and 'unstable' in rejected.reason
+    values = call(harness.parameters.get_parameters(['gains.p', 'gains.i', 'gains.d']),
+                  'getting the gains').values
+    assert [v.double_value for v in values] == [2.0, 0.5, 2.5]
+    assert controller.running(), controller.log_text()
