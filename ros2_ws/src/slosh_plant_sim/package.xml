@@ -13,6 +13,10 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>slosh_msgs</exec_depend>
   <exec_depend>slosh_model</exec_depend>
+  <exec_depend>slosh_common</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
 

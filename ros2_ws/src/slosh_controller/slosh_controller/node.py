@@ -97,11 +97,11 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
 from slosh_common.qos import STREAM_READER, STREAM_WRITER
 from slosh_common.ros_parameters import declare_parameters, parameter_changes
 from slosh_common.spin import events_executor, run_nodes
-from std_msgs.msg import Float64MultiArray
-
 from slosh_controller.law import PhaseReference, TiltLaw, hold_reference
 from slosh_controller.parameters import PARAMETERS, ControllerSettings, validate
 from slosh_controller.tilt_action import (

@@ -21,8 +21,8 @@ from functools import lru_cache
 from typing import Any
 
 import numpy as np
-from slosh_common.parameter_spec import ParameterSpec, check_all
 
+from slosh_common.parameter_spec import ParameterSpec, check_all
 from slosh_controller.law import ANTI_WINDUP_STRATEGIES, LawSettings, PidGains
 from slosh_model.parameters import load_config
 

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from slosh_common.parameter_spec import markdown_table
 
+from slosh_common.parameter_spec import markdown_table
 from slosh_controller.closed_loop import forward_tilt
 from slosh_controller.law import hold_reference
 from slosh_controller.parameters import PARAMETERS, ControllerSettings, validate

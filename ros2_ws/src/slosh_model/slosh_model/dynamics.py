@@ -279,28 +279,37 @@ def braked_vector_field(t: float, x: np.ndarray, u: np.ndarray,
     """State derivative with the actuated joints braked: only the liquid moves.
 
     ``u`` is ignored (the brakes hold whatever the motors do). The actuated rates in ``x``
-    should be zero, as an ideal brake makes them when it engages.
+    must be zero, as an ideal brake makes them when it engages; then the 4th row of eq. (1)
+    is a damped pendulum, ``P_44 d2q_p = tau_c - g w_4 sin(q_p)``.
     """
-    q = x[..., :4]
-    q_dot = x[..., 4:]
+    k = chain_coefficients(system)
     derivative = np.zeros_like(x)
-    derivative[..., 3] = q_dot[..., 3]
-    derivative[..., 7] = liquid_acceleration(q, q_dot, np.zeros(q.shape[:-1] + (3,)), system)
+    derivative[..., 3] = x[..., 7]
+    derivative[..., 7] = (viscous_torque(x[..., :4], x[..., 4:], k)
+                          - k.gravity_torques[..., 3] * np.sin(x[..., 3])
+                          ) / k.inertia_products[..., 3, 3]
     return derivative
 
 
 def holding_forces(q: np.ndarray, q_dot: np.ndarray, system: SystemLike) -> np.ndarray:
-    """Generalized forces (u1, u2, u3) that hold the actuated joints still (brake torque).
+    """Generalized forces (u1, u2, u3) that stop the actuated joints' acceleration (brake).
 
-    Rows 1-3 of eq. (1) with ``d2q_1..3 = 0`` and the liquid's current acceleration.
+    Rows 1-3 of eq. (1) with ``d2q_1..3 = 0`` and the liquid's acceleration of
+    :func:`liquid_acceleration`; in absolute angles
+    ``Q_j = P_j4 cos(phi_j - phi_4) d2phi_4 + sum_k P_jk sin(phi_j - phi_k) dphi_k^2
+    + g w_j cos phi_j`` and ``u = S3^T Q``.
     """
+    k = chain_coefficients(system)
     zeros = np.zeros(q.shape[:-1] + (3,))
-    q_ddot = np.concatenate([zeros, liquid_acceleration(q, q_dot, zeros, system)[..., None]],
-                            axis=-1)
-    full = (np.einsum('...ij,...j->...i', mass_matrix(q, system), q_ddot)
-            + np.einsum('...ij,...j->...i', coriolis_matrix(q, q_dot, system), q_dot)
-            + gravity_vector(q, system))
-    return full[..., :3]
+    liquid = liquid_acceleration(q, q_dot, zeros, k)
+    phi = segment_angles(q)
+    phi_dot = q_dot @ SEGMENT_MAP.T
+    differences = _angle_differences(phi)[..., :3, :]
+    products = k.inertia_products[..., :3, :]
+    absolute = (products[..., 3] * np.cos(differences[..., 3]) * liquid[..., None]
+                + np.sum(products * np.sin(differences) * (phi_dot ** 2)[..., None, :], axis=-1)
+                + k.gravity_torques[..., :3] * np.cos(phi[..., :3]))
+    return absolute @ SEGMENT_MAP[:3, :3]
 
 
 def plant_step(x: np.ndarray, u: np.ndarray, dt: float, system: SystemLike, *,

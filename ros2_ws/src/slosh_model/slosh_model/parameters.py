@@ -252,9 +252,13 @@ INITIAL_STATE_PRESETS = ('section_iv', 'rest')
 """Named initial states: Section IV's disturbed start, or at rest on the same pose."""
 
 
-def initial_state(preset: str = 'section_iv') -> tuple[np.ndarray, np.ndarray]:
-    """(q, dq) of a named preset, each a (4,) array: ``'section_iv'`` or ``'rest'``."""
-    values = load_config().initial_values
+def initial_state(preset: str = 'section_iv', config: ModelConfig | None = None
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Return (q, dq) of a named preset, each (4,): ``'section_iv'`` or ``'rest'``.
+
+    ``config`` defaults to the packaged YAML.
+    """
+    values = (config or load_config()).initial_values
     q = np.array(values.section_iv_q)
     if preset == 'section_iv':
         return q, np.array(values.section_iv_q_dot)

@@ -1,0 +1,15 @@
+# Parameters of /slosh_plant_sim with their defaults (the spec table in
+# slosh_plant_sim/parameters.py is the source of truth; test_config.py checks that they agree).
+# Use: slosh-plant-sim --ros-args --params-file $(ros2 pkg prefix slosh_plant_sim)/share/slosh_plant_sim/config/plant_sim.yaml
+slosh_plant_sim:
+  ros__parameters:
+    clock_mode: realtime          # 'realtime' | 'lockstep' (read-only)
+    rate: 1000.0                  # Hz, dt = 1/rate (read-only)
+    command_timeout: 0.05         # s of plant time without a valid command -> brakes
+    substeps: 1                   # RK4 substeps per period
+    lockstep_timeout: 0.5         # wall s to wait for the answering command (lockstep)
+    liquid_state_decimation: 1    # publish ~/liquid_state every N steps
+    max_catch_up: 0.1             # s of backlog worked off before re-anchoring (realtime)
+    realtime_priority: 10         # SCHED_FIFO priority of the loop thread, 0 = off (read-only)
+    initial_preset: section_iv    # 'section_iv' | 'rest' (read-only)
+    model_file: ''                # shared YAML with Table I; '' = slosh_model's packaged file

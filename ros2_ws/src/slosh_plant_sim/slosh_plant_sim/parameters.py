@@ -1,0 +1,138 @@
+"""The parameters of ``/slosh_plant_sim``: one spec table, the single source of truth.
+
+Each :class:`slosh_common.parameter_spec.ParameterSpec` gives a parameter's name, type,
+default, description (with its unit), inclusive bounds or allowed values, and whether it is
+read-only. The node declares every parameter from :data:`PARAMETERS` in one loop
+(``slosh_common.ros_parameters.declare_parameters``: descriptors with ranges), validates
+proposed values with :func:`validate` in its on-set callback, and applies them as one new
+:class:`PlantSimSettings` in its post-set callback. :func:`markdown_table` renders the table for
+the docs. This module does not import ROS.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from typing import Any
+
+from slosh_common.parameter_spec import ParameterSpec, check_all
+from slosh_common.parameter_spec import markdown_table as _markdown_table
+from slosh_model.parameters import INITIAL_STATE_PRESETS
+
+CLOCK_MODES = ('realtime', 'lockstep')
+"""``realtime``: a wall-clock loop at ``rate``; ``lockstep``: step when the controller answers."""
+
+
+PARAMETERS: tuple[ParameterSpec, ...] = (
+    ParameterSpec(
+        'clock_mode', str, 'realtime',
+        "'realtime': a wall-clock loop at `rate` with fixed dt = 1/rate that catches up when "
+        "late; 'lockstep': publish /clock and advance one step only when a valid command "
+        'answers the last published state (or after `lockstep_timeout`).',
+        choices=CLOCK_MODES, read_only=True),
+    ParameterSpec(
+        'rate', float, 1000.0,
+        'Step and /joint_states publication rate; dt = 1/rate.',
+        unit='Hz', minimum=1.0, maximum=10000.0, read_only=True),
+    ParameterSpec(
+        'command_timeout', float, 0.05,
+        'Plant time without a valid command after which the brakes engage (rounded to whole '
+        'periods, at least one).',
+        unit='s', minimum=1e-6, maximum=3600.0,
+        constraints='rounded to a whole number of periods, at least one'),
+    ParameterSpec(
+        'substeps', int, 1,
+        'RK4 substeps per period (each dt/substeps long).',
+        minimum=1, maximum=100),
+    ParameterSpec(
+        'lockstep_timeout', float, 0.5,
+        'Lockstep: wall time to wait for the command that answers the last published state '
+        'before stepping anyway with the held command. Before the first command after '
+        'start-up or a reset, the state is republished instead.',
+        unit='s', minimum=1e-4, maximum=3600.0),
+    ParameterSpec(
+        'liquid_state_decimation', int, 1,
+        'Publish ~/liquid_state every this many steps (1 = every step). The spill statistics '
+        'are kept at every step regardless.',
+        minimum=1, maximum=100000),
+    ParameterSpec(
+        'max_catch_up', float, 0.1,
+        'Realtime: the longest backlog the loop works off by stepping without waiting; a '
+        'longer stall re-anchors the schedule and counts the skipped periods as missed.',
+        unit='s', minimum=0.0, maximum=60.0),
+    ParameterSpec(
+        'realtime_priority', int, 10,
+        'Realtime: SCHED_FIFO priority of the loop thread (0 = normal scheduling). Without '
+        'the privilege (CAP_SYS_NICE / rtprio limit) the loop logs it and runs normally.',
+        minimum=0, maximum=98, read_only=True),
+    ParameterSpec(
+        'initial_preset', str, 'section_iv',
+        'Named initial state of slosh_model used at start-up and by a reset with empty '
+        "arrays: 'section_iv' (Section IV's values) or 'rest'.",
+        choices=tuple(INITIAL_STATE_PRESETS), read_only=True),
+    ParameterSpec(
+        'model_file', str, '',
+        "Path of the shared YAML with Table I (slosh_model's format); '' = the packaged "
+        'pouring_system.yaml.',
+        read_only=True),
+)
+"""Every parameter of ``/slosh_plant_sim``, in declaration order."""
+
+SPECS: dict[str, ParameterSpec] = {spec.name: spec for spec in PARAMETERS}
+
+
+@dataclass(frozen=True)
+class PlantSimSettings:
+    """One consistent set of parameter values, swapped in atomically by the post-set callback."""
+
+    clock_mode: str = SPECS['clock_mode'].default
+    rate: float = SPECS['rate'].default
+    command_timeout: float = SPECS['command_timeout'].default
+    substeps: int = SPECS['substeps'].default
+    lockstep_timeout: float = SPECS['lockstep_timeout'].default
+    liquid_state_decimation: int = SPECS['liquid_state_decimation'].default
+    max_catch_up: float = SPECS['max_catch_up'].default
+    realtime_priority: int = SPECS['realtime_priority'].default
+    initial_preset: str = SPECS['initial_preset'].default
+    model_file: str = SPECS['model_file'].default
+
+    @property
+    def dt(self) -> float:
+        """The fixed period 1 / rate, s."""
+        return 1.0 / self.rate
+
+    def merged(self, changes: Mapping[str, Any]) -> PlantSimSettings:
+        """Return a copy with ``changes`` applied (ints promoted for float parameters)."""
+        values = {f.name: getattr(self, f.name) for f in fields(self)}
+        for name, value in changes.items():
+            if name in SPECS:
+                values[name] = SPECS[name].coerce(value)
+        return PlantSimSettings(**values)
+
+
+def validate(changes: Mapping[str, Any], current: PlantSimSettings) -> str:
+    """Check proposed parameter values against the spec table and the cross-field rules.
+
+    Parameters
+    ----------
+    changes : mapping of name to value — only the names in :data:`SPECS` are checked; others
+        are not ours and pass.
+    current : PlantSimSettings — the values in force.
+
+    Returns
+    -------
+    str — '' if the merged set is valid, else the reason naming parameter, rule and value.
+    """
+    reason = check_all(PARAMETERS, dict(changes))
+    if reason:
+        return reason
+    candidate = current.merged(changes)
+    if candidate.command_timeout < candidate.dt * 0.5:
+        return (f"parameter 'command_timeout' must be at least half a period "
+                f'(1/rate = {candidate.dt:g} s), got {candidate.command_timeout!r}')
+    return ''
+
+
+def markdown_table(specs: tuple[ParameterSpec, ...] = PARAMETERS) -> str:
+    """Render the spec table as Markdown (name, type, default, unit, allowed, description)."""
+    return _markdown_table(specs)

@@ -1,0 +1,366 @@
+"""ROS-free core of the plant simulator: state, zero-order hold, brakes and spill statistics.
+
+:class:`PlantSimulator` advances the pouring system of eq. (1) by fixed steps of ``dt`` with
+``slosh_model``'s RK4, holding the latest valid motor-torque command over each step. It is
+what a robot driver would be, minus the transport:
+
+- **Zero-order hold.** :meth:`PlantSimulator.set_command` takes motor torques
+  ``tau = [tau1, tau2, tau3]`` (N m). A command of the wrong length or with NaN/inf is
+  rejected and counted; the last valid command stays. The plant integrates with the
+  generalized forces ``u = (tau1 - tau3, tau2 - tau3, tau3)`` (virtual work, NOTES.md).
+- **Brakes.** When no valid command has arrived for ``command_timeout`` seconds of plant time,
+  the brakes engage at the start of the next step: the actuated rates ``(dq1, dq2, dq_t)``
+  are set to 0 (an ideal brake) and the state is integrated with
+  ``dynamics.braked_vector_field``, so only the liquid moves. The reported effort is then the
+  brake's holding torque, ``motor_torques(holding_forces(q, dq))``. The next valid command
+  releases the brakes; the arm starts from rest under that command.
+- **Spill bookkeeping.** After every step, ``|eta| > eta_c`` (constraint (8)) is checked on the
+  new state; an entry into spilling counts one episode, and every step that ends spilling adds
+  ``dt`` to the spill duration.
+- **Time.** Plant time is ``steps * dt`` (no accumulated rounding) and never goes back: a reset
+  replaces the state and advances the time by one period without integrating, so every
+  published stamp is strictly later than the one before.
+
+The command timeout counts from the last valid command, or from start-up or the last reset
+when there was none, so a controller has ``command_timeout`` seconds to send its first command.
+
+The class is not thread-safe; the node serializes access.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from slosh_model import constraints, dynamics, integrator, joint_space
+from slosh_model.parameters import ModelConfig
+
+JOINT_NAMES = ('arm_joint_1', 'arm_joint_2', 'tank_joint')
+"""Physical joints of the robot, in command and JointState order. The liquid is not one."""
+
+
+@dataclass(frozen=True)
+class JointSample:
+    """The robot's measurable state at plant time ``time``, in physical joint space."""
+
+    time: float
+    """Plant time, s."""
+    position: np.ndarray
+    """(3,) rad: ``(q1, q2, q_t - q1 - q2)``."""
+    velocity: np.ndarray
+    """(3,) rad/s: ``(dq1, dq2, dq_t - dq1 - dq2)``."""
+    effort: np.ndarray
+    """(3,) N m: the motor torques being applied (the held command, or the brake torque)."""
+
+
+@dataclass(frozen=True)
+class LiquidSample:
+    """Ground truth of the liquid at plant time ``time`` (fields of slosh_msgs/LiquidState)."""
+
+    time: float
+    """Plant time, s."""
+    liquid_angle: float
+    """q_p, rad: free surface against the horizontal."""
+    liquid_rate: float
+    """dq_p/dt, rad/s."""
+    eta: float
+    """q_p - q_t, rad: free surface against the tank bottom."""
+    eta_margin: float
+    """eta_c - |eta|, rad (< 0: spilling, constraint (8))."""
+    tank_margin: float
+    """eta_c - |q_t|, rad (constraint (9))."""
+    spilling: bool
+    """|eta| > eta_c now."""
+    spill_episodes: int
+    """Entries into spilling since start-up or the last reset."""
+    spill_duration: float
+    """Total time spent spilling since start-up or the last reset, s."""
+
+
+@dataclass(frozen=True)
+class PlantCounters:
+    """Event counters of the simulator since start-up (not cleared by a reset)."""
+
+    steps: int
+    accepted_commands: int
+    rejected_commands: int
+    brake_engagements: int
+    resets: int
+
+
+def validate_command(data: Sequence[float] | np.ndarray) -> tuple[np.ndarray | None, str]:
+    """Check a motor-torque command: exactly 3 finite numbers.
+
+    Parameters
+    ----------
+    data : sequence of float — ``[tau1, tau2, tau3]``, N m.
+
+    Returns
+    -------
+    (tau, reason) — ``tau`` is a new (3,) float array, or None when the command is invalid,
+    in which case ``reason`` says why.
+    """
+    try:
+        tau = np.array(data, dtype=float)
+    except (TypeError, ValueError) as error:
+        return None, f'not an array of numbers ({error})'
+    if tau.shape != (3,):
+        return None, f'expected 3 motor torques, got {tau.size}'
+    if not np.all(np.isfinite(tau)):
+        return None, f'non-finite motor torque in {tau.tolist()}'
+    return tau, ''
+
+
+def validate_state_vector(name: str, values: Sequence[float] | np.ndarray) -> np.ndarray | None:
+    """Check a reset argument: empty (None is returned: use the default) or 4 finite numbers.
+
+    Raises
+    ------
+    ValueError
+        Naming ``name``, the rule and the value.
+    """
+    array = np.array(values, dtype=float).reshape(-1)
+    if array.size == 0:
+        return None
+    if array.size != 4:
+        raise ValueError(f'{name} must be empty or have 4 elements [q1, q2, q_t, q_p], '
+                         f'got {array.size}')
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f'{name} must be finite, got {array.tolist()}')
+    return array
+
+
+class PlantSimulator:
+    """The pouring system under a zero-order-held torque command, with brakes.
+
+    Parameters
+    ----------
+    config : ModelConfig — Table I (``config.system``) and eta_c
+        (``config.design.critical_angle``).
+    dt : float, s — the fixed step (1 / rate).
+    q0, q_dot0 : (4,) arrays — initial ``[q1, q2, q_t, q_p]`` (rad) and rates (rad/s); these
+        are also what a reset with empty arrays restores.
+    substeps : int, keyword-only — RK4 substeps per step (default 1).
+    command_timeout : float, s, keyword-only — plant time without a valid command after which
+        the brakes engage (default 0.05).
+    """
+
+    def __init__(self, config: ModelConfig, dt: float, q0: np.ndarray, q_dot0: np.ndarray, *,
+                 substeps: int = 1, command_timeout: float = 0.05) -> None:
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise ValueError(f'dt must be a finite number > 0, got {dt!r}')
+        self._coefficients = dynamics.chain_coefficients(config.system)
+        self._critical_angle = float(config.design.critical_angle)
+        self._dt = float(dt)
+        self._default_q = validate_state_vector('q0', q0)
+        self._default_q_dot = validate_state_vector('q_dot0', q_dot0)
+        if self._default_q is None or self._default_q_dot is None:
+            raise ValueError('q0 and q_dot0 must have 4 elements each')
+        self.substeps = substeps
+        self.command_timeout = command_timeout
+        self._steps = 0
+        self._accepted = 0
+        self._rejected = 0
+        self._brake_engagements = 0
+        self._resets = 0
+        self._last_rejection = ''
+        self._x = np.empty(8)
+        self._command = np.zeros(3)
+        self._generalized_command = np.zeros(3)
+        self._restart(self._default_q, self._default_q_dot)
+
+    # -- configuration -----------------------------------------------------------------------
+    @property
+    def substeps(self) -> int:
+        """RK4 substeps per step (>= 1); takes effect at the next step."""
+        return self._substeps
+
+    @substeps.setter
+    def substeps(self, value: int) -> None:
+        if int(value) != value or value < 1:
+            raise ValueError(f'substeps must be an integer >= 1, got {value!r}')
+        self._substeps = int(value)
+
+    @property
+    def command_timeout(self) -> float:
+        """Seconds of plant time without a valid command before the brakes engage (> 0)."""
+        return self._command_timeout
+
+    @command_timeout.setter
+    def command_timeout(self, value: float) -> None:
+        if not (math.isfinite(value) and value > 0.0):
+            raise ValueError(f'command_timeout must be a finite number > 0, got {value!r}')
+        self._command_timeout = float(value)
+        # Whole periods, rounded, so the decision does not depend on float rounding of t.
+        self._timeout_steps = max(1, round(self._command_timeout / self._dt))
+
+    @property
+    def dt(self) -> float:
+        """The fixed step, s."""
+        return self._dt
+
+    @property
+    def critical_angle(self) -> float:
+        """eta_c, rad."""
+        return self._critical_angle
+
+    # -- state -------------------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        """Plant time, s: ``steps * dt``."""
+        return self._steps * self._dt
+
+    @property
+    def steps(self) -> int:
+        """Periods elapsed since start-up (integration steps plus resets)."""
+        return self._steps
+
+    @property
+    def state(self) -> np.ndarray:
+        """A copy of ``x = [q1, q2, q_t, q_p, dq1, dq2, dq_t, dq_p]``."""
+        return self._x.copy()
+
+    @property
+    def command(self) -> np.ndarray:
+        """A copy of the held motor-torque command, (3,) N m."""
+        return self._command.copy()
+
+    @property
+    def brake_engaged(self) -> bool:
+        """True while the brakes hold the actuated joints."""
+        return self._brake
+
+    @property
+    def has_command(self) -> bool:
+        """True once a valid command arrived since start-up or the last reset."""
+        return self._has_command
+
+    @property
+    def last_rejection(self) -> str:
+        """Why the last rejected command was rejected ('' if none was)."""
+        return self._last_rejection
+
+    @property
+    def counters(self) -> PlantCounters:
+        """Event counters since start-up."""
+        return PlantCounters(steps=self._steps, accepted_commands=self._accepted,
+                             rejected_commands=self._rejected,
+                             brake_engagements=self._brake_engagements, resets=self._resets)
+
+    # -- inputs ------------------------------------------------------------------------------
+    def set_command(self, data: Sequence[float] | np.ndarray) -> bool:
+        """Hold a new motor-torque command from now on, if it is valid.
+
+        Parameters
+        ----------
+        data : sequence of float — ``[tau1, tau2, tau3]``, N m.
+
+        Returns
+        -------
+        bool — True if accepted. A rejected command is counted, :attr:`last_rejection` says
+        why, and the previous command stays.
+        """
+        tau, reason = validate_command(data)
+        if tau is None:
+            self._rejected += 1
+            self._last_rejection = reason
+            return False
+        self._command = tau
+        self._generalized_command = joint_space.generalized_forces(tau)
+        self._accepted += 1
+        self._has_command = True
+        self._last_command_step = self._steps
+        if self._brake:
+            self._brake = False
+        return True
+
+    def reset(self, q: Sequence[float] | np.ndarray | None = None,
+              q_dot: Sequence[float] | np.ndarray | None = None) -> None:
+        """Set a new state; clear the brakes, the held command and the spill statistics.
+
+        Plant time advances by one period (no integration), so it stays strictly monotonic.
+
+        Parameters
+        ----------
+        q, q_dot : None, empty, or 4 finite numbers each — None or empty restores the
+            initial values given at construction.
+
+        Raises
+        ------
+        ValueError
+            If an argument is invalid; then nothing changes.
+        """
+        new_q = validate_state_vector('q', [] if q is None else q)
+        new_q_dot = validate_state_vector('q_dot', [] if q_dot is None else q_dot)
+        self._steps += 1
+        self._resets += 1
+        self._restart(self._default_q if new_q is None else new_q,
+                      self._default_q_dot if new_q_dot is None else new_q_dot)
+
+    def _restart(self, q: np.ndarray, q_dot: np.ndarray) -> None:
+        self._x[:4] = q
+        self._x[4:] = q_dot
+        self._command = np.zeros(3)
+        self._generalized_command = np.zeros(3)
+        self._has_command = False
+        self._last_command_step = self._steps
+        self._brake = False
+        self._holding_torque = np.zeros(3)
+        self._spilling = bool(constraints.is_spilling(self._x[:4], self._critical_angle))
+        self._spill_episodes = 1 if self._spilling else 0
+        self._spill_steps = 0
+
+    # -- stepping ----------------------------------------------------------------------------
+    def step(self) -> None:
+        """Advance the plant by one period ``dt`` under the held command (or the brakes)."""
+        if not self._brake and self._steps - self._last_command_step >= self._timeout_steps:
+            self._brake = True
+            self._brake_engagements += 1
+            self._x[4:7] = 0.0
+        if self._brake:
+            self._x = integrator.rk4_step(dynamics.braked_vector_field, self.time, self._x,
+                                          self._generalized_command, self._dt,
+                                          self._coefficients, substeps=self._substeps)
+        else:
+            self._x = dynamics.plant_step(self._x, self._generalized_command, self._dt,
+                                          self._coefficients, substeps=self._substeps)
+        if self._brake:
+            # An ideal brake: the actuated joints stay exactly where they are.
+            self._x[4:7] = 0.0
+            self._holding_torque = joint_space.motor_torques(
+                dynamics.holding_forces(self._x[:4], self._x[4:], self._coefficients))
+        self._steps += 1
+        spilling = bool(constraints.is_spilling(self._x[:4], self._critical_angle))
+        if spilling:
+            self._spill_steps += 1
+            if not self._spilling:
+                self._spill_episodes += 1
+        self._spilling = spilling
+
+    # -- outputs -----------------------------------------------------------------------------
+    def joint_sample(self) -> JointSample:
+        """Return what the robot's encoders and drives report now (no liquid)."""
+        x = self._x
+        effort = self._holding_torque if self._brake else self._command
+        return JointSample(time=self.time,
+                           position=joint_space.joint_positions(x[:4]),
+                           velocity=joint_space.joint_positions(x[4:]),
+                           effort=effort.copy())
+
+    def liquid_sample(self) -> LiquidSample:
+        """Ground truth of the liquid now."""
+        q = self._x[:4]
+        return LiquidSample(
+            time=self.time,
+            liquid_angle=float(q[3]),
+            liquid_rate=float(self._x[7]),
+            eta=float(constraints.surface_tank_angle(q)),
+            eta_margin=float(constraints.eta_margin(q, self._critical_angle)),
+            tank_margin=float(constraints.tank_margin(q, self._critical_angle)),
+            spilling=self._spilling,
+            spill_episodes=self._spill_episodes,
+            spill_duration=self._spill_steps * self._dt,
+        )

@@ -1,0 +1,380 @@
+"""Node tests with real processes over DDS on loopback (fixtures from the root conftest.py).
+
+Numbers are asserted in lockstep mode, where the plant steps only when this test's node
+answers a state; wall-clock behaviour (realtime mode) is asserted only loosely.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from slosh_model import dynamics, joint_space
+from slosh_model.parameters import initial_state, load_config
+from slosh_msgs.msg import LiquidState
+from slosh_msgs.srv import ResetPlant
+
+pytestmark = pytest.mark.ros
+
+SYSTEM = load_config().system
+JOINTS = ['arm_joint_1', 'arm_joint_2', 'tank_joint']
+LOCKSTEP = ['-p', 'clock_mode:=lockstep']
+
+
+def gravity_command(position: Any) -> list[float]:
+    """Motor torques balancing gravity at the measured joints, liquid at rest (q_p = 0)."""
+    theta = np.asarray(position, dtype=float)
+    q = np.array([theta[0], theta[1], theta[0] + theta[1] + theta[2], 0.0])
+    return joint_space.motor_torques(dynamics.gravity_vector(q, SYSTEM)[:3]).tolist()
+
+
+def stamp(msg: Any) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+class Harness:
+    """A test node that watches the plant and can answer its states with commands."""
+
+    def __init__(self, node: Any) -> None:
+        self.node = node
+        self.executor = SingleThreadedExecutor(context=node.context)
+        self.executor.add_node(node)
+        self.joint_states: list[JointState] = []
+        self.best_effort_count = 0
+        self.liquid: list[LiquidState] = []
+        self.diagnostics: dict[str, str] = {}
+        self.answer: Callable[[JointState], list[float] | None] | None = None
+        self.answered_stamp = -1
+        reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        best_effort = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
+        node.create_subscription(JointState, '/joint_states', self._on_joint_state, reliable)
+        node.create_subscription(JointState, '/joint_states', self._on_best_effort, best_effort)
+        node.create_subscription(LiquidState, '/slosh_plant_sim/liquid_state',
+                                 self.liquid.append, reliable)
+        node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
+        self.clock: list[int] = []
+        node.create_subscription(  # the QoS of rclpy's TimeSource
+            Clock, '/clock', lambda m: self.clock.append(m.clock.sec * 10**9 + m.clock.nanosec),
+            QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+        self.command_pub = node.create_publisher(Float64MultiArray,
+                                                 '/effort_controller/commands', 10)
+        self.reset_client = node.create_client(ResetPlant, '/slosh_plant_sim/reset')
+        self.parameters = AsyncParameterClient(node, 'slosh_plant_sim')
+
+    def _on_joint_state(self, msg: JointState) -> None:
+        self.joint_states.append(msg)
+        if self.answer is not None and stamp(msg) >= self.answered_stamp:
+            # Answer each state, and a republished one again: the plant republishes only
+            # while it has no command at all (ours was lost before discovery completed).
+            self.answered_stamp = stamp(msg)
+            command = self.answer(msg)
+            if command is not None:
+                self.send(command)
+
+    def _on_best_effort(self, msg: JointState) -> None:
+        self.best_effort_count += 1
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.hardware_id == 'slosh_plant_sim':
+                self.diagnostics = {kv.key: kv.value for kv in status.values}
+
+    def send(self, data: list[float]) -> None:
+        self.command_pub.publish(Float64MultiArray(data=[float(v) for v in data]))
+
+    def spin_until(self, predicate: Callable[[], Any], timeout: float, what: str) -> Any:
+        deadline = time.monotonic() + timeout
+        while True:
+            result = predicate()
+            if result:
+                return result
+            if time.monotonic() > deadline:
+                pytest.fail(f'timed out after {timeout:g} s waiting for {what}', pytrace=False)
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def spin_for(self, seconds: float) -> None:
+        """Process callbacks for a while (used to show that something does NOT happen)."""
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def wait_ready(self, plant: Any, timeout: float = 20.0) -> None:
+        """Wait until the plant's first state arrived and it hears our commands."""
+        self.spin_until(lambda: self.joint_states or not plant.running(), timeout,
+                        'the first /joint_states message')
+        assert plant.running(), f'the plant exited:\n{plant.log_text()}'
+        self.spin_until(lambda: self.command_pub.get_subscription_count() > 0, timeout,
+                        'the plant to subscribe to /effort_controller/commands')
+
+    def wait_diagnostics(self, key: str, predicate: Callable[[str], bool], timeout: float,
+                         what: str) -> str:
+        return self.spin_until(
+            lambda: key in self.diagnostics and predicate(self.diagnostics[key])
+            and self.diagnostics[key], timeout, what)
+
+    def call(self, future: Any, timeout: float, what: str) -> Any:
+        self.spin_until(future.done, timeout, what)
+        return future.result()
+
+    def reset(self, q: list[float], q_dot: list[float]) -> ResetPlant.Response:
+        self.spin_until(lambda: self.reset_client.wait_for_service(timeout_sec=0.0), 20.0,
+                        'the reset service')
+        future = self.reset_client.call_async(ResetPlant.Request(q=q, q_dot=q_dot))
+        return self.call(future, 10.0, 'the reset response')
+
+    def set_parameter(self, name: str, value: Any) -> Any:
+        self.spin_until(lambda: self.parameters.wait_for_services(timeout_sec=0.0), 20.0,
+                        'the parameter services')
+        future = self.parameters.set_parameters([Parameter(name, value=value)])
+        return self.call(future, 10.0, f'setting {name}').results[0]
+
+
+@pytest.fixture
+def harness(ros_node: Callable[..., Any]) -> Harness:
+    return Harness(ros_node('plant_sim_test'))
+
+
+def run_answering(harness: Harness, steps: int,
+                  answer: Callable[[JointState], list[float]]) -> list[JointState]:
+    """Answer every state with ``answer`` until ``steps`` steps after the first were seen."""
+    start = len(harness.joint_states)
+    first = stamp(harness.joint_states[-1])
+    harness.answered_stamp = first
+    harness.answer = answer
+    harness.send(answer(harness.joint_states[-1]))
+    harness.spin_until(
+        lambda: any(stamp(m) >= first + steps * 1_000_000 for m in harness.joint_states[start:]),
+        60.0, f'{steps} lockstep steps')
+    harness.answer = None
+    return [m for m in harness.joint_states if first < stamp(m) <= first + steps * 1_000_000]
+
+
+def test_joint_states_carry_the_three_joints_and_never_the_liquid(launch, harness):
+    plant = launch('slosh-plant-sim')
+    harness.wait_ready(plant)
+    harness.spin_until(lambda: len(harness.joint_states) >= 200 and harness.best_effort_count,
+                       20.0, '200 states on a reliable and one on a best-effort subscription')
+    for msg in harness.joint_states:
+        assert list(msg.name) == JOINTS
+        assert len(msg.position) == len(msg.velocity) == len(msg.effort) == 3
+    stamps = np.array([stamp(m) for m in harness.joint_states])
+    steps = np.diff(stamps)
+    assert np.all(steps > 0), 'stamps (plant time) must increase'
+    assert np.all(steps % 1_000_000 == 0), 'plant time advances in whole 1 ms periods'
+    topics = dict(harness.node.get_topic_names_and_types())
+    assert topics['/joint_states'] == ['sensor_msgs/msg/JointState']
+    assert topics['/slosh_plant_sim/liquid_state'] == ['slosh_msgs/msg/LiquidState']
+    assert '/clock' not in topics or not harness.node.count_publishers('/clock')
+    # The first state is Section IV's: theta = (q1, q2, q_t - q1 - q2).
+    q0, _ = initial_state('section_iv')
+    first = harness.joint_states[0]
+    if stamp(first) == 0:
+        np.testing.assert_allclose(first.position, joint_space.joint_positions(q0))
+
+
+def test_bad_commands_are_rejected_and_the_node_keeps_the_last_valid_one(launch, harness):
+    plant = launch('slosh-plant-sim', ros_args=[*LOCKSTEP, '-p', 'lockstep_timeout:=0.05'])
+    harness.wait_ready(plant)
+    good = gravity_command(harness.joint_states[-1].position)
+    harness.send(good)
+    harness.spin_until(lambda: list(harness.joint_states[-1].effort) == good, 10.0,
+                       'a state with the valid command as effort')
+    for bad in ([1.0, 2.0], [1.0, 2.0, 3.0, 4.0], [math.nan, 0.0, 0.0], [0.0, math.inf, 0.0],
+                []):
+        harness.send(bad)
+    harness.wait_diagnostics('rejected_commands', lambda v: v == '5', 10.0,
+                             'rejected_commands == 5 in /diagnostics')
+    seen = len(harness.joint_states)
+    harness.spin_until(lambda: len(harness.joint_states) > seen + 3, 10.0,
+                       'lockstep-timeout steps after the bad commands')
+    assert plant.running(), f'the plant died:\n{plant.log_text()}'
+    for msg in harness.joint_states[seen:]:
+        assert list(msg.effort) == good, 'the last valid command must stay in force'
+    assert harness.diagnostics['accepted_commands'] == '1'
+    assert 'rejected command' in plant.log_text()
+
+
+def test_command_timeout_engages_the_brakes_and_commands_release_them(launch, harness):
+    # 50 periods of command timeout; unanswered states step after 20 ms of wall time.
+    plant = launch('slosh-plant-sim', ros_args=[
+        *LOCKSTEP, '-p', 'command_timeout:=0.05', '-p', 'lockstep_timeout:=0.02'])
+    harness.wait_ready(plant)
+    run_answering(harness, 30, lambda m: gravity_command(m.position))
+    moving = harness.joint_states[-1]
+    assert any(abs(v) > 1e-6 for v in moving.velocity)
+    # No more commands: the plant steps on lockstep_timeout and brakes 50 periods after the
+    # last command (a period or two later if that command answered a timeout step).
+    braked_from = harness.spin_until(
+        lambda: next((i for i, m in enumerate(harness.joint_states)
+                      if stamp(m) > stamp(moving) and not any(m.velocity)), None),
+        20.0, 'a state with the brakes engaged (all joint velocities 0)')
+    braked_stamp = stamp(harness.joint_states[braked_from])
+    assert 50e6 <= braked_stamp - stamp(moving) <= 55e6
+    harness.spin_until(lambda: len(harness.joint_states) > braked_from + 25, 20.0,
+                       '25 braked states')
+    braked = harness.joint_states[braked_from:]
+    for msg in braked:
+        assert list(msg.velocity) == [0.0, 0.0, 0.0]
+        assert list(msg.position) == list(braked[0].position)
+        assert any(abs(e) > 0.1 for e in msg.effort), 'effort = the brake holding torque'
+    liquid = [m for m in harness.liquid if stamp(m) >= braked_stamp]
+    assert len(liquid) > 10
+    assert len({m.liquid_angle for m in liquid}) > 5, 'the liquid keeps moving under brakes'
+    harness.wait_diagnostics('brake_engaged', lambda v: v == 'True', 5.0,
+                             'brake_engaged in /diagnostics')
+    assert 'brakes engaged' in plant.log_text()
+    # Commands return: the brakes release and the arm moves under them.
+    resumed = len(harness.joint_states)
+    harness.answer = lambda m: gravity_command(m.position)
+    harness.send(gravity_command(harness.joint_states[-1].position))
+    harness.wait_diagnostics('brake_engaged', lambda v: v == 'False', 5.0,
+                             'brake_engaged False while commands are answered again')
+    assert any(any(m.velocity) for m in harness.joint_states[resumed:])
+    harness.answer = None
+    assert harness.diagnostics['brake_engagements'] == '1'
+    assert 'brakes released' in plant.log_text()
+
+
+def test_brakes_hold_in_realtime_until_a_controller_streams_commands(launch, harness):
+    plant = launch('slosh-plant-sim')
+    harness.wait_ready(plant)
+    harness.wait_diagnostics('brake_engaged', lambda v: v == 'True', 10.0,
+                             'the brakes to engage without a controller')
+    braked_at = round(float(harness.diagnostics['plant_time']) * 1e9)
+    harness.spin_until(lambda: stamp(harness.joint_states[-1]) > braked_at + 50_000_000, 10.0,
+                       '50 ms of plant time with the brakes engaged')
+    braked = [m for m in harness.joint_states if stamp(m) >= braked_at]
+    assert braked and all(not any(m.velocity) for m in braked)
+    timer = harness.node.create_timer(
+        0.002, lambda: harness.send(gravity_command(harness.joint_states[-1].position)))
+    try:
+        harness.wait_diagnostics('brake_engaged', lambda v: v == 'False', 10.0,
+                                 'the brakes to release under a 500 Hz command stream')
+    finally:
+        harness.node.destroy_timer(timer)
+    assert plant.running()
+
+
+def test_lockstep_runs_with_the_same_commands_are_identical(launch, harness, ros_node):
+    def one_run(h: Harness, name: str) -> tuple[list, list]:
+        plant = launch('slosh-plant-sim', name=name,
+                       ros_args=[*LOCKSTEP, '-p', 'lockstep_timeout:=1.0'])
+        h.wait_ready(plant)
+        states = run_answering(h, 400, lambda m: gravity_command(m.position))
+        h.spin_until(lambda: h.liquid and stamp(h.liquid[-1]) >= stamp(states[-1]), 10.0,
+                     'the liquid states of the run')
+        plant.stop()
+        trajectory = [(stamp(m), tuple(m.position), tuple(m.velocity), tuple(m.effort))
+                      for m in states]
+        # Keyed by stamp: state 0 may have been republished while waiting for the first command.
+        liquid = sorted({stamp(m): (stamp(m), m.liquid_angle, m.liquid_rate, m.eta)
+                         for m in h.liquid if stamp(m) <= stamp(states[-1])}.values())
+        return trajectory, liquid
+
+    first = one_run(harness, 'plant_run_1')
+    second = one_run(Harness(ros_node('plant_sim_test_2')), 'plant_run_2')
+    assert len(first[0]) == 400
+    assert first[0] == second[0], (
+        'joint trajectories differ between identical lockstep runs (a step that was not '
+        'answered within lockstep_timeout would do that)')
+    assert first[1] == second[1], 'liquid trajectories differ between identical lockstep runs'
+    assert first[0][-1][0] == 400 * 1_000_000
+    assert max(abs(v) for row in first[0] for v in row[2]) > 1e-3, 'the run should move'
+
+
+def test_constant_gravity_compensation_at_rest_holds_the_arm_still(launch, harness):
+    plant = launch('slosh-plant-sim',
+                   ros_args=[*LOCKSTEP, '-p', 'initial_preset:=rest',
+                             '-p', 'lockstep_timeout:=0.25'])
+    harness.wait_ready(plant)
+    q_rest, _ = initial_state('rest')
+    hold = joint_space.motor_torques(dynamics.gravity_vector(q_rest, SYSTEM)[:3]).tolist()
+    start = np.array(harness.joint_states[-1].position)
+    np.testing.assert_allclose(start, joint_space.joint_positions(q_rest), atol=1e-12)
+    states = run_answering(harness, 1000, lambda m: hold)
+    positions = np.array([m.position for m in states])
+    velocities = np.array([m.velocity for m in states])
+    np.testing.assert_allclose(positions, np.broadcast_to(start, positions.shape), atol=1e-9)
+    np.testing.assert_allclose(velocities, 0.0, atol=1e-9)
+    np.testing.assert_array_equal(states[-1].effort, hold)
+    # Lockstep publishes /clock = plant time, before the state of the same instant.
+    harness.spin_until(lambda: harness.clock and harness.clock[-1] >= stamp(states[-1]), 5.0,
+                       '/clock to reach the last state')
+    assert all(b >= a for a, b in zip(harness.clock, harness.clock[1:])), '/clock goes back'
+    assert stamp(states[-1]) in harness.clock
+
+
+def test_reset_rejects_bad_requests_and_changes_nothing(launch, harness):
+    plant = launch('slosh-plant-sim', ros_args=[*LOCKSTEP, '-p', 'lockstep_timeout:=0.1'])
+    harness.wait_ready(plant)
+    run_answering(harness, 5, lambda m: gravity_command(m.position))
+    before = harness.joint_states[-1]
+    for q, q_dot, fragment in (([0.0, 0.0, 0.0], [], 'q must be empty or have 4'),
+                               ([], [0.0] * 5, 'q_dot must be empty or have 4'),
+                               ([0.0, math.nan, 0.0, 0.0], [], 'q must be finite'),
+                               ([], [0.0, 0.0, math.inf, 0.0], 'q_dot must be finite')):
+        response = harness.reset(q, q_dot)
+        assert not response.success
+        assert fragment in response.message and 'nothing changed' in response.message
+    harness.spin_for(0.3)  # lockstep timeouts may step with the held command, never reset
+    harness.wait_diagnostics('resets', lambda v: True, 5.0, 'diagnostics')
+    assert harness.diagnostics['resets'] == '0'
+    later = harness.joint_states[-1]
+    assert stamp(later) >= stamp(before)
+    response = harness.reset([1.0, -1.0, 0.1, 0.05], [])
+    assert response.success, response.message
+    def reset_index() -> int | None:
+        return next((i for i, m in enumerate(harness.joint_states)
+                     if stamp(m) > stamp(later) and abs(m.position[0] - 1.0) < 1e-12), None)
+
+    index = harness.spin_until(reset_index, 5.0, 'the state after the reset')
+    reset_state, previous = harness.joint_states[index], harness.joint_states[index - 1]
+    # Held-command steps (lockstep_timeout) may have happened before the reset took effect.
+    assert stamp(reset_state) == stamp(previous) + 1_000_000, 'a reset advances one period'
+    np.testing.assert_allclose(reset_state.position, [1.0, -1.0, 0.1], atol=1e-15)
+    _, q_dot0 = initial_state('section_iv')  # empty q_dot = Section IV's rates
+    np.testing.assert_allclose(reset_state.velocity, joint_space.joint_positions(q_dot0),
+                               atol=1e-15)
+    harness.spin_until(lambda: any(stamp(m) == stamp(reset_state) and m.eta == 0.05 - 0.1
+                                   for m in harness.liquid), 5.0, 'the reset liquid state')
+
+
+def test_parameters_reject_bad_updates_with_a_reason(launch, harness):
+    plant = launch('slosh-plant-sim', ros_args=[*LOCKSTEP])
+    harness.wait_ready(plant)
+    result = harness.set_parameter('substeps', 0)
+    assert not result.successful
+    result = harness.set_parameter('substeps', 2.5)
+    assert not result.successful
+    result = harness.set_parameter('command_timeout', -1.0)
+    assert not result.successful and 'command_timeout' in result.reason
+    result = harness.set_parameter('clock_mode', 'realtime')
+    assert not result.successful and 'read-only' in result.reason.lower()
+    result = harness.set_parameter('command_timeout', 0.2)
+    assert result.successful, result.reason
+    result = harness.set_parameter('substeps', 4)
+    assert result.successful, result.reason
+    future = harness.parameters.get_parameters(['command_timeout', 'substeps', 'rate'])
+    values = harness.call(future, 10.0, 'get_parameters').values
+    assert [values[0].double_value, values[1].integer_value, values[2].double_value] == [
+        0.2, 4, 1000.0]
+
+
+def test_invalid_start_up_parameters_exit_with_a_reason(launch, wait_for):
+    plant = launch('slosh-plant-sim', ros_args=['-p', 'clock_mode:=turbo'])
+    wait_for(lambda: not plant.running(), 20.0, 'the plant to refuse clock_mode:=turbo')
+    assert plant.returncode == 2
+    assert "'clock_mode' must be one of" in plant.log_text()
