@@ -11,6 +11,8 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>slosh_msgs</exec_depend>
   <exec_depend>slosh_model</exec_depend>
+  <exec_depend>slosh_common</exec_depend>
+  <exec_depend>slosh_controller</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
 

@@ -1,0 +1,164 @@
+"""``slosh-tune``: call ``/slosh_tuner/tune_pid`` and print the result as a table."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+
+EPILOG = '''\
+equivalent service call:
+  ros2 service call /slosh_tuner/tune_pid slosh_msgs/srv/TunePID \\
+    "{seed: 1, apply_to: '/slosh_controller'}"
+
+examples:
+  slosh-tune --seed 1
+  slosh-tune --seed 1 --apply /slosh_controller
+  slosh-tune --seed 2 --lower -1 -0.5 -1 --upper 1 0.5 1 --max-evaluations 4000 --strict
+'''
+
+REPORTS = (('linear', 'paper_linear', 'linear (Section III run)'),
+           ('nonlinear_forward', 'paper_nonlinear_forward', 'nonlinear forward tilt'),
+           ('nonlinear_backward', 'paper_nonlinear_backward', 'nonlinear backward tilt'))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Command-line options of ``slosh-tune``."""
+    parser = argparse.ArgumentParser(
+        prog='slosh-tune', description='Tune the sloshing controller\'s PID gains with the '
+        'metaheuristic of Section III (service /slosh_tuner/tune_pid).', epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('--seed', type=int, default=0, help='random seed (default 0)')
+    parser.add_argument('--max-evaluations', type=int, default=0,
+                        help='linear candidate evaluations (0 = default)')
+    parser.add_argument('--budget', type=float, default=0.0,
+                        help='time budget in s (0 = default)')
+    parser.add_argument('--lower', type=float, nargs=3, metavar=('F1', 'F2', 'F3'),
+                        help='lower corner of the initial box (default: the paper\'s)')
+    parser.add_argument('--upper', type=float, nargs=3, metavar=('F1', 'F2', 'F3'),
+                        help='upper corner of the initial box')
+    parser.add_argument('--operating-point', type=float, help='q_t0 in rad (default -eta_c)')
+    parser.add_argument('--max-imag', type=float, help='i_m in 1/s (default 15)')
+    parser.add_argument('--torque-limits', type=float, nargs=3, metavar=('U1', 'U2', 'U3'),
+                        help='u_p,i in N m (default: the paper\'s)')
+    parser.add_argument('--model', choices=('locked', 'full'), default='locked',
+                        help='linear model (default locked)')
+    parser.add_argument('--skip-nonlinear', action='store_true',
+                        help='skip the nonlinear verification')
+    parser.add_argument('--strict', action='store_true',
+                        help='reject gains whose slowest mode oscillates; always verify')
+    parser.add_argument('--apply', default='', metavar='NODE',
+                        help='node whose gains.p/i/d receive the result, e.g. /slosh_controller')
+    parser.add_argument('--timeout', type=float, default=300.0,
+                        help='s to wait for the service and its answer (default 300)')
+    return parser
+
+
+def make_request(args: argparse.Namespace):
+    """TunePID.Request of the parsed options."""
+    from slosh_msgs.srv import TunePID
+    request = TunePID.Request()
+    request.seed = args.seed
+    request.max_evaluations = args.max_evaluations
+    request.time_budget = args.budget
+    request.lower_bounds = list(args.lower or [])
+    request.upper_bounds = list(args.upper or [])
+    request.operating_point = [] if args.operating_point is None else [args.operating_point]
+    request.max_imag = [] if args.max_imag is None else [args.max_imag]
+    request.torque_limits = list(args.torque_limits or [])
+    request.linear_model = args.model
+    request.skip_nonlinear_verification = args.skip_nonlinear
+    request.strict = args.strict
+    request.apply_to = args.apply
+    return request
+
+
+def _number(value: float, digits: int = 4) -> str:
+    if isinstance(value, float) and math.isnan(value):
+        return '-'
+    if isinstance(value, float) and math.isinf(value):
+        return 'inf'
+    return f'{value:.{digits}f}'
+
+
+def format_response(response) -> str:
+    """Format the response as a table: gains, margins, timings, ours vs the paper's."""
+    from slosh_model.parameters import load_config
+    f1p, f2p, f3p = load_config().design.paper_gains
+    if response.message.startswith('refused'):
+        return f'FAILED: {response.message}'
+    lines = [f'{"success" if response.success else "FAILED"}: {response.message}', '',
+             f'{"gains":<28}{"ours":>14}{"paper":>14}',
+             f'{"p = f1":<28}{_number(response.p):>14}{_number(f1p):>14}',
+             f'{"i = f3":<28}{_number(response.i):>14}{_number(f3p):>14}',
+             f'{"d = f2":<28}{_number(response.d):>14}{_number(f2p):>14}']
+    for ours_name, paper_name, title in REPORTS:
+        ours, paper = getattr(response, ours_name), getattr(response, paper_name)
+        lines += ['', f'{title:<28}{"ours":>14}{"paper":>14}']
+        rows = [('feasible', str(ours.feasible), str(paper.feasible)),
+                ('settling time [s]', _number(ours.settling_time, 3),
+                 _number(paper.settling_time, 3)),
+                ('max |eta| [rad]', _number(ours.max_abs_eta), _number(paper.max_abs_eta)),
+                ('eta margin [rad]', _number(ours.eta_margin, 5), _number(paper.eta_margin, 5)),
+                ('max |q_t| [rad]', _number(ours.max_abs_tank_angle),
+                 _number(paper.max_abs_tank_angle)),
+                ('tank margin [rad]', _number(ours.tank_margin, 5),
+                 _number(paper.tank_margin, 5))]
+        for k in range(3):
+            rows.append((f'max |u{k + 1}| [N m]', _number(ours.max_abs_generalized_force[k], 2),
+                         _number(paper.max_abs_generalized_force[k], 2)))
+        for k in range(3):
+            rows.append((f'u{k + 1} margin [N m]', _number(ours.torque_margin[k], 2),
+                         _number(paper.torque_margin[k], 2)))
+        if ours_name == 'linear':
+            rows += [('max |Im(pole)| [1/s]', _number(ours.max_abs_imag, 3),
+                      _number(paper.max_abs_imag, 3)),
+                     ('slowest Re(pole) [1/s]', _number(ours.slowest_real_part, 4),
+                      _number(paper.slowest_real_part, 4))]
+        rows.append(('violations', ' ' + (ours.violations or '-'),
+                     ' ' + (paper.violations or '-')))
+        lines += [f'{name:<28}{a:>14}{b:>14}' for name, a, b in rows]
+    lines += ['', f'evaluations {response.evaluations}, feasible {response.feasible_evaluations}'
+              f', elapsed {response.elapsed:.2f} s']
+    if response.apply_message:
+        lines.append(f'apply: {"applied" if response.applied else "NOT applied"} - '
+                     f'{response.apply_message}')
+    return '\n'.join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Call the service; print the table; exit 0 on success, 1 on failure, 2 on no answer."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from slosh_msgs.srv import TunePID
+    args, ros_args = build_parser().parse_known_args(argv)
+    rclpy.init(args=[sys.argv[0], *ros_args])
+    try:
+        node = rclpy.create_node('slosh_tune_client')
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        try:
+            client = node.create_client(TunePID, '/slosh_tuner/tune_pid')
+            if not client.wait_for_service(timeout_sec=min(args.timeout, 10.0)):
+                print('slosh-tune: service /slosh_tuner/tune_pid not available '
+                      '(is slosh-tuner running?)', file=sys.stderr)
+                return 2
+            future = client.call_async(make_request(args))
+            executor.spin_until_future_complete(future, timeout_sec=args.timeout)
+            if not future.done():
+                print(f'slosh-tune: no answer within {args.timeout:g} s', file=sys.stderr)
+                return 2
+            print(format_response(future.result()))
+            return 0 if future.result().success else 1
+        finally:
+            executor.shutdown(timeout_sec=1.0)
+            node.destroy_node()
+    except KeyboardInterrupt:
+        return 130
+    finally:
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,242 @@
+"""The ``/slosh_tuner`` node: the ``TunePID`` service in front of :mod:`slosh_tuner.design`.
+
+- srv ``/slosh_tuner/tune_pid`` (``slosh_msgs/srv/TunePID``): validates the request at once
+  (a bad one is refused with a reason and changes nothing), runs :func:`~slosh_tuner.design.
+  tune` in the service's own reentrant callback group on a multi-threaded executor, so the
+  node keeps serving parameters and progress while it tunes; a request that arrives while
+  one runs is refused at once.
+- pub ``/slosh_tuner/progress`` (``slosh_msgs/msg/TuneProgress``): one message per search
+  iteration, plus the log lines.
+- parameters ``gains.p``, ``gains.i``, ``gains.d``: the last result (the paper's gains until
+  then). With ``apply_to`` the gains are set on that node with ``set_parameters_atomically``
+  and its verdict (``successful``, ``reason``) is returned.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from typing import Any
+
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.executors import MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+
+from slosh_common.parameter_spec import ParameterSpec
+from slosh_common.ros_parameters import declare_parameters
+from slosh_common.spin import run_nodes
+from slosh_model.parameters import load_config
+from slosh_msgs.msg import ConstraintReport, TuneProgress
+from slosh_msgs.srv import TunePID
+from slosh_tuner.design import Report, TuneRequest, check_request, tune
+
+NODE_NAME = 'slosh_tuner'
+DISCOVERY_GRACE = 1.0
+"""s: how long an apply_to node may take to show up in the graph before a refusal."""
+APPLY_TIMEOUT = 5.0
+"""s: the longest to wait for apply_to's parameter services and their answer."""
+
+_PAPER = load_config().design.paper_gains  # (f1, f2, f3) = (p, d, i)
+
+PARAMETERS: tuple[ParameterSpec, ...] = (
+    ParameterSpec('gains.p', float, _PAPER[0],
+                  'Proportional gain of eq. (4), f1, of the last tuning result (paper\'s until '
+                  'then)', unit='1'),
+    ParameterSpec('gains.i', float, _PAPER[2],
+                  'Integral gain of eq. (4), f3, of the last tuning result', unit='1/s'),
+    ParameterSpec('gains.d', float, _PAPER[1],
+                  'Derivative gain of eq. (4), f2, of the last tuning result', unit='s'),
+)
+"""Parameters of /slosh_tuner."""
+
+
+def request_from_msg(msg: TunePID.Request) -> tuple[TuneRequest | None, str]:
+    """Translate the service request; return (request, '') or (None, reason)."""
+    def optional(values, name: str, length: int):
+        values = [float(v) for v in values]
+        if not values:
+            return None, ''
+        if len(values) != length:
+            return None, f'{name} must have {length} element(s) or none, got {len(values)}'
+        return (tuple(values) if length > 1 else values[0]), ''
+
+    fields: dict[str, Any] = {}
+    for name, length in (('lower_bounds', 3), ('upper_bounds', 3), ('torque_limits', 3),
+                         ('operating_point', 1), ('max_imag', 1)):
+        value, reason = optional(getattr(msg, name), name, length)
+        if reason:
+            return None, reason
+        fields[name] = value
+    request = TuneRequest(seed=int(msg.seed), max_evaluations=int(msg.max_evaluations),
+                          time_budget=float(msg.time_budget),
+                          linear_model=msg.linear_model or 'locked',
+                          skip_nonlinear_verification=bool(msg.skip_nonlinear_verification),
+                          strict=bool(msg.strict), **fields)
+    reason = check_request(request)
+    return (None, reason) if reason else (request, '')
+
+
+def report_msg(report: Report) -> ConstraintReport:
+    """ConstraintReport of a :class:`~slosh_tuner.design.Report`."""
+    return ConstraintReport(
+        feasible=report.feasible, settling_time=report.settling_time,
+        max_abs_eta=report.max_abs_eta, max_abs_tank_angle=report.max_abs_tank_angle,
+        max_abs_generalized_force=list(report.max_abs_generalized_force),
+        max_abs_imag=report.max_abs_imag, slowest_real_part=report.slowest_real_part,
+        eta_margin=report.eta_margin, tank_margin=report.tank_margin,
+        torque_margin=list(report.torque_margin), violations=','.join(report.violations))
+
+
+def _nan_report() -> ConstraintReport:
+    return report_msg(Report.not_run(''))
+
+
+class TunerNode(Node):
+    """``/slosh_tuner``: see the module docstring."""
+
+    def __init__(self) -> None:
+        super().__init__(NODE_NAME)
+        declare_parameters(self, PARAMETERS)
+        self._busy = threading.Lock()
+        self._stopping = threading.Event()
+        self._progress = self.create_publisher(TuneProgress, '~/progress', 10)
+        self._tune_group = ReentrantCallbackGroup()
+        self._client_group = MutuallyExclusiveCallbackGroup()
+        self.create_service(TunePID, '~/tune_pid', self._on_tune,
+                            callback_group=self._tune_group)
+        self.get_logger().info('ready: /slosh_tuner/tune_pid')
+
+    def destroy_node(self) -> None:
+        """Stop a running search at its next iteration, then destroy the node."""
+        self._stopping.set()
+        super().destroy_node()
+
+    # -- service ---------------------------------------------------------------------------
+    def _on_tune(self, msg: TunePID.Request, response: TunePID.Response) -> TunePID.Response:
+        _blank(response)
+        request, reason = request_from_msg(msg)
+        if not reason and msg.apply_to:
+            reason = self._check_apply_to(msg.apply_to)
+        if reason:
+            response.message = f'refused: {reason}'
+            self.get_logger().warning(response.message)
+            return response
+        if not self._busy.acquire(blocking=False):
+            response.message = 'refused: a tuning is already running; retry when it ends'
+            self.get_logger().warning(response.message)
+            return response
+        try:
+            return self._run(request, msg.apply_to, response)
+        except Exception as error:  # a bug must not kill the node: report it
+            self.get_logger().error(f'tuning failed: {error!r}')
+            response.success = False
+            response.message = f'tuning failed: {error!r}'
+            return response
+        finally:
+            self._busy.release()
+
+    def _run(self, request: TuneRequest, apply_to: str,
+             response: TunePID.Response) -> TunePID.Response:
+        logger = self.get_logger()
+        logger.info(f'tuning: {request}')
+
+        def progress(entry) -> None:
+            self._progress.publish(TuneProgress(
+                evaluations=entry.evaluations, feasible_evaluations=entry.feasible_evaluations,
+                best_settling_time=entry.best_settling_time, best_f=list(entry.best_f),
+                box_lower=list(entry.box_lower), box_upper=list(entry.box_upper),
+                elapsed=entry.elapsed))
+
+        result = tune(request, progress=progress, log=logger.info,
+                      should_stop=self._stopping.is_set)
+        response.success = result.success
+        response.message = result.message
+        for name in ('linear', 'nonlinear_forward', 'nonlinear_backward', 'paper_linear',
+                     'paper_nonlinear_forward', 'paper_nonlinear_backward'):
+            setattr(response, name, report_msg(getattr(result, name)))
+        response.evaluations = result.evaluations
+        response.feasible_evaluations = result.feasible_evaluations
+        response.elapsed = result.elapsed
+        if result.f is not None:
+            f1, f2, f3 = result.f
+            response.f1, response.f2, response.f3 = f1, f2, f3
+            response.p, response.i, response.d = f1, f3, f2
+        if result.success:
+            self.set_parameters(_gain_parameters(response.p, response.i, response.d))
+            if apply_to:
+                response.applied, response.apply_message = self._apply(
+                    apply_to, response.p, response.i, response.d)
+        elif apply_to:
+            response.apply_message = 'not applied: the tuning did not succeed'
+        logger.info(f'{"success" if result.success else "failure"}: {result.message} '
+                    f'(p={response.p:.4f}, i={response.i:.4f}, d={response.d:.4f}, '
+                    f'{result.elapsed:.2f} s)')
+        return response
+
+    # -- apply_to --------------------------------------------------------------------------
+    def _check_apply_to(self, name: str) -> str:
+        """Check the graph for ``name``, allowing ``DISCOVERY_GRACE`` s for a new node."""
+        full = name if name.startswith('/') else '/' + name
+        deadline = time.monotonic() + DISCOVERY_GRACE
+        while True:
+            known = {(ns.rstrip('/') + '/' + node) for node, ns in
+                     self.get_node_names_and_namespaces()}
+            if full in known:
+                return ''
+            if time.monotonic() >= deadline:
+                return f'apply_to node {full!r} does not exist (known: {sorted(known)})'
+            time.sleep(0.05)
+
+    def _apply(self, name: str, p: float, i: float, d: float) -> tuple[bool, str]:
+        full = name if name.startswith('/') else '/' + name
+        client = AsyncParameterClient(self, full, callback_group=self._client_group)
+        try:
+            if not client.wait_for_services(timeout_sec=APPLY_TIMEOUT):
+                return False, f'{full}: parameter services not available'
+            done = threading.Event()
+            future = client.set_parameters_atomically(
+                _gain_parameters(p, i, d), callback=lambda _: done.set())
+            if not done.wait(APPLY_TIMEOUT):
+                future.cancel()
+                return False, f'{full}: no answer to set_parameters_atomically in ' \
+                              f'{APPLY_TIMEOUT:g} s'
+            verdict = future.result().result
+            if verdict.successful:
+                return True, f'{full} accepted gains.p/i/d'
+            return False, f'{full} rejected the gains: {verdict.reason}'
+        finally:
+            for service_client in (client._get_parameter_client, client._list_parameter_client,
+                                   client._set_parameter_client,
+                                   client._get_parameter_types_client,
+                                   client._describe_parameters_client,
+                                   client._set_parameters_atomically_client):
+                self.destroy_client(service_client)
+
+
+def _gain_parameters(p: float, i: float, d: float) -> list[Parameter]:
+    return [Parameter('gains.p', Parameter.Type.DOUBLE, float(p)),
+            Parameter('gains.i', Parameter.Type.DOUBLE, float(i)),
+            Parameter('gains.d', Parameter.Type.DOUBLE, float(d))]
+
+
+def _blank(response: TunePID.Response) -> None:
+    """NaN figures until they are known (a refusal carries no numbers)."""
+    response.success = False
+    response.p = response.i = response.d = math.nan
+    response.f1 = response.f2 = response.f3 = math.nan
+    for name in ('linear', 'nonlinear_forward', 'nonlinear_backward', 'paper_linear',
+                 'paper_nonlinear_forward', 'paper_nonlinear_backward'):
+        setattr(response, name, _nan_report())
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run ``/slosh_tuner`` on a multi-threaded executor (composed.py's main loop)."""
+    return run_nodes(lambda: [TunerNode()], args,
+                     make_executor=lambda: MultiThreadedExecutor(num_threads=4))
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

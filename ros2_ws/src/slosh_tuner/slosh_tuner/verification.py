@@ -1,0 +1,135 @@
+"""Nonlinear verification: candidate gains on the nonlinear forward and backward tilts.
+
+The paper tunes on the linear model only; gains optimal there can still spill on the
+nonlinear plant (NOTES). A candidate passes only if, on both nonlinear closed-loop runs of
+:func:`slosh_controller.closed_loop.simulate_tilt` (eqs. (1), (3), (4) at 1 kHz),
+
+- constraint (8) ``|eta| <= eta_c``,
+- constraint (9) ``|q_t| <= eta_c``,
+- and the torque limits ``|u_i| <= u_p,i`` (u demanded by eq. (3), before saturation)
+
+hold at every step. All candidates of a call share one batched ``simulate_tilt`` per
+scenario: the plant step is sub-linear in the batch, so verifying 16 candidates costs little
+more than verifying one. The horizons are the cost: they are chosen to cover the forward
+arm motion (2 s) plus the settling of fast gains, and the backward return; the settling times
+the reports give are those within the horizon (inf if not settled by then).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from slosh_controller.closed_loop import backward_tilt, forward_tilt, simulate_tilt
+from slosh_controller.law import PidGains
+from slosh_model.parameters import ModelConfig
+
+
+@dataclass(frozen=True)
+class VerificationSettings:
+    """Horizons and sampling of the nonlinear runs."""
+
+    forward_horizon: float = 10.0
+    """s: the paper's gains settle at 8.4 s forward."""
+    backward_horizon: float = 13.0
+    """s: the paper's gains settle at 12.3 s backward."""
+    dt: float = 1e-3
+    """s: the controller's period (the node runs at 1 kHz)."""
+    record_every: int = 10
+    """Samples kept for the settling time (10 ms); maxima use every step."""
+
+
+@dataclass(frozen=True)
+class ScenarioReport:
+    """Figures of one nonlinear scenario for a batch of N candidates."""
+
+    scenario: str
+    max_abs_eta: np.ndarray
+    max_abs_tank_angle: np.ndarray
+    max_abs_generalized_force: np.ndarray
+    """(N, 3) N m, demanded (before saturation)."""
+    settling_time: np.ndarray
+    critical_angle: float
+    torque_limits: np.ndarray
+
+    @property
+    def eta_margin(self) -> np.ndarray:
+        """eta_c - max |eta|, constraint (8)."""
+        return self.critical_angle - self.max_abs_eta
+
+    @property
+    def tank_margin(self) -> np.ndarray:
+        """eta_c - max |q_t|, constraint (9)."""
+        return self.critical_angle - self.max_abs_tank_angle
+
+    @property
+    def torque_margin(self) -> np.ndarray:
+        """u_p,i - max |u_i|, (N, 3)."""
+        return self.torque_limits - self.max_abs_generalized_force
+
+    @property
+    def feasible(self) -> np.ndarray:
+        """(8), (9) and the torque limits held."""
+        return ((self.eta_margin >= 0.0) & (self.tank_margin >= 0.0)
+                & np.all(self.torque_margin >= 0.0, axis=-1))
+
+    def violations(self, index: int) -> list[str]:
+        """Names of the constraints candidate ``index`` violated."""
+        names = []
+        if self.eta_margin[index] < 0.0:
+            names.append('eta')
+        if self.tank_margin[index] < 0.0:
+            names.append('tank_angle')
+        if np.any(self.torque_margin[index] < 0.0):
+            names.append('torque')
+        return names
+
+    def take(self, index: int | np.ndarray) -> ScenarioReport:
+        """Keep the report of some candidates only."""
+        index = np.atleast_1d(index)
+        return dataclasses.replace(
+            self, max_abs_eta=self.max_abs_eta[index],
+            max_abs_tank_angle=self.max_abs_tank_angle[index],
+            max_abs_generalized_force=self.max_abs_generalized_force[index],
+            settling_time=self.settling_time[index])
+
+
+def with_torque_limits(config: ModelConfig, torque_limits: np.ndarray) -> ModelConfig:
+    """``config`` whose design uses ``torque_limits`` (the law saturates there too)."""
+    limits = tuple(float(v) for v in np.asarray(torque_limits, dtype=float))
+    if limits == tuple(config.design.torque_limits):
+        return config
+    return dataclasses.replace(config, design=dataclasses.replace(config.design,
+                                                                  torque_limits=limits))
+
+
+def verify_nonlinear(config: ModelConfig, f: np.ndarray,
+                     settings: VerificationSettings = VerificationSettings()
+                     ) -> tuple[ScenarioReport, ScenarioReport]:
+    """Run the forward and backward tilts for candidates ``f`` (N, 3), batched.
+
+    ``config.design.torque_limits`` are the limits checked (see :func:`with_torque_limits`).
+
+    Returns
+    -------
+    (forward, backward) : ScenarioReport, each over the N candidates.
+    """
+    f = np.atleast_2d(np.asarray(f, dtype=float))
+    gains = PidGains.from_paper(f[:, 0], f[:, 1], f[:, 2])
+    reports = []
+    for name, scenario in (('forward', forward_tilt(config, horizon=settings.forward_horizon)),
+                           ('backward', backward_tilt(config,
+                                                      horizon=settings.backward_horizon))):
+        result = simulate_tilt(gains, scenario, config=config, dt=settings.dt,
+                               record_every=settings.record_every)
+        reports.append(ScenarioReport(
+            scenario=name, max_abs_eta=np.asarray(result.max_abs_eta, dtype=float),
+            max_abs_tank_angle=np.asarray(result.max_abs_tank_angle, dtype=float),
+            max_abs_generalized_force=np.asarray(result.max_abs_generalized_force,
+                                                 dtype=float),
+            settling_time=np.asarray(result.settling_time, dtype=float),
+            critical_angle=config.design.critical_angle,
+            torque_limits=config.design.torque_limit_array))
+    return reports[0], reports[1]
