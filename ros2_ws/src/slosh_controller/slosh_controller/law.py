@@ -28,13 +28,21 @@ from typing import Literal
 
 import numpy as np
 
+from slosh_controller._law_kernel import (
+    BACK_CALCULATION,
+    CONDITIONAL,
+    NO_ANTI_WINDUP,
+    OUTPUT_SIZE,
+    law_kernel,
+)
 from slosh_model.dynamics import arm_tank_inverse_dynamics, chain_coefficients
-from slosh_model.joint_space import motor_torques
 from slosh_model.parameters import PouringSystem
 from slosh_model.trajectories import ArmTrajectory, HoldPosition, quintic_blend
 
 AntiWindup = Literal['conditional', 'back_calculation', 'none']
-ANTI_WINDUP_STRATEGIES: tuple[str, ...] = ('conditional', 'back_calculation', 'none')
+ANTI_WINDUP_CODES = {'conditional': CONDITIONAL, 'back_calculation': BACK_CALCULATION,
+                     'none': NO_ANTI_WINDUP}
+ANTI_WINDUP_STRATEGIES: tuple[str, ...] = tuple(ANTI_WINDUP_CODES)
 
 Scalar = float | np.ndarray
 
@@ -186,11 +194,17 @@ class TiltLaw:
     settings: LawSettings
     batch_shape: tuple[int, ...] = ()
     integral: np.ndarray = field(init=False)
-    _tank_inertia: float = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        """Start with a zero integral."""
-        self._tank_inertia = tank_inertia(self.system)
+        """Lay the settings out for the compiled law and start with a zero integral."""
+        s = self.settings
+        gains = [np.asarray(value, dtype=float) for value in (s.gains.p, s.gains.i, s.gains.d)]
+        shape = np.broadcast_shapes(*(value.shape for value in gains))
+        self._gains = np.stack([np.broadcast_to(value, shape).reshape(-1) for value in gains],
+                               axis=-1)
+        self._limits = np.asarray(s.torque_limits, dtype=float)
+        self._anti_windup = ANTI_WINDUP_CODES[s.anti_windup]
+        self._model_coefficients = chain_coefficients(self.system).kernel_arguments[:3]
         self.reset()
 
     def reset(self) -> None:
@@ -215,60 +229,22 @@ class TiltLaw:
         s = self.settings
         arm = reference.arm(t)
         tank_command, tank_command_rate = reference.tank(t)
-        arm_error = arm.position - q_bar[..., :2]
-        arm_error_rate = arm.velocity - q_bar_dot[..., :2]
-        tank_error = tank_command - q_bar[..., 2]
-        tank_rate = q_bar_dot[..., 2]
-        tank_error_rate = -tank_rate if s.derivative_on_measurement else (
-            tank_command_rate - tank_rate)
-
-        if reference.tank_pid:
-            p_term = s.gains.p * tank_error
-            i_term = s.gains.i * self.integral
-            d_term = s.gains.d * tank_error_rate
-            auxiliary = p_term + i_term + d_term
-        else:
-            p_term = i_term = d_term = np.zeros(np.shape(tank_error))
-            auxiliary = tank_command + np.zeros(np.shape(tank_error))
-
-        arm_acceleration = arm.acceleration + s.k1 * arm_error_rate + s.k2 * arm_error
-        tank_acceleration = -s.k1 * tank_rate - s.k2 * q_bar[..., 2] + s.k2 * auxiliary
-        v = np.concatenate([arm_acceleration, tank_acceleration[..., None]], axis=-1)
-        demanded = partial_inverse_dynamics(q_bar, q_bar_dot, v, self.system)
-
-        limits = np.asarray(s.torque_limits)
-        applied = np.clip(demanded, -limits, limits)
-        saturated = np.abs(demanded) > limits
-        if reference.tank_pid:
-            self._integrate(tank_error, dt, demanded[..., 2], applied[..., 2])
+        batch = q_bar.shape[:-1]
+        count = q_bar.size // 3
+        out = np.empty((count, OUTPUT_SIZE))
+        integral = np.array(np.broadcast_to(self.integral, batch), dtype=float).reshape(count)
+        law_kernel(q_bar.reshape(count, 3), q_bar_dot.reshape(count, 3),
+                   np.reshape(arm.position, (-1, 2)), np.reshape(arm.velocity, (-1, 2)),
+                   np.reshape(arm.acceleration, (-1, 2)),
+                   np.reshape(tank_command, -1).astype(float),
+                   np.reshape(tank_command_rate, -1).astype(float), self._gains, integral,
+                   reference.tank_pid, s.k1, s.k2, self._limits, self._anti_windup,
+                   s.tracking_time, s.derivative_on_measurement, float(dt),
+                   *self._model_coefficients, out)
+        self.integral = integral.reshape(batch)
+        out = out.reshape(batch + (OUTPUT_SIZE,))
         return LawOutput(
-            generalized_force=applied,
-            demanded_force=demanded,
-            effort=motor_torques(applied),
-            saturated=saturated,
-            tracking_error=np.concatenate([arm_error, tank_error[..., None]], axis=-1),
-            p_term=np.asarray(p_term), i_term=np.asarray(i_term), d_term=np.asarray(d_term),
-            auxiliary_input=np.asarray(auxiliary),
-        )
-
-    def _integrate(self, tank_error: np.ndarray, dt: float, demanded_u3: np.ndarray,
-                   applied_u3: np.ndarray) -> None:
-        """Advance the integral of e_t with the chosen anti-windup policy.
-
-        u_3 grows with w_3 at the rate ``k2 * D-bar_33`` (> 0). Conditional integration skips
-        a step that would push a saturated u_3 further out. Back-calculation feeds back the
-        w_3 excess ``(u3_sat - u3) / (k2 D-bar_33)`` with the time constant T_t.
-        """
-        s = self.settings
-        rate = tank_error
-        if s.anti_windup == 'conditional':
-            pushing_out = (demanded_u3 != applied_u3) & (
-                np.sign(demanded_u3) * np.sign(s.gains.i) * tank_error > 0.0)
-            rate = np.where(pushing_out, 0.0, tank_error)
-        elif s.anti_windup == 'back_calculation':
-            excess = (applied_u3 - demanded_u3) / (s.k2 * self._tank_inertia)
-            gain = np.asarray(s.gains.i, dtype=float)
-            safe_gain = np.where(gain == 0.0, 1.0, gain)
-            rate = tank_error + np.where(gain == 0.0, 0.0,
-                                         excess / (safe_gain * s.tracking_time))
-        self.integral = self.integral + rate * dt
+            generalized_force=out[..., 0:3], demanded_force=out[..., 3:6],
+            effort=out[..., 13:16], saturated=out[..., 16:19] > 0.0,
+            tracking_error=out[..., 6:9], p_term=out[..., 9], i_term=out[..., 10],
+            d_term=out[..., 11], auxiliary_input=out[..., 12])

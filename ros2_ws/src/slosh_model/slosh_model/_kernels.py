@@ -1,7 +1,11 @@
-"""Compiled inner loop of the plant: eq. (1) solved for the accelerations (numba).
+"""Compiled inner loops of the plant: eq. (1) for the accelerations, RK4, eq. (3)'s model terms.
 
-The same closed form as :mod:`slosh_model.dynamics`, written as scalar loops so that a 1 kHz
-step costs microseconds. Inputs are trusted (shapes and finiteness are checked by callers).
+The same closed form as :mod:`slosh_model.dynamics`, written as scalar loops (numba) so that
+a 1 kHz step costs microseconds. The ``*_row`` functions work on one state and are the
+building blocks of the batch kernels here and of the controller's compiled closed loop.
+Coefficient arrays are those of ``ChainCoefficients.kernel_arguments``: ``products`` P
+(M, 4, 4), ``gravity_torques`` g w (M, 4), ``rotational_inertia`` diag J (M, 4, 4) and
+``viscous`` c l_p^2 (M,), with M = 1 (one plant for every state) or N. Inputs are trusted.
 """
 
 from __future__ import annotations
@@ -13,18 +17,16 @@ from numba import njit
 
 
 @njit(cache=True)
-def _accelerations(q: np.ndarray, q_dot: np.ndarray, u: np.ndarray, products: np.ndarray,
-                   gravity_torques: np.ndarray, rotational_inertia: np.ndarray,
-                   viscous: float, matrix: np.ndarray, out: np.ndarray) -> None:
-    """d2q of eq. (1) for one state (4,), with u (3,); ``matrix`` (4, 4) is scratch."""
-    phi0 = q[0]
-    phi1 = q[0] + q[1]
-    phi2 = q[2] - 0.5 * math.pi
-    phi3 = q[3] - 0.5 * math.pi
-    rate0 = q_dot[0]
-    rate1 = q_dot[0] + q_dot[1]
-    phi = (phi0, phi1, phi2, phi3)
-    rate = (rate0, rate1, q_dot[2], q_dot[3])
+def accelerations_row(q: np.ndarray, q_dot: np.ndarray, u: np.ndarray, products: np.ndarray,
+                      gravity_torques: np.ndarray, rotational_inertia: np.ndarray,
+                      viscous: float, matrix: np.ndarray, out: np.ndarray) -> None:
+    """Write d2q of eq. (1) for one state (4,) under u (3,); ``matrix`` (4, 4) is scratch.
+
+    ``M(phi) d2phi = S^{-T}[u, tau_c] - h - g`` in the absolute angles, then
+    ``d2q = S^{-1} d2phi``.
+    """
+    phi = (q[0], q[0] + q[1], q[2] - 0.5 * math.pi, q[3] - 0.5 * math.pi)
+    rate = (q_dot[0], q_dot[0] + q_dot[1], q_dot[2], q_dot[3])
     tank_cos = math.cos(q[2])
     out[0] = u[0] - u[1]
     out[1] = u[1]
@@ -46,22 +48,41 @@ def forward_dynamics_kernel(q: np.ndarray, q_dot: np.ndarray, u: np.ndarray,
                             products: np.ndarray, gravity_torques: np.ndarray,
                             rotational_inertia: np.ndarray, viscous: np.ndarray,
                             out: np.ndarray) -> None:
-    """Write d2q of eq. (1) into ``out`` for N states.
-
-    Parameters
-    ----------
-    q, q_dot : (N, 4) — generalized coordinates and rates.
-    u : (N, 3) — generalized forces.
-    products : (M, 4, 4) — P; gravity_torques (M, 4); rotational_inertia (M, 4, 4) diagonal;
-        viscous (M,) — c l_p^2. M is 1 (one plant for all states) or N.
-    out : (N, 4).
-    """
+    """Write d2q of eq. (1) into ``out`` (N, 4) for N states q, dq (N, 4) under u (N, 3)."""
     shared = products.shape[0] == 1
     matrix = np.empty((4, 4))
     for row in range(q.shape[0]):
         m = 0 if shared else row
-        _accelerations(q[row], q_dot[row], u[row], products[m], gravity_torques[m],
-                       rotational_inertia[m], viscous[m], matrix, out[row])
+        accelerations_row(q[row], q_dot[row], u[row], products[m], gravity_torques[m],
+                          rotational_inertia[m], viscous[m], matrix, out[row])
+
+
+@njit(cache=True)
+def plant_rk4_row(state: np.ndarray, u: np.ndarray, dt: float, substeps: int,
+                  products: np.ndarray, gravity_torques: np.ndarray,
+                  rotational_inertia: np.ndarray, viscous: float) -> None:
+    """Advance one state x = [q, dq] (8,) in place by classical RK4 over ``dt``, u held.
+
+    The same scheme as :func:`slosh_model.integrator.rk4_step`, compiled for the plant.
+    """
+    matrix = np.empty((4, 4))
+    stages = np.empty((4, 8))
+    trial = np.empty(8)
+    h = dt / substeps
+    for _ in range(substeps):
+        for stage in range(4):
+            if stage == 0:
+                trial[:] = state
+            else:
+                weight = h if stage == 3 else 0.5 * h
+                for index in range(8):
+                    trial[index] = state[index] + weight * stages[stage - 1, index]
+            stages[stage, :4] = trial[4:]
+            accelerations_row(trial[:4], trial[4:], u, products, gravity_torques,
+                              rotational_inertia, viscous, matrix, stages[stage, 4:])
+        for index in range(8):
+            state[index] += (h / 6.0) * (stages[0, index] + 2.0 * stages[1, index]
+                                         + 2.0 * stages[2, index] + stages[3, index])
 
 
 @njit(cache=True)
@@ -69,30 +90,55 @@ def plant_rk4_kernel(x: np.ndarray, u: np.ndarray, dt: float, substeps: int,
                      products: np.ndarray, gravity_torques: np.ndarray,
                      rotational_inertia: np.ndarray, viscous: np.ndarray,
                      out: np.ndarray) -> None:
-    """Classical RK4 of eq. (1) over ``dt`` with u held, for N states x = [q, dq] (N, 8).
-
-    The same scheme as :func:`slosh_model.integrator.rk4_step`, compiled for the plant.
-    """
+    """RK4 of eq. (1) over ``dt`` with u held, for N states x (N, 8); result in ``out``."""
     shared = products.shape[0] == 1
-    matrix = np.empty((4, 4))
-    stages = np.empty((4, 8))
-    trial = np.empty(8)
-    h = dt / substeps
-    weights = (0.5 * h, 0.5 * h, h)
     for row in range(x.shape[0]):
         m = 0 if shared else row
-        state = x[row].copy()
-        for _ in range(substeps):
-            for stage in range(4):
-                if stage == 0:
-                    trial[:] = state
-                else:
-                    trial[:] = state + weights[stage - 1] * stages[stage - 1]
-                stages[stage, :4] = trial[4:]
-                _accelerations(trial[:4], trial[4:], u[row], products[m], gravity_torques[m],
-                               rotational_inertia[m], viscous[m], matrix, stages[stage, 4:])
-            state += (h / 6.0) * (stages[0] + 2.0 * stages[1] + 2.0 * stages[2] + stages[3])
-        out[row] = state
+        out[row] = x[row]
+        plant_rk4_row(out[row], u[row], dt, substeps, products[m], gravity_torques[m],
+                      rotational_inertia[m], viscous[m])
+
+
+@njit(cache=True)
+def arm_tank_inverse_dynamics_row(q_bar: np.ndarray, q_bar_dot: np.ndarray,
+                                  q_bar_ddot: np.ndarray, products: np.ndarray,
+                                  gravity_torques: np.ndarray, rotational_inertia: np.ndarray,
+                                  out: np.ndarray) -> None:
+    """Write rows 1-3 of eq. (1) at ``q_p = dq_p = 0`` for one state into ``out`` (3,).
+
+    ``S3^T [M3(phi) d2phi + (P3 sin(phi_j - phi_k)) dphi^2 + g w3 cos(phi)]``: the
+    ``D-bar a + C-bar dq_bar + G-bar`` of eq. (3).
+    """
+    phi = (q_bar[0], q_bar[0] + q_bar[1], q_bar[2] - 0.5 * math.pi)
+    rate = (q_bar_dot[0], q_bar_dot[0] + q_bar_dot[1], q_bar_dot[2])
+    acceleration = (q_bar_ddot[0], q_bar_ddot[0] + q_bar_ddot[1], q_bar_ddot[2])
+    force = np.empty(3)
+    for j in range(3):
+        value = (gravity_torques[j] * math.cos(phi[j])
+                 + rotational_inertia[j, j] * acceleration[j])
+        for k in range(3):
+            difference = phi[j] - phi[k]
+            value += products[j, k] * (math.cos(difference) * acceleration[k]
+                                       + math.sin(difference) * rate[k] * rate[k])
+        force[j] = value
+    # u = S3^T f: u1 = f1 + f2, u2 = f2, u3 = f3.
+    out[0] = force[0] + force[1]
+    out[1] = force[1]
+    out[2] = force[2]
+
+
+@njit(cache=True)
+def arm_tank_inverse_dynamics_kernel(q_bar: np.ndarray, q_bar_dot: np.ndarray,
+                                     q_bar_ddot: np.ndarray, products: np.ndarray,
+                                     gravity_torques: np.ndarray,
+                                     rotational_inertia: np.ndarray, out: np.ndarray) -> None:
+    """Write rows 1-3 of eq. (1) at ``q_p = dq_p = 0`` into ``out`` (N, 3) for N states."""
+    shared = products.shape[0] == 1
+    for row in range(q_bar.shape[0]):
+        m = 0 if shared else row
+        arm_tank_inverse_dynamics_row(q_bar[row], q_bar_dot[row], q_bar_ddot[row],
+                                      products[m], gravity_torques[m], rotational_inertia[m],
+                                      out[row])
 
 
 @njit(cache=True)
@@ -120,44 +166,3 @@ def _cholesky_solve_in_place(matrix: np.ndarray, rhs: np.ndarray) -> None:
         for k in range(i + 1, size):
             value -= matrix[k, i] * rhs[k]
         rhs[i] = value / matrix[i, i]
-
-
-@njit(cache=True)
-def arm_tank_inverse_dynamics_kernel(q_bar: np.ndarray, q_bar_dot: np.ndarray,
-                                     q_bar_ddot: np.ndarray, products: np.ndarray,
-                                     gravity_torques: np.ndarray,
-                                     rotational_inertia: np.ndarray, out: np.ndarray) -> None:
-    """Write rows 1-3 of eq. (1) at ``q_p = dq_p = 0`` into ``out`` for N states (N, 3).
-
-    ``S3^T [M3(phi) d2phi + (P3 sin(phi_j - phi_k)) dphi^2 + g w3 cos(phi)]``; coefficient
-    arrays as in :func:`forward_dynamics_kernel`.
-    """
-    n = q_bar.shape[0]
-    shared = products.shape[0] == 1
-    phi = np.empty(3)
-    phi_dot = np.empty(3)
-    phi_ddot = np.empty(3)
-    force = np.empty(3)
-    for row in range(n):
-        m = 0 if shared else row
-        phi[0] = q_bar[row, 0]
-        phi[1] = q_bar[row, 0] + q_bar[row, 1]
-        phi[2] = q_bar[row, 2] - 0.5 * math.pi
-        phi_dot[0] = q_bar_dot[row, 0]
-        phi_dot[1] = q_bar_dot[row, 0] + q_bar_dot[row, 1]
-        phi_dot[2] = q_bar_dot[row, 2]
-        phi_ddot[0] = q_bar_ddot[row, 0]
-        phi_ddot[1] = q_bar_ddot[row, 0] + q_bar_ddot[row, 1]
-        phi_ddot[2] = q_bar_ddot[row, 2]
-        for j in range(3):
-            value = gravity_torques[m, j] * math.cos(phi[j]) + rotational_inertia[m, j, j] * (
-                phi_ddot[j])
-            for k in range(3):
-                difference = phi[j] - phi[k]
-                value += products[m, j, k] * (math.cos(difference) * phi_ddot[k]
-                                              + math.sin(difference) * phi_dot[k] * phi_dot[k])
-            force[j] = value
-        # u = S3^T f: u1 = f1 + f2, u2 = f2, u3 = f3.
-        out[row, 0] = force[0] + force[1]
-        out[row, 1] = force[1]
-        out[row, 2] = force[2]

@@ -1,24 +1,24 @@
 """The offline closed loop: the law of eqs. (3)-(4) at 1 kHz, zero-order hold, on eq. (1).
 
-It runs the same :class:`~slosh_controller.law.TiltLaw` the node runs, with no ROS, on the
-slosh_model plant, over a batch of runs at once (gains, initial states and plants may vary
+It runs the law the node runs (:func:`slosh_controller._law_kernel.law_row`, behind
+:class:`~slosh_controller.law.TiltLaw`), with no ROS, against the slosh_model plant step,
+compiled end to end, over a batch of runs at once (gains, initial states and plants may vary
 along the leading axis).
 """
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
+from slosh_controller._law_kernel import closed_loop_kernel
 from slosh_controller.closed_loop.scenarios import TiltScenario
-from slosh_controller.law import LawSettings, PidGains, TiltLaw
+from slosh_controller.law import ANTI_WINDUP_CODES, LawSettings, PidGains
 from slosh_model.constraints import settling_time, surface_tank_angle
-from slosh_model.dynamics import SystemLike, chain_coefficients, plant_step
+from slosh_model.dynamics import SystemLike, chain_coefficients
 from slosh_model.joint_space import motor_torques
 from slosh_model.parameters import ModelConfig, load_config
-from slosh_model.trajectories import TabulatedTrajectory
 
 SETTLING_BAND_FRACTION = 0.02
 """Settling band of eta: 2 % of eta_c (NOTES)."""
@@ -115,52 +115,46 @@ def simulate_tilt(gains: PidGains, scenario: TiltScenario, *,
     batch_shape = np.broadcast_shapes(
         np.shape(gains.p), np.shape(gains.i), np.shape(gains.d), scenario.q0.shape[:-1],
         coefficients.viscous_coefficient.shape)
-    x = np.broadcast_to(np.concatenate([scenario.q0, scenario.q_dot0], axis=-1),
-                        batch_shape + (8,)).copy()
-    law = TiltLaw(config.system, settings, batch_shape)
+    runs = int(np.prod(batch_shape, dtype=int))
+    x0 = np.broadcast_to(np.concatenate(np.broadcast_arrays(scenario.q0, scenario.q_dot0),
+                                        axis=-1),
+                         batch_shape + (8,)).reshape(runs, 8)
+    gain_table = np.stack([np.broadcast_to(np.asarray(value, dtype=float), batch_shape)
+                           .reshape(runs) for value in (gains.p, gains.i, gains.d)], axis=-1)
     steps = int(round(scenario.horizon / dt))
-    reference = dataclasses.replace(scenario.reference, arm=TabulatedTrajectory(
-        scenario.reference.arm, dt, scenario.horizon))
-    limits = design.torque_limit_array
-    recorded = range(0, steps + 1, record_every)
-    t = np.array([k * dt for k in recorded])
-    states = np.empty(batch_shape + (len(t), 8))
-    forces = np.empty(batch_shape + (len(t), 3))
-    max_abs_eta = np.abs(surface_tank_angle(x[..., :4]))
-    min_tank = x[..., 2].copy()
-    max_tank = x[..., 2].copy()
-    max_force = np.zeros(batch_shape + (3,))
-    saturated_steps = np.zeros(batch_shape, dtype=int)
-    squared_arm_error = np.zeros(batch_shape)
-    sample = 0
-    for k in range(steps + 1):
-        output = law.update(k * dt, dt, x[..., :3], x[..., 4:7], reference)
-        if k % record_every == 0:
-            states[..., sample, :] = x
-            forces[..., sample, :] = output.generalized_force
-            sample += 1
-        max_force = np.maximum(max_force, np.abs(output.demanded_force))
-        saturated_steps += np.any(output.saturated, axis=-1)
-        squared_arm_error += np.sum(output.tracking_error[..., :2] ** 2, axis=-1)
-        if k == steps:
-            final_tank_error = output.tracking_error[..., 2]
-            break
-        x = plant_step(x, output.generalized_force, dt, coefficients, substeps=substeps)
-        max_abs_eta = np.maximum(max_abs_eta, np.abs(surface_tank_angle(x[..., :4])))
-        min_tank = np.minimum(min_tank, x[..., 2])
-        max_tank = np.maximum(max_tank, x[..., 2])
+    grid = np.arange(steps + 1) * dt
+    arm = scenario.reference.arm(grid)
+    tank_command, tank_command_rate = scenario.reference.tank(grid)
+    samples = len(range(0, steps + 1, record_every))
+    states = np.empty((runs, samples, 8))
+    forces = np.empty((runs, samples, 3))
+    statistics = np.empty((runs, 10))
+    closed_loop_kernel(
+        x0, gain_table, arm.position, arm.velocity, arm.acceleration,
+        np.asarray(tank_command, dtype=float), np.asarray(tank_command_rate, dtype=float),
+        scenario.reference.tank_pid, settings.k1, settings.k2,
+        np.asarray(settings.torque_limits, dtype=float), ANTI_WINDUP_CODES[settings.anti_windup],
+        settings.tracking_time, settings.derivative_on_measurement, float(dt), int(substeps),
+        chain_coefficients(config.system).kernel_arguments[:3], coefficients.kernel_arguments,
+        int(record_every), states, forces, statistics)
 
+    def per_run(array: np.ndarray) -> np.ndarray:
+        return array.reshape(batch_shape + array.shape[1:])
+
+    t = grid[::record_every]
+    states, forces, statistics = per_run(states), per_run(forces), per_run(statistics)
     eta = surface_tank_angle(states[..., :4])
     band = SETTLING_BAND_FRACTION * design.critical_angle
     return ClosedLoopResult(
         t=t, q=states[..., :4], q_dot=states[..., 4:], generalized_force=forces,
-        effort=motor_torques(forces), arm_reference=scenario.reference.arm(t).position,
-        eta=eta, max_abs_eta=max_abs_eta,
-        max_abs_tank_angle=np.maximum(np.abs(min_tank), np.abs(max_tank)),
-        min_tank_angle=min_tank, max_tank_angle=max_tank,
-        max_abs_generalized_force=max_force, saturated_steps=saturated_steps,
+        effort=motor_torques(forces), arm_reference=arm.position[::record_every],
+        eta=eta, max_abs_eta=statistics[..., 0],
+        max_abs_tank_angle=np.maximum(np.abs(statistics[..., 1]), np.abs(statistics[..., 2])),
+        min_tank_angle=statistics[..., 1], max_tank_angle=statistics[..., 2],
+        max_abs_generalized_force=statistics[..., 3:6],
+        saturated_steps=statistics[..., 6].astype(int),
         settling_time=settling_time(t, eta, scenario.final_eta, band),
-        final_tank_error=final_tank_error,
-        arm_tracking_rms=np.sqrt(squared_arm_error / (2 * (steps + 1))),
-        critical_angle=design.critical_angle, torque_limits=limits,
+        final_tank_error=statistics[..., 8],
+        arm_tracking_rms=np.sqrt(statistics[..., 7] / (2 * (steps + 1))),
+        critical_angle=design.critical_angle, torque_limits=design.torque_limit_array,
     )
