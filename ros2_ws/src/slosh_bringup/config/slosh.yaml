@@ -1,3 +1,25 @@
-# Parameters of the slosh nodes, overriding their defaults. Empty for now.
-/**:
-  ros__parameters: {}
+# Parameters of the slosh nodes for a pour (slosh-pour --params-file, default this file).
+# Values are the nodes' defaults unless noted; the pour adds `-p clock_mode:=lockstep` (or
+# realtime) for the plant on the command line, which overrides this file. Doubles are written
+# with a decimal point: an int would make a double parameter INTEGER and be rejected.
+slosh_plant_sim:
+  ros__parameters:
+    rate: 1000.0                # Hz, dt = 1 ms as in the paper's simulations
+    substeps: 1                 # RK4 substeps per period
+    command_timeout: 0.05       # s of plant time without a command -> brakes
+    lockstep_timeout: 2.0       # wall s to wait for the controller's answer (lockstep); more
+                                # than the default 0.5 so a loaded machine keeps it exact
+    initial_preset: section_iv  # start and reset (empty arrays) at Section IV's values
+
+slosh_controller:
+  ros__parameters:
+    gains:                      # eq. (4): p = f1, i = f3, d = f2; the paper's gains
+      p: 1.8566                 # until the tuner applies its result
+      i: 0.5634
+      d: 2.4191
+    k1: 11.0                    # 1/s, eq. (3)
+    k2: 30.0                    # 1/s^2, eq. (3)
+    torque_limits: [572.79, 191.69, 12.96]   # N m, u_p,i on the generalized forces
+    state_timeout: 1.0          # wall s without a joint state before a goal aborts (default
+                                # 0.1): a lockstep plant on a busy machine can pause that long
+    status_decimation: 1        # ~/status every control cycle: the recording needs each one

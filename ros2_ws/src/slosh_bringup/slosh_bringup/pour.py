@@ -1,0 +1,437 @@
+"""``slosh-pour``: one whole simulated pour in real processes, with figures and a verdict.
+
+It starts ``slosh-plant-sim``, ``slosh-controller`` and ``slosh-tuner``, each in its own
+process group, with one parameter YAML, DDS on loopback only and a ROS domain ID unique to the
+run; waits until each is reachable; then tunes the gains (or sets ``--gains``), resets the
+plant to the Section IV initial values, tilts forward, holds at -eta_c for ``--hold-time`` s
+of plant time, and tilts back. Every topic goes to ``recording.mcap``; the paper's Figs. 3-14
+go to ``figures/``; ``summary.json`` and a table give the verdict.
+
+Exit status: 0 when nothing spilled and every constraint held, 1 when a constraint failed or
+something spilled, 2 when the run failed (a node did not come up, a step failed or timed
+out), 128 + N on signal N (SIGINT: 130, SIGTERM: 143). Every child process group is stopped
+in every case, and the Fast DDS shared-memory files of the run are removed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import signal
+import sys
+import time
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+from slosh_bringup.nodes import find_params_file, ros2cli_works, start_nodes
+from slosh_bringup.processes import (
+    ManagedProcess,
+    ProcessGroup,
+    allocate_domain_id,
+    cleanup_fastdds_shm,
+    domain_of_port,
+    release_domain_id,
+    ros_environment,
+)
+from slosh_bringup.progress import step_line
+
+__all__ = ['Interrupted', 'build_parser', 'main']
+
+EXIT_PASS, EXIT_CONSTRAINTS, EXIT_ERROR = 0, 1, 2
+PAPER_GAINS_TIMEOUT = 300.0
+"""s to wait at the end for the offline paper-gains run."""
+
+
+class Interrupted(Exception):
+    """SIGINT or SIGTERM arrived; ``signum`` says which."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the command-line parser."""
+    parser = argparse.ArgumentParser(
+        prog='slosh-pour', description=__doc__.split('\n\n')[0],
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    parser.add_argument('--out', type=Path, default=None,
+                        help='output directory (default: runs/<timestamp>)')
+    parser.add_argument('--params-file', type=Path, default=None,
+                        help='parameter YAML for every node (default: the installed '
+                             'share/slosh_bringup/config/slosh.yaml, else the source one)')
+    parser.add_argument('--domain-id', type=int, default=None,
+                        help='ROS_DOMAIN_ID (default: a free one, reserved for the run)')
+    parser.add_argument('--seed', type=int, default=1, help='seed of the tuning')
+    parser.add_argument('--gains', type=float, nargs=3, metavar=('P', 'I', 'D'),
+                        help='skip the tuning and set these gains on the controller')
+    parser.add_argument('--hold-time', type=float, default=3.0,
+                        help='s of plant time at -eta_c between the tilts')
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument('--lockstep', dest='clock_mode', action='store_const', const='lockstep',
+                      help='the plant steps when the controller answers (default)')
+    mode.add_argument('--realtime', dest='clock_mode', action='store_const', const='realtime',
+                      help='the plant runs at 1 kHz wall clock')
+    parser.set_defaults(clock_mode='lockstep')
+    parser.add_argument('--startup-timeout', type=float, default=60.0,
+                        help='s for every node to become reachable')
+    parser.add_argument('--tune-max-evaluations', type=int, default=0,
+                        help='TunePID max_evaluations (0: the tuner default)')
+    parser.add_argument('--tune-time-budget', type=float, default=0.0,
+                        help='TunePID time_budget, s (0: the tuner default)')
+    parser.add_argument('--tune-timeout', type=float, default=1800.0,
+                        help='wall s to wait for the TunePID response')
+    parser.add_argument('--tilt-timeout', type=float, default=900.0,
+                        help='wall s to wait for a tilt result or the end of the hold')
+    parser.add_argument('--stall-timeout', type=float, default=20.0,
+                        help='wall s without plant-time progress before a step fails')
+    for node in ('plant', 'controller', 'tuner'):
+        parser.add_argument(f'--{node}-executable', default=None, metavar='CMD',
+                            help=f'command that replaces the {node} node (testing; also '
+                                 f'SLOSH_{node.upper()}_EXECUTABLE)')
+    parser.add_argument('--executor', choices=('events', 'single'), default='events',
+                        help="rclpy executor of the orchestrator's node")
+    return parser
+
+
+def _default_out() -> Path:
+    stamp = time.strftime('%Y%m%d-%H%M%S')
+    root = Path(os.environ.get('SLOSH_ROOT', Path.cwd()))
+    out = root / 'runs' / stamp
+    n = 1
+    while out.exists():
+        n += 1
+        out = root / 'runs' / f'{stamp}-{n}'
+    return out
+
+
+def _port_files_of(domain_id: int, shm_dir: str = '/dev/shm') -> list[str]:
+    """Return the Fast DDS port files of a domain that exist now."""
+    found = []
+    for name in os.listdir(shm_dir):
+        match = re.match(r'^(?:sem\.)?fastrtps_port(\d+)', name)
+        if match and domain_of_port(int(match.group(1))) == domain_id:
+            found.append(os.path.join(shm_dir, name))
+    return found
+
+
+def _holders(paths: list[str]) -> dict[str, list[int]]:
+    """Return, per file, the PIDs that map it or hold it open."""
+    holders: dict[str, list[int]] = {p: [] for p in paths}
+    for pid in (int(n) for n in os.listdir('/proc') if n.isdigit()):
+        try:
+            maps = Path(f'/proc/{pid}/maps').read_text()
+        except OSError:
+            continue
+        for path in paths:
+            if path in maps:
+                holders[path].append(pid)
+    return holders
+
+
+def _raise_interrupted(signum: int, frame: FrameType | None) -> None:
+    raise Interrupted(signum)
+
+
+class Pour:
+    """One run: the processes, the ROS session, the scenario and the outputs.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        From :func:`build_parser`.
+    """
+
+    def __init__(self, args: argparse.Namespace) -> None:
+        self.args = args
+        self.start_time = time.time()
+        self.wall_start = time.monotonic()
+        self.out = (args.out or _default_out()).resolve()
+        self.logs = self.out / 'logs'
+        self.figures_dir = self.out / 'figures'
+        self.domain_id: int | None = None
+        self.owns_domain = False
+        self.group: ProcessGroup | None = None
+        self.processes: dict[str, ManagedProcess] = {}
+        self.paper_process: ManagedProcess | None = None
+        self.session: Any = None
+        self.clients: Any = None
+        self.recorder: Any = None
+        self.records: list[Any] = []
+        self.mcap_written = False
+
+    # -- set-up ------------------------------------------------------------------------------
+    def start(self) -> None:
+        """Create the output folders, reserve the domain and start every child process."""
+        args = self.args
+        self.logs.mkdir(parents=True, exist_ok=True)
+        self.figures_dir.mkdir(parents=True, exist_ok=True)
+        if args.domain_id is None:
+            self.domain_id = allocate_domain_id()
+            self.owns_domain = True
+        else:
+            self.domain_id = args.domain_id
+        env = ros_environment(self.domain_id, log_dir=self.logs / 'ros')
+        # This process's own participant: the same loopback-only environment.
+        for key in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'RMW_IMPLEMENTATION',
+                    'ROS_LOG_DIR'):
+            os.environ[key] = env[key]
+        for key in ('ROS_STATIC_PEERS', 'ROS_LOCALHOST_ONLY'):
+            os.environ.pop(key, None)
+        params_file = (args.params_file or find_params_file()).resolve()
+        if not params_file.is_file():
+            raise RuntimeError(f'parameter file {params_file} not found')
+        self.params_file = params_file
+        launcher = 'ros2 run' if ros2cli_works() else 'console scripts'
+        step_line(f'output {self.out}; ROS_DOMAIN_ID {self.domain_id}, loopback only; '
+                  f'{args.clock_mode}; parameters {params_file}; nodes via {launcher}')
+        self.group = ProcessGroup(env=env, log_dir=self.logs, stop_timeout=5.0)
+        self.paper_process = self.group.start(
+            [sys.executable, '-m', 'slosh_bringup.paper_gains',
+             str(self.out / 'paper_gains.json')], name='paper_gains')
+        self.processes = start_nodes(
+            self.group, env, params_file,
+            extra_args={'slosh_plant_sim': ['-p', f'clock_mode:={args.clock_mode}']},
+            overrides={'slosh_plant_sim': args.plant_executable,
+                       'slosh_controller': args.controller_executable,
+                       'slosh_tuner': args.tuner_executable})
+        for name, process in self.processes.items():
+            step_line(f'started {name} (pid {process.pid}): {" ".join(process.argv)}; log '
+                      f'{process.log_path}')
+
+    def connect(self) -> None:
+        """Create the ROS session and wait until every node is reachable."""
+        from slosh_bringup.readiness import Requirement, wait_until_ready
+        from slosh_bringup.recorder import Recorder
+        from slosh_bringup.ros_session import RosSession
+        from slosh_bringup.scenario import PourClients
+
+        self.session = RosSession(self.domain_id, executor=self.args.executor)
+        node = self.session.node
+        self.clients = PourClients(self.session)
+        self.session.on_close.append(self.clients.destroy)
+        self.recorder = Recorder(node)
+        lockstep = self.args.clock_mode == 'lockstep'
+
+        def publishes(topic: str) -> Any:
+            return lambda: node.count_publishers(topic) > 0
+
+        plant_topics = ['/joint_states', '/slosh_plant_sim/liquid_state'] + (
+            ['/clock'] if lockstep else [])
+        requirements = [
+            Requirement('slosh_plant_sim', 'service /slosh_plant_sim/reset',
+                        self.clients.reset.service_is_ready),
+            *(Requirement('slosh_plant_sim', f'topic {t}', publishes(t)) for t in plant_topics),
+            Requirement('slosh_controller', 'action /slosh_controller/tilt',
+                        self.clients.tilt.server_is_ready),
+            Requirement('slosh_controller', 'parameter services of /slosh_controller',
+                        self.clients.controller_parameters.services_are_ready),
+            *(Requirement('slosh_controller', f'topic {t}', publishes(t))
+              for t in ('/slosh_controller/status', '/effort_controller/commands')),
+            Requirement('slosh_tuner', 'service /slosh_tuner/tune_pid',
+                        self.clients.tune.service_is_ready),
+        ]
+
+        def ready(requirement: Any, elapsed: float) -> None:
+            if requirement.what.startswith(('service', 'action')):
+                step_line(f'{requirement.node}: {requirement.what} ready after {elapsed:.1f} s')
+
+        timeout = self.args.startup_timeout
+        wait_until_ready(self.session, requirements, self.processes, timeout, ready)
+        self.recorder.subscribe()
+        seen = self.recorder.seen
+        first = [Requirement('slosh_plant_sim', f'first {t} message',
+                             lambda t=t: seen[t] > 0) for t in plant_topics]
+        first += [Requirement('slosh_controller', f'first {t} message',
+                              lambda t=t: seen[t] > 0)
+                  for t in ('/slosh_controller/status', '/effort_controller/commands')]
+        wait_until_ready(self.session, first, self.processes, timeout)
+        step_line(f'every node is up after {time.monotonic() - self.wall_start:.1f} s; '
+                  f'plant time {self.recorder.plant_time:.3f} s; recording with '
+                  f'{self.recorder.reliability}')
+
+    # -- the run -----------------------------------------------------------------------------
+    def run_scenario(self) -> None:
+        """Run the five steps (see :mod:`slosh_bringup.scenario`)."""
+        from slosh_bringup.ros_session import Watchdog
+        from slosh_bringup.scenario import ScenarioOptions, run_scenario
+        args = self.args
+        options = ScenarioOptions(
+            seed=args.seed, gains=tuple(args.gains) if args.gains else None,
+            hold_time=args.hold_time, tune_max_evaluations=args.tune_max_evaluations,
+            tune_time_budget=args.tune_time_budget, tune_timeout=args.tune_timeout,
+            tilt_timeout=args.tilt_timeout, stall_timeout=args.stall_timeout)
+        self.records = run_scenario(self.clients, self.recorder, Watchdog(self.processes),
+                                    options)
+
+    def write_recording(self) -> dict[str, int]:
+        """Write ``recording.mcap`` (once) and return the messages per topic."""
+        counts = self.recorder.write_mcap(self.out / 'recording.mcap')
+        self.mcap_written = True
+        return counts
+
+    def evaluate(self) -> int:
+        """Write the recording, figures and summary; print the table; return the exit code."""
+        from slosh_bringup.analysis import phase_metrics, phase_windows, series_from_recorder
+        from slosh_bringup.figures import write_figures
+        from slosh_bringup.summary import format_table, write_summary
+        from slosh_model.parameters import load_config
+
+        step_line('writing recording.mcap')
+        counts = self.write_recording()
+        config = load_config()
+        eta_c = float(config.design.critical_angle)
+        by_name = {r.name: r for r in self.records}
+        gains_record = by_name.get('tune') or by_name.get('set_gains')
+        in_force = gains_record.details.get('controller_parameters', {})
+        limits = [float(v) for v in in_force.get('torque_limits')
+                  or config.design.torque_limits]
+        series = series_from_recorder(self.recorder)
+        windows = phase_windows(series, self.records, eta_c)
+        phases = {w.name: phase_metrics(series, w, eta_c, limits,
+                                        by_name[w.name].details if w.name in by_name else None)
+                  for w in windows}
+        step_line('drawing the figures')
+        figures = write_figures(series, windows, self.figures_dir, eta_c, limits,
+                                (config.system.l1, config.system.l2))
+        paper = self._paper_gains()
+        spilled = any(p['spilled'] for p in phases.values())
+        held = all(p['constraints_held'] for p in phases.values())
+        actions_ok = all(by_name[n].details.get('success', False) for n in ('forward',
+                                                                          'backward'))
+        tuning = None
+        if 'tune' in by_name:
+            details = dict(by_name['tune'].details)
+            tuning = {'elapsed': details.get('elapsed'), 'evaluations': details.get('evaluations'),
+                      'seed': self.args.seed, 'wall_time': by_name['tune'].wall_elapsed,
+                      **details}
+        gains = {k: float(in_force.get(f'gains.{k}', gains_record.details['gains_requested'][k]))
+                 for k in 'pid'}
+        summary = {
+            'gains': gains,
+            'tuning': tuning,
+            'forward': phases['forward'],
+            'backward': phases['backward'],
+            'spilled': spilled,
+            'constraints_held': held,
+            'paper_gains': paper,
+            'passed': (not spilled) and held and actions_ok,
+            'actions_succeeded': actions_ok,
+            'eta_c': eta_c,
+            'torque_limits': limits,
+            'tracking_rms': {w: phases[w]['tracking_rms'] for w in phases},
+            'actions': {n: by_name[n].details for n in ('forward', 'backward')},
+            'steps': [{'name': r.name, 'wall_elapsed': r.wall_elapsed,
+                       'plant_start': r.plant_start, 'plant_end': r.plant_end,
+                       'details': r.details} for r in self.records],
+            'mode': self.args.clock_mode,
+            'seed': self.args.seed,
+            'hold_time': self.args.hold_time,
+            'domain_id': self.domain_id,
+            'params_file': str(self.params_file),
+            'recording': {'file': 'recording.mcap', 'messages': counts,
+                          'reliability': self.recorder.reliability},
+            'joint_names': series.joint_names,
+            'figures': [p.name for p in figures],
+            'wall_time': time.monotonic() - self.wall_start,
+        }
+        path = write_summary(summary, self.out / 'summary.json')
+        print(format_table(json.loads(path.read_text())))
+        print(f'outputs: {self.out} (summary.json, recording.mcap, {len(figures)} figures, '
+              'logs/)')
+        return EXIT_PASS if summary['passed'] else EXIT_CONSTRAINTS
+
+    def _paper_gains(self) -> dict[str, Any] | None:
+        process = self.paper_process
+        if process is None:
+            return None
+        if process.running():
+            step_line('waiting for the offline run of the paper gains')
+        code = process.wait(PAPER_GAINS_TIMEOUT)
+        path = self.out / 'paper_gains.json'
+        if code != 0 or not path.is_file():
+            step_line(f'the offline run of the paper gains failed (status {code}); see '
+                      f'{process.log_path}')
+            return None
+        return json.loads(path.read_text())
+
+    # -- tear-down ---------------------------------------------------------------------------
+    def shutdown(self) -> None:
+        """Stop everything this run started; safe to call in any state."""
+        if self.recorder is not None:
+            self.recorder.stop()
+            if not self.mcap_written and any(self.recorder.counts().values()):
+                try:
+                    self.write_recording()
+                    step_line('wrote the partial recording.mcap')
+                except Exception as error:  # noqa: BLE001 - best effort while failing
+                    step_line(f'could not write the partial recording: {error!r}')
+        if self.session is not None:
+            try:
+                self.session.close()
+            except Exception as error:  # noqa: BLE001 - keep stopping the processes
+                step_line(f'closing the ROS session failed: {error!r}')
+            self.session = None
+        if self.group is not None:
+            self.group.stop_all()
+            alive = self.group.alive()
+            if alive:
+                step_line(f'processes still alive after stopping: {alive}')
+        if self.domain_id is not None:
+            removed = cleanup_fastdds_shm([self.domain_id], since=self.start_time,
+                                          min_age=0.0)
+            if removed:
+                step_line(f'removed {len(removed)} Fast DDS shared-memory files of the run')
+            left = _port_files_of(self.domain_id)
+            if left:
+                step_line(f'Fast DDS files of domain {self.domain_id} still in use: '
+                          f'{_holders(left)}')
+            if self.owns_domain:
+                release_domain_id(self.domain_id)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run one pour and return its exit status (see the module docstring)."""
+    previous = {sig: signal.signal(sig, _raise_interrupted)
+                for sig in (signal.SIGINT, signal.SIGTERM)}
+    pour = Pour(args)
+    code = EXIT_ERROR
+    try:
+        pour.start()
+        pour.connect()
+        pour.run_scenario()
+        code = pour.evaluate()
+    except Interrupted as interrupt:
+        step_line(f'interrupted by {interrupt}: stopping every process')
+        code = 128 + interrupt.signum
+    except Exception as error:  # noqa: BLE001 - every failure ends in a clean shutdown
+        step_line(f'FAILED: {error}')
+        code = EXIT_ERROR
+    finally:
+        # A second signal must not cut the clean-up short; it stays bounded (stop timeouts).
+        for sig in previous:
+            signal.signal(sig, signal.SIG_IGN)
+        try:
+            pour.shutdown()
+        finally:
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
+    step_line(f'done in {time.monotonic() - pour.wall_start:.1f} s, exit status {code}')
+    return code
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``slosh-pour`` and ``ros2 run slosh_bringup pour``."""
+    args = build_parser().parse_args(argv)
+    if args.gains is None and args.seed < 0:
+        build_parser().error('--seed must be >= 0')
+    if args.hold_time < 0:
+        build_parser().error('--hold-time must be >= 0')
+    return run(args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,366 @@
+"""The pour's scenario as ROS calls: tune (or set gains), reset, tilt forward, hold, tilt back.
+
+Every step prints a progress line and returns its numbers. Waits poll with wall-clock
+deadlines and watch the node processes; a plant time that stops advancing is reported as a
+stall instead of waiting out the whole deadline.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+from rclpy.action import ActionClient
+from rclpy.parameter import Parameter, parameter_value_to_python
+from rclpy.parameter_client import AsyncParameterClient
+
+from slosh_bringup.progress import ProgressBar, step_line
+from slosh_bringup.recorder import Recorder
+from slosh_bringup.ros_session import RosSession, Watchdog
+from slosh_msgs.action import Tilt
+from slosh_msgs.msg import TuneProgress
+from slosh_msgs.srv import ResetPlant, TunePID
+
+__all__ = ['CONTROLLER', 'PourClients', 'ScenarioOptions', 'StepRecord', 'run_scenario']
+
+CONTROLLER = '/slosh_controller'
+DIRECTION_NAMES = {Tilt.Goal.FORWARD: 'forward', Tilt.Goal.BACKWARD: 'backward'}
+
+
+@dataclass(frozen=True)
+class ScenarioOptions:
+    """What the scenario does and how long it waits (wall seconds unless noted)."""
+
+    seed: int = 1
+    gains: tuple[float, float, float] | None = None
+    """(p, i, d) to set instead of tuning."""
+    hold_time: float = 3.0
+    """Plant seconds at -eta_c between the tilts."""
+    tune_max_evaluations: int = 0
+    tune_time_budget: float = 0.0
+    tune_timeout: float = 1800.0
+    service_timeout: float = 30.0
+    tilt_timeout: float = 900.0
+    stall_timeout: float = 20.0
+    """Wall seconds without plant-time progress before a step fails as stalled."""
+
+
+@dataclass
+class StepRecord:
+    """Numbers of one scenario step."""
+
+    name: str
+    wall_start: float
+    wall_elapsed: float = 0.0
+    plant_start: float | None = None
+    plant_end: float | None = None
+    details: dict[str, Any] = field(default_factory=dict)
+
+
+class PourClients:
+    """The clients of the scenario, on the session's node.
+
+    Parameters
+    ----------
+    session : RosSession
+        The orchestrator's node and executor.
+    """
+
+    def __init__(self, session: RosSession) -> None:
+        node = session.node
+        self.session = session
+        self.tune = node.create_client(TunePID, '/slosh_tuner/tune_pid')
+        self.reset = node.create_client(ResetPlant, '/slosh_plant_sim/reset')
+        self.tilt = ActionClient(node, Tilt, f'{CONTROLLER}/tilt')
+        self.controller_parameters = AsyncParameterClient(node, CONTROLLER)
+        self.latest_progress: TuneProgress | None = None
+        self._progress_sub = node.create_subscription(
+            TuneProgress, '/slosh_tuner/progress', self._on_progress, 10)
+
+    def destroy(self) -> None:
+        """Destroy the action client.
+
+        ``Node.destroy_node`` leaves it, and with it the DDS participant and its
+        shared-memory files, alive.
+        """
+        self.tilt.destroy()
+
+    def _on_progress(self, msg: TuneProgress) -> None:
+        self.latest_progress = msg
+
+    def get_controller_parameters(self, names: list[str], timeout: float,
+                                  check: Any = None) -> dict[str, Any]:
+        """Return the controller's parameters by name (Python values)."""
+        future = self.controller_parameters.get_parameters(names)
+        response = self.session.result(future, timeout,
+                                       f'{CONTROLLER} get_parameters {names}', check)
+        return {name: parameter_value_to_python(value)
+                for name, value in zip(names, response.values)}
+
+
+def _plant_clock(recorder: Recorder, watchdog: Watchdog, stall_timeout: float, what: str):
+    """Return a check that fails when the plant time has not advanced for ``stall_timeout``."""
+    def check() -> None:
+        watchdog.check()
+        idle = time.monotonic() - recorder.latest_plant_time_wall
+        if idle > stall_timeout:
+            raise RuntimeError(
+                f'{what}: plant time stopped at {recorder.plant_time} s for {idle:.0f} s of '
+                'wall time (is slosh_plant_sim stepping and slosh_controller answering?)')
+    return check
+
+
+def _tune(clients: PourClients, options: ScenarioOptions, watchdog: Watchdog,
+          record: StepRecord) -> tuple[float, float, float]:
+    request = TunePID.Request(seed=options.seed, apply_to=CONTROLLER,
+                              max_evaluations=options.tune_max_evaluations,
+                              time_budget=options.tune_time_budget)
+    step_line(f'1/5 tuning the PID gains (TunePID, seed {options.seed}, apply_to '
+              f"'{CONTROLLER}')")
+    future = clients.tune.call_async(request)
+    bar = ProgressBar('tuning', plain_interval=5.0)
+    deadline = time.monotonic() + options.tune_timeout
+    try:
+        while not future.done():
+            watchdog.check()
+            clients.session.check()
+            if time.monotonic() > deadline:
+                raise TimeoutError(f'slosh_tuner: no TunePID response within '
+                                   f'{options.tune_timeout:g} s')
+            progress = clients.latest_progress
+            if progress is not None:
+                fraction = (progress.evaluations / options.tune_max_evaluations
+                            if options.tune_max_evaluations else
+                            progress.elapsed / options.tune_time_budget
+                            if options.tune_time_budget else None)
+                best = progress.best_settling_time
+                bar.update(fraction, f'{progress.evaluations} evaluations '
+                           f'({progress.feasible_evaluations} feasible), best settling '
+                           f'{best:.3f} s, {progress.elapsed:.1f} s')
+            time.sleep(0.02)
+    finally:
+        bar.close()
+    if future.exception() is not None:
+        raise RuntimeError(f'TunePID failed: {future.exception()!r}')
+    response = future.result()
+    details = tune_details(response)
+    record.details.update(details)
+    if not response.success:
+        message = response.message
+        if len(message) > 400:
+            message = message[:400] + ' ... (the full text is in summary.json)'
+        raise RuntimeError(f'slosh_tuner: tuning failed: {message}')
+    if not response.applied:
+        raise RuntimeError(f'slosh_tuner: gains not applied to {CONTROLLER}: '
+                           f'{response.apply_message}')
+    step_line(f'    tuned p = {response.p:.4f}, i = {response.i:.4f}, d = {response.d:.4f} '
+              f'in {response.elapsed:.1f} s, {response.evaluations} evaluations '
+              f'({response.feasible_evaluations} feasible); applied: {response.apply_message}')
+    return response.p, response.i, response.d
+
+
+def _report(report: Any) -> dict[str, Any]:
+    return {
+        'feasible': bool(report.feasible),
+        'settling_time': _finite_or_none(report.settling_time),
+        'max_abs_eta': float(report.max_abs_eta),
+        'max_abs_tank_angle': float(report.max_abs_tank_angle),
+        'max_abs_generalized_force': [float(v) for v in report.max_abs_generalized_force],
+    }
+
+
+def _finite_or_none(value: float) -> float | None:
+    return float(value) if math.isfinite(value) else None
+
+
+def tune_details(response: TunePID.Response) -> dict[str, Any]:
+    """Return the numbers of a TunePID response as JSON-ready values."""
+    reports = ('linear', 'nonlinear_forward', 'nonlinear_backward', 'paper_linear',
+               'paper_nonlinear_forward', 'paper_nonlinear_backward')
+    return {
+        'success': bool(response.success), 'message': response.message,
+        'p': response.p, 'i': response.i, 'd': response.d,
+        'elapsed': response.elapsed, 'evaluations': int(response.evaluations),
+        'feasible_evaluations': int(response.feasible_evaluations),
+        'applied': bool(response.applied), 'apply_message': response.apply_message,
+        **{name: _report(getattr(response, name)) for name in reports},
+    }
+
+
+def _set_gains(clients: PourClients, gains: tuple[float, float, float],
+               options: ScenarioOptions, watchdog: Watchdog) -> None:
+    p, i, d = gains
+    step_line(f'1/5 setting the gains p = {p:g}, i = {i:g}, d = {d:g} on {CONTROLLER} '
+              '(--gains: no tuning)')
+    parameters = [Parameter(f'gains.{name}', Parameter.Type.DOUBLE, float(value))
+                  for name, value in zip('pid', gains)]
+    future = clients.controller_parameters.set_parameters_atomically(parameters)
+    response = clients.session.result(future, options.service_timeout,
+                                      f'{CONTROLLER} set_parameters_atomically', watchdog.check)
+    if not response.result.successful:
+        raise RuntimeError(f'{CONTROLLER} rejected the gains: {response.result.reason}')
+
+
+def _reset(clients: PourClients, options: ScenarioOptions, watchdog: Watchdog,
+           record: StepRecord) -> None:
+    step_line('2/5 resetting the plant to the Section IV initial values (ResetPlant, empty '
+              'arrays)')
+    future = clients.reset.call_async(ResetPlant.Request())
+    response = clients.session.result(future, options.service_timeout,
+                                      '/slosh_plant_sim/reset', watchdog.check)
+    record.details['message'] = response.message
+    if not response.success:
+        raise RuntimeError(f'slosh_plant_sim: reset failed: {response.message}')
+    step_line(f'    {response.message}')
+
+
+def _tilt(clients: PourClients, direction: int, number: int, options: ScenarioOptions,
+          recorder: Recorder, watchdog: Watchdog, record: StepRecord) -> None:
+    name = DIRECTION_NAMES[direction]
+    step_line(f'{number}/5 tilting {name} (/slosh_controller/tilt, default goal)')
+    check = _plant_clock(recorder, watchdog, options.stall_timeout, f'tilt {name}')
+    latest: dict[str, Any] = {}
+    goal = Tilt.Goal(direction=direction)
+    send = clients.tilt.send_goal_async(
+        goal, feedback_callback=lambda message: latest.__setitem__('feedback', message.feedback))
+    handle = clients.session.result(send, options.service_timeout,
+                                    f'the {name} tilt goal to be accepted', check)
+    if not handle.accepted:
+        raise RuntimeError(f'slosh_controller rejected the {name} tilt goal')
+    record.plant_start = recorder.plant_time
+    result_future = handle.get_result_async()
+    bar = ProgressBar(f'tilt {name}')
+    first_error: float | None = None
+    deadline = time.monotonic() + options.tilt_timeout
+    try:
+        while not result_future.done():
+            check()
+            clients.session.check()
+            if time.monotonic() > deadline:
+                raise TimeoutError(f'slosh_controller: the {name} tilt gave no result within '
+                                   f'{options.tilt_timeout:g} s')
+            feedback = latest.get('feedback')
+            if feedback is not None:
+                if first_error is None and abs(feedback.tank_error) > 0.0:
+                    first_error = abs(feedback.tank_error)
+                fraction = 1.0 - abs(feedback.tank_error) / first_error if first_error else 0.0
+                bar.update(fraction, f't = {feedback.phase_time:6.3f} s  q_t = '
+                           f'{feedback.tank_angle:+.4f} rad  error {feedback.tank_error:+.2e}')
+            time.sleep(0.01)
+        feedback = latest.get('feedback')
+        if feedback is not None:
+            bar.update(1.0 - abs(feedback.tank_error) / first_error if first_error else 1.0,
+                       f't = {feedback.phase_time:6.3f} s  q_t = {feedback.tank_angle:+.4f} '
+                       f'rad  error {feedback.tank_error:+.2e}', force=True)
+    finally:
+        bar.close()
+    wrapped = result_future.result()
+    result = wrapped.result
+    record.plant_end = recorder.plant_time
+    record.details.update({
+        'status': int(wrapped.status), 'success': bool(result.success),
+        'message': result.message, 'max_abs_tank_angle': result.max_abs_tank_angle,
+        'max_abs_generalized_force': [float(v) for v in result.max_abs_generalized_force],
+        'torque_limits_held': bool(result.torque_limits_held),
+        'final_tank_error': result.final_tank_error,
+        'settle_time': _finite_or_none(result.settle_time),
+    })
+    step_line(f'    {name}: success {result.success}, settle time {result.settle_time:.3f} s, '
+              f'final tank error {result.final_tank_error:+.2e} rad, max |q_t| '
+              f'{result.max_abs_tank_angle:.4f} rad: {result.message}')
+
+
+def _hold(options: ScenarioOptions, recorder: Recorder, watchdog: Watchdog,
+          record: StepRecord) -> None:
+    step_line(f'4/5 holding at -eta_c for {options.hold_time:g} s of plant time (stands in '
+              'for the outpouring phase)')
+    check = _plant_clock(recorder, watchdog, options.stall_timeout, 'hold')
+    start = recorder.plant_time or 0.0
+    record.plant_start = start
+    bar = ProgressBar('hold')
+    try:
+        def held() -> bool:
+            elapsed = (recorder.plant_time or 0.0) - start
+            bar.update(elapsed / options.hold_time if options.hold_time else 1.0,
+                       f'{elapsed:6.3f} / {options.hold_time:g} s')
+            return elapsed >= options.hold_time
+        recorder_session_wait(held, options, check)
+    finally:
+        bar.close()
+    record.plant_end = recorder.plant_time
+
+
+def recorder_session_wait(predicate: Any, options: ScenarioOptions, check: Any) -> None:
+    """Poll ``predicate`` every 10 ms, calling ``check``, within ``options.tilt_timeout``."""
+    deadline = time.monotonic() + options.tilt_timeout
+    while not predicate():
+        check()
+        if time.monotonic() > deadline:
+            raise TimeoutError(f'no progress within {options.tilt_timeout:g} s')
+        time.sleep(0.01)
+
+
+def run_scenario(clients: PourClients, recorder: Recorder, watchdog: Watchdog,
+                 options: ScenarioOptions) -> list[StepRecord]:
+    """Run the five steps and return their records.
+
+    Parameters
+    ----------
+    clients : PourClients
+        Ready clients (see :mod:`slosh_bringup.readiness`).
+    recorder : Recorder
+        Subscribed; it starts keeping messages right before the reset.
+    watchdog : Watchdog
+        Watches the node processes.
+    options : ScenarioOptions
+        What to do.
+
+    Returns
+    -------
+    list of StepRecord
+        ``tune`` (or ``set_gains``), ``reset``, ``forward``, ``hold``, ``backward``.
+    """
+    records: list[StepRecord] = []
+
+    def begin(name: str) -> StepRecord:
+        record = StepRecord(name, wall_start=time.monotonic(), plant_start=recorder.plant_time)
+        records.append(record)
+        return record
+
+    def end(record: StepRecord) -> None:
+        record.wall_elapsed = time.monotonic() - record.wall_start
+        if record.plant_end is None:
+            record.plant_end = recorder.plant_time
+
+    record = begin('tune' if options.gains is None else 'set_gains')
+    if options.gains is None:
+        gains = _tune(clients, options, watchdog, record)
+    else:
+        _set_gains(clients, options.gains, options, watchdog)
+        gains = options.gains
+    in_force = clients.get_controller_parameters(
+        ['gains.p', 'gains.i', 'gains.d', 'torque_limits'], options.service_timeout,
+        watchdog.check)
+    record.details['gains_requested'] = dict(zip('pid', map(float, gains)))
+    record.details['controller_parameters'] = {
+        k: (list(v) if isinstance(v, (list, tuple)) or hasattr(v, 'tolist') else v)
+        for k, v in in_force.items()}
+    end(record)
+
+    recorder.start()
+    record = begin('reset')
+    _reset(clients, options, watchdog, record)
+    end(record)
+    for direction, number in ((Tilt.Goal.FORWARD, 3), (None, 4), (Tilt.Goal.BACKWARD, 5)):
+        if direction is None:
+            record = begin('hold')
+            _hold(options, recorder, watchdog, record)
+        else:
+            record = begin(DIRECTION_NAMES[direction])
+            _tilt(clients, direction, number, options, recorder, watchdog, record)
+        end(record)
+    recorder.stop()
+    return records
+

@@ -1,0 +1,272 @@
+"""End-to-end tests of ``slosh-pour`` in real processes (plant, controller, tuner, recorder).
+
+The pour allocates its own ROS domain (the session's is locked by this process, so it gets
+another one). Every process a test starts carries a unique ``SLOSH_POUR_TEST`` token in its
+environment, inherited by the nodes the pour starts, so orphans are found however they
+escaped. While ``slosh_tuner.node`` does not exist, the tests use ``fake_tuner.py`` (it
+applies the paper's gains); the tuning test is skipped then.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import re
+import shutil
+import signal
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from slosh_bringup.processes import (
+    ManagedProcess,
+    domain_of_port,
+    find_processes_with_env,
+    wait_until,
+)
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+HERE = Path(__file__).resolve().parent
+FAKE_TUNER = HERE / 'fake_tuner.py'
+TOKEN_ENV = 'SLOSH_POUR_TEST'
+PAPER_PID = ('1.8566', '0.5634', '2.4191')
+JOINT_NAMES = ['arm_joint_1', 'arm_joint_2', 'tank_joint']
+TOPICS = ('/joint_states', '/effort_controller/commands', '/slosh_plant_sim/liquid_state',
+          '/slosh_controller/status', '/clock')
+CONTRACT_PHASE_KEYS = {'max_abs_eta', 'min_tank_angle', 'max_tank_angle',
+                       'max_abs_generalized_force', 'settling_time', 'spilled'}
+EXPECTED_FIGURES = 21  # 10 per phase (Figs. 3-12 or 3-7, 10-14) and the overview
+POUR_TIMEOUT = 900.0
+
+
+def _real_tuner() -> bool:
+    return importlib.util.find_spec('slosh_tuner.node') is not None
+
+
+def _tuner_args() -> list[str]:
+    return [] if _real_tuner() else ['--tuner-executable', f'{sys.executable} {FAKE_TUNER}']
+
+
+def _pour_argv(out: Path, *extra: str) -> list[str]:
+    script = shutil.which('slosh-pour')
+    head = [script] if script else [sys.executable, '-m', 'slosh_bringup.pour']
+    return [*head, '--out', str(out), *extra]
+
+
+def _start(argv: list[str], tmp_path: Path, token: str) -> ManagedProcess:
+    env = dict(os.environ)
+    env[TOKEN_ENV] = token
+    env.pop('ROS_DOMAIN_ID', None)
+    return ManagedProcess(argv, env=env, log_path=tmp_path / 'pour.log', name='pour').start()
+
+
+def _orphans(token: str) -> list[int]:
+    return find_processes_with_env(TOKEN_ENV, token)
+
+
+def _domain(log: str) -> int:
+    match = re.search(r'ROS_DOMAIN_ID (\d+)', log)
+    assert match, f'the pour did not report its domain:\n{log}'
+    return int(match.group(1))
+
+
+def _port_files_of(domain: int) -> list[str]:
+    found = []
+    for name in os.listdir('/dev/shm'):
+        match = re.match(r'^(?:sem\.)?fastrtps_port(\d+)', name)
+        if match and domain_of_port(int(match.group(1))) == domain:
+            found.append(name)
+    return found
+
+
+def _finish(process: ManagedProcess, token: str, timeout: float) -> int:
+    try:
+        code = process.wait(timeout)
+        assert code is not None, f'the pour did not end within {timeout:g} s:\n' \
+                                 f'{process.log_text()[-3000:]}'
+        return code
+    finally:
+        process.stop()
+        try:
+            wait_until(lambda: not _orphans(token), 10.0, 'the processes of the pour to exit')
+        except TimeoutError:
+            leftovers = _orphans(token)
+            for pid in leftovers:
+                os.kill(pid, signal.SIGKILL)
+            pytest.fail(f'processes outlived the pour: {leftovers}')
+
+
+def _check_png(path: Path) -> None:
+    import matplotlib.image as mpimg
+    data = path.read_bytes()
+    assert data[:8] == b'\x89PNG\r\n\x1a\n', f'{path.name} is not a PNG'
+    assert len(data) > 10_000, f'{path.name} is only {len(data)} bytes'
+    image = mpimg.imread(path)
+    height, width = image.shape[:2]
+    assert height >= 300 and width >= 400, f'{path.name} is {width}x{height}'
+    assert np.ptp(image[..., :3]) > 0.1, f'{path.name} is blank'
+
+
+def _check_recording(path: Path, summary: dict) -> None:
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    counts = dict.fromkeys(TOPICS, 0)
+    stamps = []
+    names = set()
+    with open(path, 'rb') as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        assert reader.get_header().profile == 'ros2'
+        for schema, channel, message, msg in reader.iter_decoded_messages():
+            assert (schema.encoding, channel.message_encoding) == ('ros2msg', 'cdr')
+            counts[channel.topic] += 1
+            if channel.topic == '/joint_states':
+                names.add(tuple(msg.name))
+                stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+                assert message.publish_time == stamp
+                stamps.append(stamp * 1e-9)
+    assert names == {tuple(JOINT_NAMES)}, f'recorded joint names {names}'
+    assert counts == summary['recording']['messages'], (counts, summary['recording'])
+    steps = round((max(stamps) - min(stamps)) / 1e-3) + 1
+    unique = len(set(stamps))
+    # Lockstep: one state per 1 ms step (a republished state while the plant waits repeats a
+    # stamp); every step answered by one command and one status.
+    assert unique >= 0.99 * steps, f'{unique} distinct stamps for {steps} steps'
+    assert counts['/joint_states'] <= 1.02 * steps + 50
+    for topic in TOPICS[1:]:
+        assert counts[topic] >= 0.97 * counts['/joint_states'], (topic, counts)
+
+
+def _check_summary(summary: dict, tuned: bool) -> None:
+    assert set(summary) >= {'gains', 'tuning', 'forward', 'backward', 'spilled',
+                            'constraints_held', 'paper_gains'}
+    assert set(summary['gains']) == {'p', 'i', 'd'}
+    if tuned:
+        assert summary['tuning']['elapsed'] >= 0.0
+        assert summary['tuning']['evaluations'] >= 1
+    else:
+        assert summary['tuning'] is None
+        assert [summary['gains'][k] for k in 'pid'] == pytest.approx(
+            [float(v) for v in PAPER_PID])
+    eta_c = summary['eta_c']
+    assert eta_c == pytest.approx(0.404)
+    for phase in ('forward', 'backward'):
+        data = summary[phase]
+        assert set(data) >= CONTRACT_PHASE_KEYS, phase
+        assert len(data['max_abs_generalized_force']) == 3
+        assert data['spilled'] is False
+        assert 0.0 < data['max_abs_eta'] <= eta_c
+        assert -eta_c <= data['min_tank_angle'] <= data['max_tank_angle'] <= eta_c
+        assert all(u <= limit for u, limit in zip(data['max_abs_generalized_force'],
+                                                  summary['torque_limits']))
+        assert summary['actions'][phase]['success'] is True
+    # The forward tilt really tilts: q_t reaches most of the way to -eta_c.
+    assert summary['forward']['min_tank_angle'] < -0.9 * eta_c
+    assert summary['spilled'] is False
+    assert summary['constraints_held'] is True
+    paper = summary['paper_gains']
+    assert paper is not None and set(paper['forward']) >= CONTRACT_PHASE_KEYS
+    assert paper['constraints_held'] is True
+
+
+def _check_run(out: Path, code: int, log: str, tuned: bool) -> dict:
+    assert code == 0, f'exit status {code}:\n{log[-4000:]}'
+    summary = json.loads((out / 'summary.json').read_text())
+    _check_summary(summary, tuned)
+    figures = sorted((out / 'figures').glob('*.png'))
+    assert len(figures) == EXPECTED_FIGURES, [f.name for f in figures]
+    assert sorted(summary['figures']) == [f.name for f in figures]
+    for figure in figures:
+        _check_png(figure)
+    _check_recording(out / 'recording.mcap', summary)
+    for node in ('slosh_plant_sim', 'slosh_controller', 'slosh_tuner'):
+        assert (out / 'logs' / f'{node}.log').is_file(), node
+    assert 'verdict' in log and 'PASS' in log
+    assert not _port_files_of(_domain(log)), 'Fast DDS port files of the run remain'
+    return summary
+
+
+def test_pour_with_paper_gains(tmp_path: Path) -> None:
+    token = uuid.uuid4().hex
+    out = tmp_path / 'run'
+    start = time.monotonic()
+    process = _start(_pour_argv(out, '--gains', *PAPER_PID, *_tuner_args()), tmp_path, token)
+    code = _finish(process, token, POUR_TIMEOUT)
+    _check_run(out, code, process.log_text(), tuned=False)
+    print(f'pour with --gains: {time.monotonic() - start:.1f} s wall')
+
+
+def test_pour_with_tuning(tmp_path: Path) -> None:
+    if not _real_tuner():
+        pytest.skip('blocked on slosh_tuner.node (the real tuner), which does not exist yet')
+    token = uuid.uuid4().hex
+    out = tmp_path / 'run'
+    process = _start(_pour_argv(out, '--seed', '1'), tmp_path, token)
+    code = _finish(process, token, POUR_TIMEOUT)
+    summary = _check_run(out, code, process.log_text(), tuned=True)
+    assert summary['tuning']['applied'] is True
+
+
+def test_sigint_mid_run_stops_everything(tmp_path: Path) -> None:
+    token = uuid.uuid4().hex
+    out = tmp_path / 'run'
+    process = _start(_pour_argv(out, '--gains', *PAPER_PID, *_tuner_args()), tmp_path, token)
+    try:
+        wait_until(lambda: 'tilting forward' in process.log_text() or not process.running(),
+                   120.0, 'the pour to start the forward tilt')
+    except TimeoutError:
+        process.stop()
+        raise
+    assert process.running(), process.log_text()[-3000:]
+    os.kill(process.pid, signal.SIGINT)  # Ctrl-C reaches the script; its children have
+    sent = time.monotonic()              # their own sessions
+    code = _finish(process, token, 20.0)
+    elapsed = time.monotonic() - sent
+    log = process.log_text()
+    assert code == 128 + signal.SIGINT, f'exit status {code}:\n{log[-3000:]}'
+    assert elapsed < 15.0, f'took {elapsed:.1f} s to stop'
+    assert 'interrupted by SIGINT' in log
+    assert not _port_files_of(_domain(log)), 'Fast DDS port files of the run remain'
+
+
+def test_sigterm_before_ready_stops_everything(tmp_path: Path) -> None:
+    token = uuid.uuid4().hex
+    process = _start(_pour_argv(tmp_path / 'run', '--gains', *PAPER_PID, *_tuner_args()),
+                     tmp_path, token)
+    wait_until(lambda: 'started slosh_tuner' in process.log_text() or not process.running(),
+               60.0, 'the pour to start its nodes')
+    os.kill(process.pid, signal.SIGTERM)
+    code = _finish(process, token, 20.0)
+    assert code == 128 + signal.SIGTERM, process.log_text()[-3000:]
+
+
+def test_node_that_exits_at_once_is_named(tmp_path: Path) -> None:
+    token = uuid.uuid4().hex
+    failing = f"{sys.executable} -c 'import sys; print(\"plant broke\"); sys.exit(3)'"
+    start = time.monotonic()
+    process = _start(_pour_argv(tmp_path / 'run', '--gains', *PAPER_PID, *_tuner_args(),
+                                '--plant-executable', failing), tmp_path, token)
+    code = _finish(process, token, 120.0)
+    log = process.log_text()
+    assert code == 2, log
+    assert 'slosh_plant_sim exited early with status 3' in log, log
+    assert 'slosh_plant_sim.log' in log and 'plant broke' in log, log
+    assert time.monotonic() - start < 60.0
+
+
+def test_node_that_never_comes_up_is_named(tmp_path: Path) -> None:
+    token = uuid.uuid4().hex
+    process = _start(_pour_argv(tmp_path / 'run', '--gains', *PAPER_PID,
+                                '--startup-timeout', '5', '--tuner-executable',
+                                f"{sys.executable} -c 'import time; time.sleep(600)'"),
+                     tmp_path, token)
+    code = _finish(process, token, 120.0)
+    log = process.log_text()
+    assert code == 2, log
+    assert ('slosh_tuner never came up within 5 s: service /slosh_tuner/tune_pid not '
+            'available') in log, log

@@ -1,0 +1,121 @@
+"""Unit tests of the pour's ROS-free parts: message definitions, summary, analysis, CLI."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from slosh_bringup.analysis import PhaseWindow, RunSeries, phase_metrics
+from slosh_bringup.message_definitions import (
+    SEPARATOR,
+    full_definition,
+    ros2msg_dependencies,
+)
+from slosh_bringup.nodes import NODES, node_command
+from slosh_bringup.pour import build_parser
+from slosh_bringup.recorder import RECORDED_TOPICS, stamp_ns
+from slosh_bringup.summary import format_table, json_ready, write_summary
+
+
+def test_dependencies_skip_constants_and_primitives() -> None:
+    text = ('uint8 IDLE=0\nstd_msgs/Header header  # c\nfloat64[3] x\nConstraintReport r\n'
+            'string<=5 s\nbuiltin_interfaces/Time[] t\n')
+    assert ros2msg_dependencies(text, 'slosh_msgs') == [
+        'std_msgs/Header', 'slosh_msgs/ConstraintReport', 'builtin_interfaces/Time']
+
+
+@pytest.mark.parametrize('topic', RECORDED_TOPICS, ids=lambda t: t.name)
+def test_full_definitions_decode_with_mcap_ros2(topic) -> None:
+    from mcap_ros2._dynamic import generate_dynamic
+    text = full_definition(topic.type_name)
+    decoders = generate_dynamic(topic.type_name, text)
+    assert topic.type_name in decoders
+    if topic.stamped and topic.type_name != 'rosgraph_msgs/msg/Clock':
+        assert f'{SEPARATOR}\nMSG: std_msgs/Header\n' in text
+        assert f'{SEPARATOR}\nMSG: builtin_interfaces/Time\n' in text
+        assert text.count('MSG: builtin_interfaces/Time') == 1
+
+
+def test_stamp_of_serialized_joint_state() -> None:
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+    msg = JointState(name=['a'], position=[1.0])
+    msg.header.stamp.sec, msg.header.stamp.nanosec = 12, 345_000_000
+    assert stamp_ns(serialize_message(msg)) == 12_345_000_000
+
+
+def test_node_command_uses_overrides_and_ros_args() -> None:
+    plant = NODES[0]
+    assert node_command(plant, ['-p', 'a:=1'], override="python -c 'x'") == [
+        'python', '-c', 'x', '--ros-args', '-p', 'a:=1']
+    assert node_command(plant, [], use_ros2cli=True)[1:] == [
+        'run', 'slosh_plant_sim', 'plant_sim', '--ros-args']
+    assert node_command(plant, [], use_ros2cli=False)[0].endswith('slosh-plant-sim')
+
+
+def test_parser_defaults_and_modes() -> None:
+    args = build_parser().parse_args([])
+    assert (args.clock_mode, args.seed, args.hold_time, args.gains) == ('lockstep', 1, 3.0,
+                                                                        None)
+    assert build_parser().parse_args(['--realtime']).clock_mode == 'realtime'
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(['--realtime', '--lockstep'])
+
+
+def _series(n: int = 2001, eta_peak: float = 0.3, saturate: bool = False) -> RunSeries:
+    t = np.arange(n) * 1e-3
+    q_t = -0.4 * (1.0 - np.exp(-t / 0.2))
+    q = np.stack([np.full(n, 1.0), np.full(n, -1.0), q_t - 0.0], axis=1)
+    eta = eta_peak * np.sin(np.pi * t / t[-1]) ** 2 - q_t * 0
+    saturated = np.zeros((n, 3), bool)
+    saturated[5, 2] = saturate
+    return RunSeries(
+        joint_names=['arm_joint_1', 'arm_joint_2', 'tank_joint'], t=t, q=q,
+        effort=np.zeros((n, 3)), status_t=t, phase=np.ones(n, int), phase_time=t,
+        tank_reference=np.full(n, -0.404), tracking_error=np.full((n, 3), 1e-3),
+        generalized_force=np.ones((n, 3)), saturated=saturated, liquid_t=t,
+        liquid_angle=eta + q_t, eta=eta, spilling=np.zeros(n, bool),
+        spill_episodes=np.zeros(n, int), joint_state_messages=n)
+
+
+def test_phase_metrics_of_a_clean_phase() -> None:
+    series = _series()
+    window = PhaseWindow('forward', 0.0, math.inf, 0.404)
+    metrics = phase_metrics(series, window, 0.404, (10.0, 10.0, 10.0))
+    assert metrics['max_abs_eta'] == pytest.approx(0.3, rel=1e-3)
+    assert metrics['min_tank_angle'] == pytest.approx(series.q[-1, 2])
+    assert metrics['max_abs_generalized_force'] == [1.0, 1.0, 1.0]
+    assert metrics['tracking_rms']['arm'] == pytest.approx(1e-3)
+    assert metrics['constraints_held'] and not metrics['spilled']
+    # eta(inf) = -q_t(end) ~ 0.4: eta ends at 0 there, so it never settled.
+    assert metrics['settling_time'] is None
+
+
+def test_saturation_or_spill_fails_the_phase() -> None:
+    window = PhaseWindow('forward', 0.0, math.inf, 0.404)
+    saturated = phase_metrics(_series(saturate=True), window, 0.404, (10.0, 10.0, 10.0))
+    assert not saturated['constraints']['torque'] and not saturated['constraints_held']
+    spilled = phase_metrics(_series(eta_peak=0.5), window, 0.404, (10.0, 10.0, 10.0))
+    assert spilled['spilled'] and not spilled['constraints']['eta']
+
+
+def test_summary_json_is_strict_and_table_readable(tmp_path) -> None:
+    phase = {'max_abs_eta': 0.39, 'min_tank_angle': -0.395, 'max_tank_angle': 0.01,
+             'max_abs_generalized_force': [154.3, 95.9, 1.3], 'settling_time': math.inf,
+             'spilled': False, 'constraints_held': True,
+             'tracking_rms': {'arm': 1e-4, 'tank': 0.1}}
+    summary = {'gains': {'p': 1.0, 'i': 2.0, 'd': 3.0}, 'tuning': None, 'forward': phase,
+               'backward': dict(phase, settling_time=2.5), 'spilled': False,
+               'constraints_held': True, 'paper_gains': None, 'eta_c': 0.404,
+               'torque_limits': [572.79, 191.69, 12.96], 'passed': True,
+               'value': np.float64(math.nan)}
+    path = write_summary(summary, tmp_path / 'summary.json')
+    loaded = json.loads(path.read_text())
+    assert loaded['forward']['settling_time'] is None and loaded['value'] is None
+    table = format_table(loaded)
+    assert 'not settled' in table and '2.500 s' in table and 'PASS' in table
+    assert 'skipped (--gains)' in table
+    assert json_ready((np.arange(2),)) == [[0, 1]]
