@@ -45,6 +45,10 @@ def build_parser() -> argparse.ArgumentParser:
                         help='linear model (default locked)')
     parser.add_argument('--skip-nonlinear', action='store_true',
                         help='skip the nonlinear verification')
+    parser.add_argument('--refine-evaluations', type=int, default=0,
+                        help='nonlinear refinement candidates (default 64)')
+    parser.add_argument('--skip-refinement', action='store_true',
+                        help="the paper's procedure only: no nonlinear refinement")
     parser.add_argument('--strict', action='store_true',
                         help='reject gains whose slowest mode oscillates; always verify')
     parser.add_argument('--apply', default='', metavar='NODE',
@@ -69,6 +73,8 @@ def make_request(args: argparse.Namespace):
     request.linear_model = args.model
     request.skip_nonlinear_verification = args.skip_nonlinear
     request.strict = args.strict
+    request.refine_evaluations = args.refine_evaluations
+    request.skip_refinement = args.skip_refinement
     request.apply_to = args.apply
     return request
 

@@ -13,7 +13,10 @@ messages):
    the fastest up to the paper's: the linear optimum typically sits on (8)'s boundary, where
    the nonlinear plant spills, so slower, better damped candidates must be in the pool too.
    A new best thus counts only if it passes the nonlinear runs;
-4. evaluate the paper's gains (1.8566, 2.4191, 0.5634) with the same checker.
+4. refine the verified winner on the nonlinear plant (:mod:`slosh_tuner.refinement`, the
+   project's step beyond the paper; ``skip_refinement`` turns it off): the winner is replaced
+   only by gains that pass the full verification and settle faster on the forward tilt;
+5. evaluate the paper's gains (1.8566, 2.4191, 0.5634) with the same checker.
 
 With ``strict`` the search also rejects gains whose slowest tank/liquid/integral mode
 oscillates, and the nonlinear checks run even if ``skip_nonlinear_verification`` is set.
@@ -31,6 +34,7 @@ import numpy as np
 from slosh_controller.closed_loop.linear import LINEAR_MODELS
 from slosh_model.parameters import ModelConfig, load_config
 from slosh_tuner.evaluation import LinearEvaluation, evaluate_linear, make_problem
+from slosh_tuner.refinement import RefinementSettings, refine
 from slosh_tuner.search import HistoryEntry, SearchSettings, random_search
 from slosh_tuner.verification import (
     ScenarioReport,
@@ -51,6 +55,9 @@ POOL_SIZE = 16
 MAX_ROUNDS = 4
 """Nonlinear verification rounds at most."""
 
+MAX_REFINE_EVALUATIONS = 4096
+"""Nonlinear refinement candidates a request may ask for (each costs two tilts)."""
+
 
 @dataclass(frozen=True)
 class TuneRequest:
@@ -67,6 +74,8 @@ class TuneRequest:
     linear_model: str = 'locked'
     skip_nonlinear_verification: bool = False
     strict: bool = False
+    refine_evaluations: int = 0
+    skip_refinement: bool = False
 
 
 def initial_box(config: ModelConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -84,6 +93,9 @@ def check_request(request: TuneRequest) -> str:
         return f'seed must be an integer >= 0, got {request.seed!r}'
     if request.max_evaluations < 0:
         return f'max_evaluations must be >= 0, got {request.max_evaluations}'
+    if not 0 <= request.refine_evaluations <= MAX_REFINE_EVALUATIONS:
+        return (f'refine_evaluations must lie in [0, {MAX_REFINE_EVALUATIONS}], '
+                f'got {request.refine_evaluations}')
     if not finite([request.time_budget]) or request.time_budget < 0.0:
         return f'time_budget must be finite and >= 0 s, got {request.time_budget}'
     for name in ('lower_bounds', 'upper_bounds', 'torque_limits'):
@@ -341,10 +353,24 @@ def tune(request: TuneRequest, config: ModelConfig | None = None, *,
                           paper_forward, paper_backward, elapsed=time.perf_counter() - start,
                           verified_candidates=verified, **common)
     best, forward, backward = winner
+    refined = ''
+    if not request.skip_refinement and not (should_stop and should_stop()):
+        began = time.perf_counter()
+        refinement = refine(problem, config, best, np.random.default_rng(request.seed),
+                            RefinementSettings(evaluations=request.refine_evaluations
+                                               or RefinementSettings.evaluations),
+                            verification)
+        timings['refinement'] = time.perf_counter() - began
+        if (refinement is not None
+                and refinement.forward.settling_time[0] < forward.settling_time[0]):
+            refined = (f'; refined on the nonlinear plant from '
+                       f'{forward.settling_time[0]:.3f} s')
+            best, forward, backward = refinement.f, refinement.forward, refinement.backward
+        say(f'refinement: {timings["refinement"]:.2f} s{refined or ", winner kept"}')
     linear = Report.from_linear(evaluate_linear(problem, best[None]))
     message = (f'tuned on the {request.linear_model} linear model and verified on the '
                f'nonlinear forward and backward tilts: settling time {linear.settling_time:.3f} '
-               f's linear, {forward.settling_time[0]:.3f} s nonlinear forward (paper: '
+               f's linear, {forward.settling_time[0]:.3f} s nonlinear forward{refined} (paper: '
                f'{paper_linear.settling_time:.3f} s, {paper_forward.settling_time:.3f} s)')
     return TuneResult(True, message, tuple(float(v) for v in best), linear,
                       Report.from_nonlinear(forward), Report.from_nonlinear(backward),

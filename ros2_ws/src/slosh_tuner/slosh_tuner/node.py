@@ -74,7 +74,9 @@ def request_from_msg(msg: TunePID.Request) -> tuple[TuneRequest | None, str]:
                           time_budget=float(msg.time_budget),
                           linear_model=msg.linear_model or 'locked',
                           skip_nonlinear_verification=bool(msg.skip_nonlinear_verification),
-                          strict=bool(msg.strict), **fields)
+                          strict=bool(msg.strict),
+                          refine_evaluations=int(msg.refine_evaluations),
+                          skip_refinement=bool(msg.skip_refinement), **fields)
     reason = check_request(request)
     return (None, reason) if reason else (request, '')
 

@@ -87,7 +87,22 @@ class SearchResult:
     elapsed: float = 0.0
 
 
-def random_search(problem: DesignProblem, lower: np.ndarray, upper: np.ndarray,
+Evaluator = Callable[[np.ndarray, float], tuple[np.ndarray, np.ndarray]]
+"""``evaluate(points (N, 3), threshold) -> (feasible (N,), settling_time (N,))``."""
+
+
+def linear_evaluator(problem: DesignProblem) -> Evaluator:
+    """Evaluate candidates on the linear closed loop: constraints (a)-(e), settling of eta.
+
+    ``threshold`` (s) skips constraint (e) for candidates slower than it (they cannot win).
+    """
+    def evaluate(points: np.ndarray, threshold: float) -> tuple[np.ndarray, np.ndarray]:
+        result = evaluate_linear(problem, points, torque_threshold=threshold)
+        return result.feasible, result.settling_time
+    return evaluate
+
+
+def random_search(problem: DesignProblem | Evaluator, lower: np.ndarray, upper: np.ndarray,
                   rng: np.random.Generator, settings: SearchSettings = SearchSettings(), *,
                   progress: Callable[[HistoryEntry], None] | None = None,
                   should_stop: Callable[[], bool] | None = None) -> SearchResult:
@@ -95,7 +110,8 @@ def random_search(problem: DesignProblem, lower: np.ndarray, upper: np.ndarray,
 
     Parameters
     ----------
-    problem : DesignProblem — the linear closed loop and its constraints.
+    problem : DesignProblem (the linear closed loop and its constraints), or any
+        :data:`Evaluator` (the design's nonlinear refinement uses one).
     lower, upper : (3,) arrays — the initial box in (f1, f2, f3), ``lower < upper``.
     rng : numpy Generator — the only source of randomness.
     settings : SearchSettings.
@@ -103,6 +119,7 @@ def random_search(problem: DesignProblem, lower: np.ndarray, upper: np.ndarray,
     should_stop : polled once per iteration; True stops the search (e.g. a shutdown).
     """
     start = time.perf_counter()
+    evaluate = linear_evaluator(problem) if isinstance(problem, DesignProblem) else problem
     lower = np.asarray(lower, dtype=float)
     upper = np.asarray(upper, dtype=float)
     centre = (lower + upper) / 2.0
@@ -132,16 +149,15 @@ def random_search(problem: DesignProblem, lower: np.ndarray, upper: np.ndarray,
         points = centre + half * rng.uniform(-1.0, 1.0, size=(count, 3))
         threshold = min(settings.slowest_of_interest,
                         archive_t[-1] if len(archive_t) >= settings.archive_size else np.inf)
-        result = evaluate_linear(problem, points, torque_threshold=threshold)
+        feasible, settling = evaluate(points, threshold)
         evaluations += count
-        feasible = result.feasible
         feasible_count += int(feasible.sum())
         if np.any(feasible):
             archive_f = np.concatenate([archive_f, points[feasible]])
-            archive_t = np.concatenate([archive_t, result.settling_time[feasible]])
+            archive_t = np.concatenate([archive_t, settling[feasible]])
             order = np.argsort(archive_t, kind='stable')[:settings.archive_size]
             archive_f, archive_t = archive_f[order], archive_t[order]
-        times = np.where(feasible, result.settling_time, np.inf)
+        times = np.where(feasible, settling, np.inf)
         index = int(np.argmin(times))
         if times[index] < best_time:
             candidate = points[index]
