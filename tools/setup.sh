@@ -101,4 +101,20 @@ for link in "$venv"/bin/slosh-*; do
     if [ -L "$link" ] && [ ! -e "$link" ]; then rm -f "$link"; fi
 done
 
+# 6. Compile the numba kernels once (numba caches them in __pycache__), so that no node or
+#    test pays for it. numba's cache does not notice changes in functions that a kernel
+#    calls from another file, so the whole cache is dropped whenever a kernel source changes.
+kernels_key=$(find "$ws/src" -name '_*kernel*.py' ! -path '*/build/*' -print0 | hash_files)
+if ! stamp_ok kernels "$kernels_key"; then
+    log "compiling the numba kernels"
+    find "$ws/src" -path '*__pycache__*' \( -name '*.nbi' -o -name '*.nbc' \) -delete
+    (
+        set +u
+        # shellcheck disable=SC1091
+        source "$root/env.sh" >/dev/null
+        python "$root/tools/warm_numba_cache.py"
+    )
+    stamp_write kernels "$kernels_key"
+fi
+
 log "ok"
