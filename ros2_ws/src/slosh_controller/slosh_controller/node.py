@@ -68,7 +68,8 @@ A JointState with a joint missing, a non-finite position or velocity of a mapped
 position/velocity arrays of another length than ``name``, or a stamp not newer than the last
 valid one is skipped: no command, counted in ``rejected_states``, logged (throttled). With no
 valid state for ``state_timeout`` wall s the node stops commanding (the robot's command
-timeout brakes), reports ``state_stale`` and resumes with the next valid state. A torque
+timeout brakes), reports ``state_stale`` and resumes with the next valid state, whatever its
+stamp (a restarted driver starts its clock again). A torque
 that is not finite or beyond the limits is never published.
 """
 
@@ -180,6 +181,7 @@ class ControllerNode(Node):
         self._stale = True
         self._ever_valid = False
         self._hold: PhaseReference | None = None
+        self._hold_tank_target: float | None = None
         self._hold_start_ns = 0
         self._job: _Job | None = None
         self._phase: TiltPhase | None = None
@@ -298,6 +300,7 @@ class ControllerNode(Node):
                 self.get_logger().info('joint states are back: commanding again')
                 if self._job is None:
                     self._hold = None
+                    self._hold_tank_target = None
             self._ever_valid = True
         # q_bar = (q1, q2, q_t) from the relative joint angles (joint_space.generalized_arm_tank).
         q_bar = np.array([theta[0], theta[1], theta[0] + theta[1] + theta[2]])
@@ -310,7 +313,11 @@ class ControllerNode(Node):
             self._end_job(_CANCELED, self._phase.outcome(False, 'canceled: holding the pose'))
         if job is None or self._job is None:
             if self._hold is None:
-                self._hold = fast_hold_reference(q_bar)
+                pose = q_bar.copy()
+                if self._hold_tank_target is not None:
+                    pose[2] = self._hold_tank_target
+                    self._hold_tank_target = None
+                self._hold = fast_hold_reference(pose)
                 self._hold_start_ns = stamp_ns
             reference, phase_time = self._hold, (stamp_ns - self._hold_start_ns) * 1e-9
         else:
@@ -384,8 +391,15 @@ class ControllerNode(Node):
                 max_abs_generalized_force=list(phase.max_abs_force)))
 
     def _end_job(self, status: str, outcome: TiltOutcome) -> None:
-        """End the running goal; the next cycle captures a hold at its state."""
+        """End the running goal; the next cycle captures a hold at its state.
+
+        After a goal that succeeded, the hold keeps the tank at the goal's target (the arm
+        where it is): the settle tolerance leaves q_t up to that far from it, and the hold's
+        PD removes the rest (with the liquid level its steady state is exact).
+        """
         job = self._job
+        self._hold_tank_target = (self._phase.request.target
+                                  if status == _SUCCEEDED and self._phase is not None else None)
         self._job = self._phase = self._reference = None
         self._hold = None
         if job is not None:
@@ -418,6 +432,9 @@ class ControllerNode(Node):
         age = time.monotonic() - self._last_valid_wall
         if not self._stale and age > self._settings.state_timeout:
             self._stale = True
+            # A driver that comes back may have restarted its clock (a new plant process
+            # starts at t = 0): the next valid state starts a new time base.
+            self._last_stamp_ns = None
             self.get_logger().warn(f'no valid joint state for {age:.3f} s (state_timeout '
                                    f'{self._settings.state_timeout:g} s): commanding stopped')
             if self._job is not None:
