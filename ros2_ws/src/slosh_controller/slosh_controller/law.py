@@ -197,7 +197,13 @@ class TiltLaw:
 
     def __post_init__(self) -> None:
         """Lay the settings out for the compiled law and start with a zero integral."""
+        self._lay_out()
+        self.reset()
+
+    def _lay_out(self) -> None:
+        """Arrange ``settings`` for the compiled law (again whenever they are replaced)."""
         s = self.settings
+        self._laid_out = s
         gains = [np.asarray(value, dtype=float) for value in (s.gains.p, s.gains.i, s.gains.d)]
         shape = np.broadcast_shapes(*(value.shape for value in gains))
         self._gains = np.stack([np.broadcast_to(value, shape).reshape(-1) for value in gains],
@@ -205,7 +211,6 @@ class TiltLaw:
         self._limits = np.asarray(s.torque_limits, dtype=float)
         self._anti_windup = ANTI_WINDUP_CODES[s.anti_windup]
         self._model_coefficients = chain_coefficients(self.system).kernel_arguments[:3]
-        self.reset()
 
     def reset(self) -> None:
         """Zero the integral of e_t: a phase starts (NOTES: eq. (4) integrates from t = 0)."""
@@ -227,6 +232,8 @@ class TiltLaw:
         LawOutput.
         """
         s = self.settings
+        if s is not self._laid_out:  # new settings take effect at this cycle
+            self._lay_out()
         arm = reference.arm(t)
         tank_command, tank_command_rate = reference.tank(t)
         batch = q_bar.shape[:-1]

@@ -28,8 +28,10 @@ Holding
 -------
 With no goal running the law holds the pose captured when the hold began
 (``law.hold_reference``: gravity compensation plus the inverse-dynamics PD, no PID): at the
-first valid state after start-up, after a goal ends (success, timeout, cancel) and after a
-stale period. A restarted controller thus holds where the robot is, without a torque jump.
+first valid state after start-up, after a goal ends without success (timeout, cancel,
+preemption) and after a stale period. A restarted controller thus holds where the robot is,
+without a torque jump. After a goal succeeds, the phase's law runs on instead (same
+references and integral): the tank keeps converging to the goal's target, as offline.
 
 Tilt goals
 ----------
@@ -181,7 +183,6 @@ class ControllerNode(Node):
         self._stale = True
         self._ever_valid = False
         self._hold: PhaseReference | None = None
-        self._hold_tank_target: float | None = None
         self._hold_start_ns = 0
         self._job: _Job | None = None
         self._phase: TiltPhase | None = None
@@ -300,7 +301,6 @@ class ControllerNode(Node):
                 self.get_logger().info('joint states are back: commanding again')
                 if self._job is None:
                     self._hold = None
-                    self._hold_tank_target = None
             self._ever_valid = True
         # q_bar = (q1, q2, q_t) from the relative joint angles (joint_space.generalized_arm_tank).
         q_bar = np.array([theta[0], theta[1], theta[0] + theta[1] + theta[2]])
@@ -313,11 +313,7 @@ class ControllerNode(Node):
             self._end_job(_CANCELED, self._phase.outcome(False, 'canceled: holding the pose'))
         if job is None or self._job is None:
             if self._hold is None:
-                pose = q_bar.copy()
-                if self._hold_tank_target is not None:
-                    pose[2] = self._hold_tank_target
-                    self._hold_tank_target = None
-                self._hold = fast_hold_reference(pose)
+                self._hold = fast_hold_reference(q_bar)
                 self._hold_start_ns = stamp_ns
             reference, phase_time = self._hold, (stamp_ns - self._hold_start_ns) * 1e-9
         else:
@@ -393,15 +389,17 @@ class ControllerNode(Node):
     def _end_job(self, status: str, outcome: TiltOutcome) -> None:
         """End the running goal; the next cycle captures a hold at its state.
 
-        After a goal that succeeded, the hold keeps the tank at the goal's target (the arm
-        where it is): the settle tolerance leaves q_t up to that far from it, and the hold's
-        PD removes the rest (with the liquid level its steady state is exact).
+        After a goal that succeeded, the hold is the phase's own law running on: the same
+        references (the arm at the path's end, the tank command at the target) and the same
+        integral, so q_t keeps converging to the target as in the offline run, where a new PD
+        hold would step onto the constraint boundary at -eta_c.
         """
         job = self._job
-        self._hold_tank_target = (self._phase.request.target
-                                  if status == _SUCCEEDED and self._phase is not None else None)
-        self._job = self._phase = self._reference = None
         self._hold = None
+        if status == _SUCCEEDED and self._phase is not None:
+            self._hold = self._reference
+            self._hold_start_ns = self._phase.start_stamp_ns
+        self._job = self._phase = self._reference = None
         if job is not None:
             self.get_logger().info(f'{job.label} {status}: {outcome.message}')
             job.finish(status, outcome)

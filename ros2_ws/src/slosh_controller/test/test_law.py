@@ -44,7 +44,7 @@ from slosh_model.dynamics import (
     plant_step,
 )
 from slosh_model.kinematics import inverse_kinematics
-from slosh_model.parameters import load_config
+from slosh_model.parameters import initial_state, load_config
 from slosh_model.trajectories import HoldPosition
 
 PAPER_GAINS = PidGains.from_paper(1.8566, 2.4191, 0.5634)  # Section III: f1, f2, f3
@@ -356,3 +356,18 @@ def test_conditional_bounds_the_integral(windup_runs):
     half, end, _, _ = windup_runs['conditional']
     drift_none = windup_runs['none'][1] - windup_runs['none'][0]
     assert abs(end - half) < 0.05 * abs(drift_none)
+
+
+def test_replaced_settings_take_effect_at_the_next_update():
+    """The node swaps ``TiltLaw.settings`` in its post-set callback: the next cycle uses them.
+
+    Reference: eq. (4), p_term = p e_t with e_t = q_dt - q_t (here -0.4 - 0.01 = -0.41).
+    """
+    config = load_config()
+    q, q_dot = initial_state()
+    law = TiltLaw(config.system, LawSettings(gains=PidGains(p=1.0, i=0.0, d=0.0)))
+    reference = PhaseReference(HoldPosition((q[0], q[1])), TankReference(target=-0.4))
+    before = law.update(0.0, 1e-3, q[:3], q_dot[:3], reference).p_term
+    law.settings = dataclasses.replace(law.settings, gains=PidGains(p=2.0, i=0.0, d=0.0))
+    after = law.update(1e-3, 1e-3, q[:3], q_dot[:3], reference).p_term
+    np.testing.assert_allclose([before, after], [-0.41, -0.82], rtol=1e-12)
