@@ -51,3 +51,39 @@ def settling_time(t: np.ndarray, signal: np.ndarray, final_value: np.ndarray | f
     last_outside = outside.shape[-1] - 1 - np.argmax(outside[..., ::-1], axis=-1)
     settled = np.where(outside.any(axis=-1), t[last_outside], t[0])
     return np.where(outside[..., -1], np.inf, settled)
+
+
+class ConstraintMargins:
+    """Margins of constraints (8), (9) and the torque limits, from a run's maxima.
+
+    A mixin for result dataclasses with the fields ``max_abs_eta``, ``max_abs_tank_angle``
+    (...), ``max_abs_generalized_force`` (..., 3), ``critical_angle`` and ``torque_limits``
+    (3,). (In Section III's list for the linear model these are (c), (d) and (e).)
+    """
+
+    max_abs_eta: np.ndarray
+    max_abs_tank_angle: np.ndarray
+    max_abs_generalized_force: np.ndarray
+    critical_angle: float
+    torque_limits: np.ndarray
+
+    @property
+    def eta_margin(self) -> np.ndarray:
+        """eta_c - max |eta|: constraint (8), rad."""
+        return self.critical_angle - self.max_abs_eta
+
+    @property
+    def tank_margin(self) -> np.ndarray:
+        """eta_c - max |q_t|: constraint (9), rad."""
+        return self.critical_angle - self.max_abs_tank_angle
+
+    @property
+    def torque_margin(self) -> np.ndarray:
+        """u_p,i - max |u_i|, (..., 3) N m."""
+        return self.torque_limits - self.max_abs_generalized_force
+
+    @property
+    def constraints_held(self) -> np.ndarray:
+        """(8), (9) and the torque limits all held."""
+        return ((self.eta_margin >= 0.0) & (self.tank_margin >= 0.0)
+                & np.all(self.torque_margin >= 0.0, axis=-1))

@@ -31,6 +31,7 @@ import numpy as np
 
 from slosh_controller.closed_loop.linear import LINEAR_MODELS, LinearClosedLoop, linearize
 from slosh_controller.law import PidGains, partial_inverse_dynamics
+from slosh_model.constraints import ConstraintMargins
 from slosh_model.parameters import ModelConfig
 from slosh_model.trajectories import paper_tuning_trajectory
 from slosh_tuner.linear_simulation import simulate_linear, tuning_initial_state
@@ -99,7 +100,7 @@ def make_problem(config: ModelConfig, *, model: str = 'locked',
 
 
 @dataclass(frozen=True)
-class LinearEvaluation:
+class LinearEvaluation(ConstraintMargins):
     """Constraint figures and objective of a batch of candidates, shape (N,) unless noted."""
 
     f: np.ndarray
@@ -120,21 +121,6 @@ class LinearEvaluation:
     max_imag: float
     torque_limits: np.ndarray
     strict: bool = False
-
-    @property
-    def eta_margin(self) -> np.ndarray:
-        """eta_c - max |eta|, constraint (c)."""
-        return self.critical_angle - self.max_abs_eta
-
-    @property
-    def tank_margin(self) -> np.ndarray:
-        """eta_c - max |q_t|, constraint (d)."""
-        return self.critical_angle - self.max_abs_tank_angle
-
-    @property
-    def torque_margin(self) -> np.ndarray:
-        """u_p,i - max |u_i|, (N, 3), constraint (e)."""
-        return self.torque_limits - self.max_abs_generalized_force
 
     @property
     def torque_checked(self) -> np.ndarray:

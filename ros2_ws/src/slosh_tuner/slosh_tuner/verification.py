@@ -24,6 +24,7 @@ import numpy as np
 
 from slosh_controller.closed_loop import backward_tilt, forward_tilt, simulate_tilt
 from slosh_controller.law import PidGains
+from slosh_model.constraints import ConstraintMargins
 from slosh_model.parameters import ModelConfig
 
 
@@ -42,7 +43,7 @@ class VerificationSettings:
 
 
 @dataclass(frozen=True)
-class ScenarioReport:
+class ScenarioReport(ConstraintMargins):
     """Figures of one nonlinear scenario for a batch of N candidates."""
 
     scenario: str
@@ -55,25 +56,9 @@ class ScenarioReport:
     torque_limits: np.ndarray
 
     @property
-    def eta_margin(self) -> np.ndarray:
-        """eta_c - max |eta|, constraint (8)."""
-        return self.critical_angle - self.max_abs_eta
-
-    @property
-    def tank_margin(self) -> np.ndarray:
-        """eta_c - max |q_t|, constraint (9)."""
-        return self.critical_angle - self.max_abs_tank_angle
-
-    @property
-    def torque_margin(self) -> np.ndarray:
-        """u_p,i - max |u_i|, (N, 3)."""
-        return self.torque_limits - self.max_abs_generalized_force
-
-    @property
     def feasible(self) -> np.ndarray:
         """(8), (9) and the torque limits held."""
-        return ((self.eta_margin >= 0.0) & (self.tank_margin >= 0.0)
-                & np.all(self.torque_margin >= 0.0, axis=-1))
+        return self.constraints_held
 
     def violations(self, index: int) -> list[str]:
         """Names of the constraints candidate ``index`` violated."""

@@ -15,7 +15,7 @@ import numpy as np
 from slosh_controller._law_kernel import closed_loop_kernel
 from slosh_controller.closed_loop.scenarios import TiltScenario
 from slosh_controller.law import ANTI_WINDUP_CODES, LawSettings, PidGains
-from slosh_model.constraints import settling_time, surface_tank_angle
+from slosh_model.constraints import ConstraintMargins, settling_time, surface_tank_angle
 from slosh_model.dynamics import SystemLike, chain_coefficients
 from slosh_model.joint_space import motor_torques
 from slosh_model.parameters import ModelConfig, load_config
@@ -25,7 +25,7 @@ SETTLING_BAND_FRACTION = 0.02
 
 
 @dataclass(frozen=True)
-class ClosedLoopResult:
+class ClosedLoopResult(ConstraintMargins):
     """Time series and constraint figures of a closed-loop run (batch shape ``...``).
 
     Series are sampled every ``record_every`` control steps; the maxima and margins are taken
@@ -63,30 +63,10 @@ class ClosedLoopResult:
     torque_limits: np.ndarray
 
     @property
-    def eta_margin(self) -> np.ndarray:
-        """eta_c - max |eta|: constraint (8)."""
-        return self.critical_angle - self.max_abs_eta
-
-    @property
-    def tank_margin(self) -> np.ndarray:
-        """eta_c - max |q_t|: constraint (9)."""
-        return self.critical_angle - self.max_abs_tank_angle
-
-    @property
-    def torque_margin(self) -> np.ndarray:
-        """u_p,i - max |u_i| (..., 3)."""
-        return self.torque_limits - self.max_abs_generalized_force
-
-    @property
     def spilled(self) -> np.ndarray:
         """Constraint (8) violated at some step."""
         return self.eta_margin < 0.0
 
-    @property
-    def constraints_held(self) -> np.ndarray:
-        """(8), (9) and the torque limits all held."""
-        return ((self.eta_margin >= 0.0) & (self.tank_margin >= 0.0)
-                & np.all(self.torque_margin >= 0.0, axis=-1))
 
 
 def simulate_tilt(gains: PidGains, scenario: TiltScenario, *,
