@@ -9,7 +9,9 @@ last.
 from __future__ import annotations
 
 import gc
+import time
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import rclpy
 from rclpy.executors import Executor, ExternalShutdownException
@@ -56,3 +58,29 @@ def run_nodes(make_nodes: Callable[[], Sequence[Node]], args: list[str] | None =
     finally:
         rclpy.try_shutdown()
     return 0
+
+
+def spin_until(executor: Executor, predicate: Callable[[], Any], timeout: float,
+               what: str) -> Any:
+    """Spin ``executor`` until ``predicate()`` is truthy and return its value.
+
+    Raises
+    ------
+    TimeoutError
+        After ``timeout`` s, naming ``what`` never happened.
+    """
+    deadline = time.monotonic() + timeout
+    while True:
+        result = predicate()
+        if result:
+            return result
+        if time.monotonic() > deadline:
+            raise TimeoutError(f'timed out after {timeout:g} s waiting for {what}')
+        executor.spin_once(timeout_sec=0.01)
+
+
+def spin_for(executor: Executor, seconds: float) -> None:
+    """Process callbacks for ``seconds`` (to show that something does NOT happen)."""
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.01)

@@ -8,7 +8,6 @@ tests run the controller alone and feed it JointStates from the test node.
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Callable
 from typing import Any
 
@@ -22,6 +21,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from slosh_common.spin import spin_for, spin_until
 from slosh_controller.closed_loop import forward_tilt, simulate_tilt
 from slosh_controller.law import PidGains
 from slosh_model import joint_space
@@ -75,20 +75,11 @@ class Harness:
         self.parameters = AsyncParameterClient(node, 'slosh_controller')
 
     def spin_until(self, predicate: Callable[[], Any], timeout: float, what: str) -> Any:
-        deadline = time.monotonic() + timeout
-        while True:
-            result = predicate()
-            if result:
-                return result
-            if time.monotonic() > deadline:
-                pytest.fail(f'timed out after {timeout:g} s waiting for {what}', pytrace=False)
-            self.executor.spin_once(timeout_sec=0.01)
+        return spin_until(self.executor, predicate, timeout, what)
 
     def spin_for(self, seconds: float) -> None:
         """Process callbacks for a while (to show that something does NOT happen)."""
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.01)
+        spin_for(self.executor, seconds)
 
     def wait_controller(self, controller: Any, timeout: float = 30.0) -> None:
         self.spin_until(lambda: not controller.running() or (

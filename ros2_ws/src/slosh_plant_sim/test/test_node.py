@@ -7,7 +7,6 @@ answers a state; wall-clock behaviour (realtime mode) is asserted only loosely.
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Callable
 from typing import Any
 
@@ -22,6 +21,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from slosh_common.spin import spin_for, spin_until
 from slosh_model import dynamics, joint_space
 from slosh_model.parameters import initial_state, load_config
 from slosh_msgs.msg import LiquidState
@@ -96,20 +96,11 @@ class Harness:
         self.command_pub.publish(Float64MultiArray(data=[float(v) for v in data]))
 
     def spin_until(self, predicate: Callable[[], Any], timeout: float, what: str) -> Any:
-        deadline = time.monotonic() + timeout
-        while True:
-            result = predicate()
-            if result:
-                return result
-            if time.monotonic() > deadline:
-                pytest.fail(f'timed out after {timeout:g} s waiting for {what}', pytrace=False)
-            self.executor.spin_once(timeout_sec=0.02)
+        return spin_until(self.executor, predicate, timeout, what)
 
     def spin_for(self, seconds: float) -> None:
         """Process callbacks for a while (used to show that something does NOT happen)."""
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.01)
+        spin_for(self.executor, seconds)
 
     def wait_ready(self, plant: Any, timeout: float = 20.0) -> None:
         """Wait until the plant's first state arrived and it hears our commands."""
