@@ -14,11 +14,12 @@ A thin adapter around :class:`slosh_plant_sim.plant.PlantSimulator` (the physics
 
 QoS
 ---
-- ``/joint_states``, ``~/liquid_state``, ``/clock``: RELIABLE, KEEP_LAST 10, VOLATILE. A
+- ``/joint_states``, ``~/liquid_state``, ``/clock``: RELIABLE, KEEP_LAST 100, VOLATILE. A
   reliable writer matches both reliable and best-effort readers, so every subscriber
   receives it. KEEP_LAST never blocks the 1 kHz loop on a slow reader (old samples are
-  overwritten); 10 samples (10 ms) let a reliable reader recover from a short hiccup by
-  retransmission without anyone being handed a long stale backlog.
+  overwritten); 100 samples (100 ms) let a reliable reader (a recorder) recover from a
+  hiccup by retransmission. A reader that wants only the newest state keeps a small depth
+  of its own (the controller reads with depth 1).
 - ``/effort_controller/commands``: BEST_EFFORT, KEEP_LAST 10. A best-effort reader matches
   both reliable and best-effort writers (the ros2_control forward-command convention is a
   reliable writer). Every queued command is processed in order, so the last valid one wins.
@@ -89,7 +90,7 @@ from slosh_plant_sim.plant import JOINT_NAMES, JointSample, PlantSimulator
 
 NODE_NAME = 'slosh_plant_sim'
 STATE_QOS = STREAM_WRITER
-"""QoS of /joint_states, ~/liquid_state and /clock: RELIABLE, KEEP_LAST 10, VOLATILE."""
+"""QoS of /joint_states, ~/liquid_state and /clock: RELIABLE, KEEP_LAST 100, VOLATILE."""
 COMMAND_QOS = STREAM_READER
 """QoS of /effort_controller/commands: BEST_EFFORT, KEEP_LAST 10, VOLATILE."""
 DIAGNOSTICS_PERIOD = 0.5

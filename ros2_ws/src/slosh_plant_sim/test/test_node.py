@@ -66,9 +66,9 @@ class Harness:
                                  self.liquid.append, reliable)
         node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
         self.clock: list[int] = []
-        node.create_subscription(  # the QoS of rclpy's TimeSource
+        node.create_subscription(  # reliable and deep: the test checks every sample
             Clock, '/clock', lambda m: self.clock.append(m.clock.sec * 10**9 + m.clock.nanosec),
-            QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+            QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
         self.command_pub = node.create_publisher(Float64MultiArray,
                                                  '/effort_controller/commands', 10)
         self.reset_client = node.create_client(ResetPlant, '/slosh_plant_sim/reset')
