@@ -329,7 +329,7 @@ def tune(request: TuneRequest, config: ModelConfig | None = None, *,
             paper_reports = (forward.take(last), backward.take(last))
             _PAPER_NONLINEAR[key] = paper_reports
         verified += len(pool)
-        passed = (forward.feasible & backward.feasible)[:len(pool)]
+        passed = (forward.accepted & backward.accepted)[:len(pool)]
         say(f'verification round {round_index + 1}: {int(passed.sum())} of {len(pool)} '
             f'candidates pass the nonlinear forward and backward tilts '
             f'({time.perf_counter() - began:.2f} s)')

@@ -63,7 +63,7 @@ def refine(problem: DesignProblem, config: ModelConfig, start: np.ndarray,
         candidates = np.flatnonzero(feasible)
         if len(candidates):
             forward, backward = verify_nonlinear(config, points[candidates], settings.screening)
-            feasible[candidates] = forward.feasible & backward.feasible
+            feasible[candidates] = forward.accepted & backward.accepted
             settling[candidates] = forward.settling_time
         return feasible, np.where(feasible, settling, np.inf)
 
@@ -75,6 +75,6 @@ def refine(problem: DesignProblem, config: ModelConfig, start: np.ndarray,
     if search.best_f is None:
         return None
     forward, backward = verify_nonlinear(config, search.best_f[None], verification)
-    if not (forward.feasible[0] and backward.feasible[0]):
+    if not (forward.accepted[0] and backward.accepted[0]):
         return None
     return Refinement(search.best_f, forward, backward, search)

@@ -24,6 +24,7 @@ import numpy as np
 
 from slosh_controller.closed_loop import backward_tilt, forward_tilt, simulate_tilt
 from slosh_controller.law import PidGains
+from slosh_controller.monte_carlo import detuned_plant
 from slosh_model.constraints import ConstraintMargins
 from slosh_model.parameters import ModelConfig
 
@@ -40,6 +41,10 @@ class VerificationSettings:
     """s: the controller's period (the node runs at 1 kHz)."""
     record_every: int = 10
     """Samples kept for the settling time (10 ms); maxima use every step."""
+    robust_corners: tuple[tuple[float, float, float], ...] = ((0.10, -0.50, -0.10),)
+    """Detuned plants a candidate must pass too, as relative (liquid level, viscosity, tank
+    mass) offsets (:func:`slosh_controller.monte_carlo.detuned_plant`): the corner of the
+    Monte Carlo's nominal detuning range that lowers the forward eta margin on all three."""
 
 
 @dataclass(frozen=True)
@@ -54,11 +59,18 @@ class ScenarioReport(ConstraintMargins):
     settling_time: np.ndarray
     critical_angle: float
     torque_limits: np.ndarray
+    robust: np.ndarray
+    """(N,) (8), (9) and the torque limits also held on every detuned plant."""
 
     @property
     def feasible(self) -> np.ndarray:
-        """(8), (9) and the torque limits held."""
+        """(8), (9) and the torque limits held (on the nominal plant)."""
         return self.constraints_held
+
+    @property
+    def accepted(self) -> np.ndarray:
+        """Feasible on the nominal plant and on every detuned one: what a candidate needs."""
+        return self.constraints_held & self.robust
 
     def violations(self, index: int) -> list[str]:
         """Names of the constraints candidate ``index`` violated."""
@@ -69,6 +81,8 @@ class ScenarioReport(ConstraintMargins):
             names.append('tank_angle')
         if np.any(self.torque_margin[index] < 0.0):
             names.append('torque')
+        if not self.robust[index]:
+            names.append('detuned_plant')
         return names
 
     def take(self, index: int | np.ndarray) -> ScenarioReport:
@@ -78,7 +92,7 @@ class ScenarioReport(ConstraintMargins):
             self, max_abs_eta=self.max_abs_eta[index],
             max_abs_tank_angle=self.max_abs_tank_angle[index],
             max_abs_generalized_force=self.max_abs_generalized_force[index],
-            settling_time=self.settling_time[index])
+            settling_time=self.settling_time[index], robust=self.robust[index])
 
 
 def with_torque_limits(config: ModelConfig, torque_limits: np.ndarray) -> ModelConfig:
@@ -102,19 +116,29 @@ def verify_nonlinear(config: ModelConfig, f: np.ndarray,
     (forward, backward) : ScenarioReport, each over the N candidates.
     """
     f = np.atleast_2d(np.asarray(f, dtype=float))
-    gains = PidGains.from_paper(f[:, 0], f[:, 1], f[:, 2])
+    plants = (config.system, *(detuned_plant(config.system, *corner)
+                               for corner in settings.robust_corners))
+    # One batch: every candidate on every plant, plant-major per candidate.
+    batch = np.repeat(f, len(plants), axis=0)
+    gains = PidGains.from_paper(batch[:, 0], batch[:, 1], batch[:, 2])
+    plant_batch = plants * len(f)
     reports = []
     for name, scenario in (('forward', forward_tilt(config, horizon=settings.forward_horizon)),
                            ('backward', backward_tilt(config,
                                                       horizon=settings.backward_horizon))):
-        result = simulate_tilt(gains, scenario, config=config, dt=settings.dt,
-                               record_every=settings.record_every)
+        result = simulate_tilt(gains, scenario, config=config, plant=plant_batch,
+                               dt=settings.dt, record_every=settings.record_every)
+
+        def nominal(values: np.ndarray) -> np.ndarray:
+            return np.asarray(values, dtype=float).reshape(len(f), len(plants),
+                                                           *np.shape(values)[1:])[:, 0]
+
+        held = np.asarray(result.constraints_held).reshape(len(f), len(plants))
         reports.append(ScenarioReport(
-            scenario=name, max_abs_eta=np.asarray(result.max_abs_eta, dtype=float),
-            max_abs_tank_angle=np.asarray(result.max_abs_tank_angle, dtype=float),
-            max_abs_generalized_force=np.asarray(result.max_abs_generalized_force,
-                                                 dtype=float),
-            settling_time=np.asarray(result.settling_time, dtype=float),
+            scenario=name, max_abs_eta=nominal(result.max_abs_eta),
+            max_abs_tank_angle=nominal(result.max_abs_tank_angle),
+            max_abs_generalized_force=nominal(result.max_abs_generalized_force),
+            settling_time=nominal(result.settling_time),
             critical_angle=config.design.critical_angle,
-            torque_limits=config.design.torque_limit_array))
+            torque_limits=config.design.torque_limit_array, robust=held.all(axis=1)))
     return reports[0], reports[1]
