@@ -287,9 +287,14 @@ def test_joint_states_of_any_shape_never_give_an_unsafe_torque(launch, probe):
 COMMAND_BATCH = 8  # < the plant's command reader depth (KEEP_LAST 10)
 
 
+DRIVE_LIMITS = joint_space.motor_torques(np.asarray(load_config().design.torque_limits))
+"""Peak motor torques: the paper's u_p as tau = (u1 + u3, u2 + u3, u3), N m."""
+
+
 def command_valid(data: list[float]) -> bool:
-    """Return True for a command the plant must accept: exactly 3 finite torques."""
-    return len(data) == 3 and all(math.isfinite(v) for v in data)
+    """Return True for a command the plant must accept: 3 finite torques within the drives'."""
+    return (len(data) == 3 and all(math.isfinite(v) for v in data)
+            and bool(np.all(np.abs(data) <= DRIVE_LIMITS)))
 
 
 COMMANDS = st.one_of(st.lists(FLOATS, min_size=3, max_size=3),

@@ -406,6 +406,7 @@ class PlantSimNode(Node):
             'steps': counters.steps,
             'brake_engaged': brake,
             'brake_engagements': counters.brake_engagements,
+            'diverged_steps': plant.diverged_steps,
             'accepted_commands': counters.accepted_commands,
             'rejected_commands': counters.rejected_commands,
             'last_rejection': rejection,

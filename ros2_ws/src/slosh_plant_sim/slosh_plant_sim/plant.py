@@ -91,12 +91,24 @@ class PlantCounters:
     resets: int
 
 
-def validate_command(data: Sequence[float] | np.ndarray) -> tuple[np.ndarray | None, str]:
-    """Check a motor-torque command: exactly 3 finite numbers.
+def drive_limits(torque_limits: Sequence[float]) -> np.ndarray:
+    """Peak motor torques of the simulated drives, N m: the paper's ``u_p`` as motor torques.
+
+    ``tau = (u1 + u3, u2 + u3, u3)`` with ``|u_i| <= u_p,i`` reaches at most
+    ``(u_p1 + u_p3, u_p2 + u_p3, u_p3)``; a command beyond that is not one a drive accepts.
+    """
+    u = np.asarray(torque_limits, dtype=float)
+    return np.array([u[0] + u[2], u[1] + u[2], u[2]])
+
+
+def validate_command(data: Sequence[float] | np.ndarray,
+                     limits: np.ndarray | None = None) -> tuple[np.ndarray | None, str]:
+    """Check a motor-torque command: exactly 3 finite numbers within the drive limits.
 
     Parameters
     ----------
     data : sequence of float — ``[tau1, tau2, tau3]``, N m.
+    limits : (3,) array, N m — peak torques (:func:`drive_limits`); None = unbounded.
 
     Returns
     -------
@@ -111,6 +123,8 @@ def validate_command(data: Sequence[float] | np.ndarray) -> tuple[np.ndarray | N
         return None, f'expected 3 motor torques, got {tau.size}'
     if not np.all(np.isfinite(tau)):
         return None, f'non-finite motor torque in {tau.tolist()}'
+    if limits is not None and np.any(np.abs(tau) > limits * (1.0 + 1e-9)):
+        return None, f'motor torque {tau.tolist()} beyond the drive limits {limits.tolist()}'
     return tau, ''
 
 
@@ -154,6 +168,8 @@ class PlantSimulator:
             raise ValueError(f'dt must be a finite number > 0, got {dt!r}')
         self._coefficients = dynamics.chain_coefficients(config.system)
         self._critical_angle = float(config.design.critical_angle)
+        self._drive_limits = drive_limits(config.design.torque_limits)
+        self._diverged = 0
         self._dt = float(dt)
         self._default_q = validate_state_vector('q0', q0)
         self._default_q_dot = validate_state_vector('q_dot0', q_dot0)
@@ -214,6 +230,11 @@ class PlantSimulator:
         return self._steps * self._dt
 
     @property
+    def diverged_steps(self) -> int:
+        """Steps whose integration gave a non-finite state (kept the last one, braked)."""
+        return self._diverged
+
+    @property
     def steps(self) -> int:
         """Periods elapsed since start-up (integration steps plus resets)."""
         return self._steps
@@ -263,7 +284,7 @@ class PlantSimulator:
         bool — True if accepted. A rejected command is counted, :attr:`last_rejection` says
         why, and the previous command stays.
         """
-        tau, reason = validate_command(data)
+        tau, reason = validate_command(data, self._drive_limits)
         if tau is None:
             self._rejected += 1
             self._last_rejection = reason
@@ -321,12 +342,20 @@ class PlantSimulator:
             self._brake_engagements += 1
             self._x[4:7] = 0.0
         if self._brake:
-            self._x = integrator.rk4_step(dynamics.braked_vector_field, self.time, self._x,
+            stepped = integrator.rk4_step(dynamics.braked_vector_field, self.time, self._x,
                                           self._generalized_command, self._dt,
                                           self._coefficients, substeps=self._substeps)
         else:
-            self._x = dynamics.plant_step(self._x, self._generalized_command, self._dt,
+            stepped = dynamics.plant_step(self._x, self._generalized_command, self._dt,
                                           self._coefficients, substeps=self._substeps)
+        if np.all(np.isfinite(stepped)):
+            self._x = stepped
+        else:
+            # The integration failed (a runaway state): keep the last finite pose, stop every
+            # rate and brake, as a drive that faults would; counted as diverged steps.
+            self._diverged += 1
+            self._brake = True
+            self._x[4:] = 0.0
         if self._brake:
             # An ideal brake: the actuated joints stay exactly where they are.
             self._x[4:7] = 0.0

@@ -232,3 +232,24 @@ def test_bad_settings_raise(kwargs, match):
 def test_validate_state_vector():
     assert validate_state_vector('q', []) is None
     np.testing.assert_array_equal(validate_state_vector('q', [1, 2, 3, 4]), [1, 2, 3, 4])
+
+
+def test_commands_beyond_the_drive_limits_are_rejected():
+    """Peak motor torques are the paper's u_p as tau = (u1 + u3, u2 + u3, u3) (Section III)."""
+    limits = joint_space.motor_torques(np.asarray(CONFIG.design.torque_limits))
+    tau, reason = validate_command(limits.tolist(), limits)
+    assert reason == '' and np.array_equal(tau, limits)
+    tau, reason = validate_command([1e8, 0.0, 0.0], limits)
+    assert tau is None and 'beyond the drive limits' in reason
+
+
+def test_a_non_finite_step_keeps_the_last_state_and_brakes():
+    """A runaway integration must never publish NaN: the plant keeps its state and brakes."""
+    q0, _ = initial_state('section_iv')
+    plant = PlantSimulator(CONFIG, DT, q0, np.array([0.0, 0.0, 0.0, 1e200]))
+    before = plant.state
+    plant.step()
+    assert plant.diverged_steps == 1
+    assert np.all(np.isfinite(plant.state)) and np.array_equal(plant.state[:4], before[:4])
+    assert plant.brake_engaged
+    assert np.all(np.isfinite(plant.joint_sample().effort))

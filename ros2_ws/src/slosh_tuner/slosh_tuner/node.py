@@ -119,7 +119,10 @@ class TunerNode(Node):
     # -- service ---------------------------------------------------------------------------
     def _on_tune(self, msg: TunePID.Request, response: TunePID.Response) -> TunePID.Response:
         _blank(response)
-        request, reason = request_from_msg(msg)
+        try:
+            request, reason = request_from_msg(msg)
+        except Exception as error:  # a malformed request must not kill the node
+            request, reason = None, f'malformed request: {error!r}'
         if not reason and msg.apply_to:
             reason = self._check_apply_to(msg.apply_to)
         if reason:
