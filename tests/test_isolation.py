@@ -27,6 +27,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from slosh_bringup.processes import allocate_domain_id, release_domain_id
+from slosh_common.spin import spin_until
 from slosh_msgs.msg import ControllerStatus
 
 STARTUP = 60.0  # s (wall): start-up to discovery on a loaded 2-core machine
@@ -64,18 +65,10 @@ class Side:
         return {name for name, _ in self.node.get_node_names_and_namespaces()}
 
 
-def spin_until(sides: list[Side], predicate: Callable[[], Any], timeout: float,
+def spin_sides(sides: list[Side], predicate: Callable[[], Any], timeout: float,
                what: str) -> Any:
     """Spin every side until ``predicate()`` is truthy; fail naming ``what``."""
-    deadline = time.monotonic() + timeout
-    while True:
-        result = predicate()
-        if result:
-            return result
-        if time.monotonic() > deadline:
-            pytest.fail(f'timed out after {timeout:g} s waiting for {what}', pytrace=False)
-        for side in sides:
-            side.executor.spin_once(timeout_sec=0.01)
+    return spin_until([side.executor for side in sides], predicate, timeout, what)
 
 
 @pytest.mark.ros
@@ -92,11 +85,11 @@ def test_plant_and_controller_in_other_domains_neither_see_nor_command(launch, r
         b = Side(ros_node('isolation_b', domain_id=domain_b))
         sides = [a, b]
         # Each side sees its own node first (the positive control).
-        spin_until(sides, lambda: a.states and 'slosh_plant_sim' in a.diagnostics
+        spin_sides(sides, lambda: a.states and 'slosh_plant_sim' in a.diagnostics
                    and b.status and 'slosh_controller' in b.diagnostics, STARTUP,
                    'the plant in domain A and the controller in domain B to be seen')
         deadline = time.monotonic() + OBSERVE
-        spin_until(sides, lambda: time.monotonic() > deadline, OBSERVE + 1.0, 'the watch')
+        spin_sides(sides, lambda: time.monotonic() > deadline, OBSERVE + 1.0, 'the watch')
         assert plant.running(), plant.log_text()
         assert controller.running(), controller.log_text()
 

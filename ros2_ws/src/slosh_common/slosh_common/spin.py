@@ -60,15 +60,16 @@ def run_nodes(make_nodes: Callable[[], Sequence[Node]], args: list[str] | None =
     return 0
 
 
-def spin_until(executor: Executor, predicate: Callable[[], Any], timeout: float,
-               what: str) -> Any:
-    """Spin ``executor`` until ``predicate()`` is truthy and return its value.
+def spin_until(executor: Executor | Sequence[Executor], predicate: Callable[[], Any],
+               timeout: float, what: str) -> Any:
+    """Spin ``executor`` (or each of several) until ``predicate()`` is truthy; return it.
 
     Raises
     ------
     TimeoutError
         After ``timeout`` s, naming ``what`` never happened.
     """
+    executors = executor if isinstance(executor, Sequence) else (executor,)
     deadline = time.monotonic() + timeout
     while True:
         result = predicate()
@@ -76,7 +77,8 @@ def spin_until(executor: Executor, predicate: Callable[[], Any], timeout: float,
             return result
         if time.monotonic() > deadline:
             raise TimeoutError(f'timed out after {timeout:g} s waiting for {what}')
-        executor.spin_once(timeout_sec=0.01)
+        for each in executors:
+            each.spin_once(timeout_sec=0.01)
 
 
 def spin_for(executor: Executor, seconds: float) -> None:
