@@ -28,7 +28,7 @@ PROBE_TOPIC = '/slosh_isolation_probe'
 TALKER = textwrap.dedent(
     f"""
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from std_msgs.msg import String
 
     rclpy.init()
@@ -41,8 +41,8 @@ TALKER = textwrap.dedent(
     try:
         while rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
-    except KeyboardInterrupt:
-        pass
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass  # a SIGINT: rclpy 7.1 reports it either way
     finally:
         node.destroy_node()
         rclpy.try_shutdown()

@@ -2,8 +2,10 @@
 
 ``rclpy.init``, build the nodes inside ``try``, spin with a timeout (rclpy 7.1's
 EventsExecutor hangs in a bare ``spin()``), shut the executor down and destroy the nodes in
-``finally``, quiet on Ctrl-C, exit code 1 on an external shutdown, ``rclpy.try_shutdown()``
-last.
+``finally``, ``rclpy.try_shutdown()`` last. A SIGINT or SIGTERM is a clean stop (exit 0):
+rclpy's signal handler shuts the context down, and rclpy 7.1's executor then reports either
+``KeyboardInterrupt`` or ``ExternalShutdownException``, depending on timing (both seen here),
+so both are handled alike.
 """
 
 from __future__ import annotations
@@ -47,10 +49,8 @@ def run_nodes(make_nodes: Callable[[], Sequence[Node]], args: list[str] | None =
         try:
             while rclpy.ok():
                 executor.spin_once(timeout_sec=SPIN_TIMEOUT)
-        except KeyboardInterrupt:
-            pass
-        except ExternalShutdownException:
-            return 1
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass  # a signal: see the module docstring
         finally:
             executor.shutdown(timeout_sec=SPIN_TIMEOUT)
             for node in nodes:

@@ -14,10 +14,10 @@ A thin adapter around :class:`slosh_plant_sim.plant.PlantSimulator` (the physics
 
 QoS
 ---
-- ``/joint_states``, ``~/liquid_state``, ``/clock``: RELIABLE, KEEP_LAST 100, VOLATILE. A
+- ``/joint_states``, ``~/liquid_state``, ``/clock``: RELIABLE, KEEP_LAST 1000, VOLATILE. A
   reliable writer matches both reliable and best-effort readers, so every subscriber
   receives it. KEEP_LAST never blocks the 1 kHz loop on a slow reader (old samples are
-  overwritten); 100 samples (100 ms) let a reliable reader (a recorder) recover from a
+  overwritten); 1000 samples (1 s) let a reliable reader (a recorder) recover from a
   hiccup by retransmission. A reader that wants only the newest state keeps a small depth
   of its own (the controller reads with depth 1).
 - ``/effort_controller/commands``: BEST_EFFORT, KEEP_LAST 10. A best-effort reader matches
@@ -90,7 +90,7 @@ from slosh_plant_sim.plant import JOINT_NAMES, JointSample, PlantSimulator
 
 NODE_NAME = 'slosh_plant_sim'
 STATE_QOS = STREAM_WRITER
-"""QoS of /joint_states, ~/liquid_state and /clock: RELIABLE, KEEP_LAST 100, VOLATILE."""
+"""QoS of /joint_states, ~/liquid_state and /clock: RELIABLE, KEEP_LAST 1000, VOLATILE."""
 COMMAND_QOS = STREAM_READER
 """QoS of /effort_controller/commands: BEST_EFFORT, KEEP_LAST 10, VOLATILE."""
 DIAGNOSTICS_PERIOD = 0.5
@@ -452,8 +452,8 @@ def main(args: list[str] | None = None) -> int:
     """Run the node (entry points ``plant_sim`` and ``slosh-plant-sim``); return the exit code.
 
     After ros2/examples' composed.py: build inside ``try``, spin with timeouts, shut the
-    executor down and destroy the node in ``finally``, quiet on Ctrl-C, 1 on an external
-    shutdown, 2 on invalid parameters, ``rclpy.try_shutdown()`` last.
+    executor down and destroy the node in ``finally``, 0 on a signal, 2 on invalid parameters,
+    ``rclpy.try_shutdown()`` last.
     """
     rclpy.init(args=args)
     try:
@@ -466,10 +466,8 @@ def main(args: list[str] | None = None) -> int:
         executor.add_node(node)
         try:
             node.spin(executor)
-        except KeyboardInterrupt:
-            pass
-        except ExternalShutdownException:
-            return 1
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass  # a signal (rclpy reports it either way, see slosh_common.spin)
         finally:
             executor.shutdown(timeout_sec=SPIN_TIMEOUT)
             node.destroy_node()
