@@ -427,6 +427,16 @@ def wait_until(
 # --------------------------------------------------------------------------------------------
 # Processes
 # --------------------------------------------------------------------------------------------
+def _default_stop_signals() -> None:
+    """In the child before exec: the default SIGINT and SIGTERM dispositions.
+
+    A shell starts background jobs without job control with SIGINT ignored, and children
+    inherit that; a process stopped by SIGINT must not depend on how its parent was started.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 class ManagedProcess:
     """A command running in its own process group, with its output in a log file.
 
@@ -486,6 +496,7 @@ class ManagedProcess:
             stdout=output,
             stderr=subprocess.STDOUT,
             start_new_session=True,
+            preexec_fn=_default_stop_signals,
         )
         return self
 
