@@ -3,13 +3,11 @@
 The pour allocates its own ROS domain (the session's is locked by this process, so it gets
 another one). Every process a test starts carries a unique ``SLOSH_POUR_TEST`` token in its
 environment, inherited by the nodes the pour starts, so orphans are found however they
-escaped. While ``slosh_tuner.node`` does not exist, the tests use ``fake_tuner.py`` (it
-applies the paper's gains); the tuning test is skipped then.
+escaped.
 """
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import re
@@ -32,8 +30,6 @@ from slosh_bringup.processes import (
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
-HERE = Path(__file__).resolve().parent
-FAKE_TUNER = HERE / 'fake_tuner.py'
 TOKEN_ENV = 'SLOSH_POUR_TEST'
 PAPER_PID = ('1.8566', '0.5634', '2.4191')
 JOINT_NAMES = ['arm_joint_1', 'arm_joint_2', 'tank_joint']
@@ -43,14 +39,6 @@ CONTRACT_PHASE_KEYS = {'max_abs_eta', 'min_tank_angle', 'max_tank_angle',
                        'max_abs_generalized_force', 'settling_time', 'spilled'}
 EXPECTED_FIGURES = 21  # 10 per phase (Figs. 3-12 or 3-7, 10-14) and the overview
 POUR_TIMEOUT = 900.0
-
-
-def _real_tuner() -> bool:
-    return importlib.util.find_spec('slosh_tuner.node') is not None
-
-
-def _tuner_args() -> list[str]:
-    return [] if _real_tuner() else ['--tuner-executable', f'{sys.executable} {FAKE_TUNER}']
 
 
 def _pour_argv(out: Path, *extra: str) -> list[str]:
@@ -195,15 +183,13 @@ def test_pour_with_paper_gains(tmp_path: Path) -> None:
     token = uuid.uuid4().hex
     out = tmp_path / 'run'
     start = time.monotonic()
-    process = _start(_pour_argv(out, '--gains', *PAPER_PID, *_tuner_args()), tmp_path, token)
+    process = _start(_pour_argv(out, '--gains', *PAPER_PID), tmp_path, token)
     code = _finish(process, token, POUR_TIMEOUT)
     _check_run(out, code, process.log_text(), tuned=False)
     print(f'pour with --gains: {time.monotonic() - start:.1f} s wall')
 
 
 def test_pour_with_tuning(tmp_path: Path) -> None:
-    if not _real_tuner():
-        pytest.skip('blocked on slosh_tuner.node (the real tuner), which does not exist yet')
     token = uuid.uuid4().hex
     out = tmp_path / 'run'
     process = _start(_pour_argv(out, '--seed', '1'), tmp_path, token)
@@ -215,7 +201,7 @@ def test_pour_with_tuning(tmp_path: Path) -> None:
 def test_sigint_mid_run_stops_everything(tmp_path: Path) -> None:
     token = uuid.uuid4().hex
     out = tmp_path / 'run'
-    process = _start(_pour_argv(out, '--gains', *PAPER_PID, *_tuner_args()), tmp_path, token)
+    process = _start(_pour_argv(out, '--gains', *PAPER_PID), tmp_path, token)
     try:
         wait_until(lambda: 'tilting forward' in process.log_text() or not process.running(),
                    120.0, 'the pour to start the forward tilt')
@@ -236,7 +222,7 @@ def test_sigint_mid_run_stops_everything(tmp_path: Path) -> None:
 
 def test_sigterm_before_ready_stops_everything(tmp_path: Path) -> None:
     token = uuid.uuid4().hex
-    process = _start(_pour_argv(tmp_path / 'run', '--gains', *PAPER_PID, *_tuner_args()),
+    process = _start(_pour_argv(tmp_path / 'run', '--gains', *PAPER_PID),
                      tmp_path, token)
     wait_until(lambda: 'started slosh_tuner' in process.log_text() or not process.running(),
                60.0, 'the pour to start its nodes')
@@ -249,7 +235,7 @@ def test_node_that_exits_at_once_is_named(tmp_path: Path) -> None:
     token = uuid.uuid4().hex
     failing = f"{sys.executable} -c 'import sys; print(\"plant broke\"); sys.exit(3)'"
     start = time.monotonic()
-    process = _start(_pour_argv(tmp_path / 'run', '--gains', *PAPER_PID, *_tuner_args(),
+    process = _start(_pour_argv(tmp_path / 'run', '--gains', *PAPER_PID,
                                 '--plant-executable', failing), tmp_path, token)
     code = _finish(process, token, 120.0)
     log = process.log_text()
