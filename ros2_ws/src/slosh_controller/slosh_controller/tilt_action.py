@@ -32,7 +32,7 @@ import numpy as np
 from slosh_controller.law import PhaseReference, TankReference, hold_reference
 from slosh_model.kinematics import grasp_point, inverse_kinematics
 from slosh_model.parameters import ModelConfig
-from slosh_model.trajectories import GraspLine, JointReference
+from slosh_model.trajectories import GraspLine, JointReference, TabulatedTrajectory
 
 FORWARD = 1
 BACKWARD = 2
@@ -83,7 +83,7 @@ class TiltRequest:
             start = (float(point[0]), float(point[1]))
         end = start if self.grasp_end is None else self.grasp_end
         line = GraspLine(start=start, end=end, duration=self.duration, system=config.system)
-        return PhaseReference(HeldTable(line, grid, self.duration), tank)
+        return PhaseReference(TabulatedTrajectory(line, grid, self.duration), tank)
 
 
 class FixedPose:
@@ -108,38 +108,6 @@ def fast_hold_reference(q_bar: np.ndarray) -> PhaseReference:
     reference = hold_reference(q_bar)
     return PhaseReference(arm=FixedPose(reference.arm.position), tank=reference.tank,
                           tank_pid=reference.tank_pid)
-
-
-class HeldTable:
-    """A trajectory tabulated on ``t_k = k dt`` over [0, duration], its end value after.
-
-    Values are those of ``trajectory`` at the grid times (one vectorized evaluation, as
-    ``slosh_model.trajectories.TabulatedTrajectory`` does offline). Past ``duration`` a
-    rest-to-rest trajectory holds its final value, so the last row is returned; off-grid
-    times fall back to the trajectory itself.
-    """
-
-    def __init__(self, trajectory: GraspLine, dt: float, duration: float) -> None:
-        self.trajectory = trajectory
-        self.dt = dt
-        self.duration = duration
-        steps = int(math.ceil(duration / dt - 1e-9))
-        self.table = trajectory(np.arange(steps + 1) * dt)
-        if not np.all(np.isfinite(self.table.position)):
-            raise ValueError('grasp path: leaves the reachable workspace of the arm')
-        self._final = JointReference(self.table.position[-1], np.zeros(2), np.zeros(2))
-        self._count = steps + 1
-
-    def __call__(self, t: float) -> JointReference:
-        """Return the reference at phase time t (s)."""
-        if t >= self.duration:
-            return self._final
-        index = round(t / self.dt)
-        if 0 <= index < self._count and abs(index * self.dt - t) <= 1e-9 * self.dt:
-            table = self.table
-            return JointReference(table.position[index], table.velocity[index],
-                                  table.acceleration[index])
-        return self.trajectory(t)
 
 
 def resolve_request(direction: int, target_angle: Sequence[float],
@@ -283,5 +251,5 @@ class TiltPhase:
                            final_tank_error=self.tank_error, settle_time=settle)
 
 
-__all__ = ['BACKWARD', 'FORWARD', 'FixedPose', 'HeldTable', 'TiltOutcome', 'TiltPhase',
+__all__ = ['BACKWARD', 'FORWARD', 'FixedPose', 'TiltOutcome', 'TiltPhase',
            'TiltRequest', 'fast_hold_reference', 'resolve_request']

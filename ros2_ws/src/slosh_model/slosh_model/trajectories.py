@@ -6,6 +6,7 @@ Before its start a trajectory holds its initial value; after its end, its final 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -124,23 +125,36 @@ def paper_tuning_trajectory(t: np.ndarray | float) -> JointReference:
 
 
 class TabulatedTrajectory:
-    """A trajectory evaluated once on the grid ``t_k = k dt``, looked up by index.
+    """A rest-to-rest trajectory evaluated once on the grid ``t_k = k dt``, looked up by index.
 
-    Exact (the same vectorized evaluation) at grid times; other times fall back to the
-    trajectory itself. It keeps the 1 kHz loops from re-solving the inverse kinematics.
+    The table covers [0, duration] with one vectorized evaluation, so grid times give exactly
+    the trajectory's values; past ``duration`` the last row is held with zero rates (a
+    rest-to-rest trajectory's own end); other times fall back to the trajectory itself. It
+    keeps the 1 kHz loops from re-solving the inverse kinematics.
+
+    Raises
+    ------
+    ValueError
+        If the trajectory is not finite on the grid.
     """
 
-    def __init__(self, trajectory: ArmTrajectory, dt: float, horizon: float) -> None:
-        """Tabulate ``trajectory`` on [0, horizon] with step ``dt`` (s)."""
+    def __init__(self, trajectory: ArmTrajectory, dt: float, duration: float) -> None:
+        """Tabulate ``trajectory`` on [0, duration] with step ``dt`` (s)."""
         self.trajectory = trajectory
         self.dt = dt
-        steps = int(round(horizon / dt))
+        self.duration = duration
+        steps = int(math.ceil(duration / dt - 1e-9))
         self.times = np.arange(steps + 1) * dt
         self.table = trajectory(self.times)
+        if not np.all(np.isfinite(self.table.position)):
+            raise ValueError('trajectory: not finite on the grid (outside the workspace?)')
+        self._final = JointReference(self.table.position[-1], np.zeros(2), np.zeros(2))
 
     def __call__(self, t: np.ndarray | float) -> JointReference:
         """Look up the reference at t (scalar or array)."""
         if isinstance(t, float | int):
+            if t >= self.duration:
+                return self._final
             index = round(t / self.dt)
             if abs(index * self.dt - t) <= 1e-9 * self.dt and 0 <= index < len(self.times):
                 return JointReference(self.table.position[index], self.table.velocity[index],
