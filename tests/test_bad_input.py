@@ -10,7 +10,7 @@ Each test starts the node(s) once, then feeds them generated input from a test n
 The properties: no node dies; no non-finite torque and no torque beyond the limits is ever
 published; every input is either accepted (and then it is valid) or refused with a reason,
 and a refused one changes nothing. Each test keeps an oracle of what the node must accept,
-written from the contract (INTERFACES.md and the nodes' docstrings), and compares the node's
+written from the contract (docs/INTERFACES.md and the nodes' docstrings), and compares the node's
 counters with it. The generation is derandomized (a fixed seed, reproducible in CI) and
 bounded; each test prints how many inputs it tried.
 """

@@ -235,7 +235,7 @@ def test_cmake_exports_have_no_opt_python():
 # --------------------------------------------------------------------------------------------
 # (d) slosh_msgs follows the interface contract
 # --------------------------------------------------------------------------------------------
-# Field lists of ../shared/INTERFACES.md, verbatim; `+` marks the fields this project adds.
+# Field lists of docs/INTERFACES.md, verbatim; `+` marks the fields this project adds.
 CONTRACT = {
     'msg/LiquidState': """
         std_msgs/Header header

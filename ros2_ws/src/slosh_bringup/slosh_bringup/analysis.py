@@ -4,10 +4,10 @@ The recorded messages become arrays on the plant clock (header stamps): joint st
 model's generalized coordinates ``q = [q1, q2, q_t]`` (``q_t = theta1 + theta2 + theta3``),
 the controller's status (references ``q_d = q + tracking_error``, ``u`` and saturation), and
 the liquid's ground truth (``q_p``, ``eta``, spill flags). :func:`phase_metrics` computes per
-phase what ``summary.json`` reports, with the NOTES conventions: settling time of eta is the
-last time ``|eta - eta(inf)| > 0.02 eta_c``; constraint (8) is ``|eta| <= eta_c``, (9) is
-``|q_t| <= eta_c``, and the torque limits ``|u_i| <= u_p,i`` hold for ``u`` as demanded, i.e.
-no saturation happened.
+phase what ``summary.json`` reports, with the conventions of docs/CONVENTIONS.md: settling
+time of eta is the last time ``|eta - eta(inf)| > 0.02 eta_c``; constraint (8) is
+``|eta| <= eta_c``, (9) is ``|q_t| <= eta_c``, and the torque limits
+``|u_i| <= u_p,i`` hold for ``u`` as demanded, i.e. no saturation happened.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from slosh_bringup.recorder import Recorder
 __all__ = ['PhaseWindow', 'RunSeries', 'phase_metrics', 'phase_windows', 'series_from_recorder']
 
 SETTLING_BAND_FRACTION = 0.02
-"""Settling band of eta, as a fraction of eta_c (NOTES)."""
+"""Settling band of eta, as a fraction of eta_c (docs/CONVENTIONS.md)."""
 
 FORWARD, BACKWARD = 1, 2
 

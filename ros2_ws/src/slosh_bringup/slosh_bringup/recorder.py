@@ -49,7 +49,7 @@ RECORDED_TOPICS: tuple[TopicSpec, ...] = (
     TopicSpec('/slosh_controller/status', 'slosh_msgs/msg/ControllerStatus', True),
     TopicSpec('/clock', 'rosgraph_msgs/msg/Clock', True),
 )
-"""Every topic of a pour (INTERFACES.md). Header stamps and Clock's ``clock`` both sit right
+"""Every topic of a pour (docs/INTERFACES.md). Header stamps and Clock's ``clock`` both sit right
 after the 4-byte CDR encapsulation header."""
 
 RECORDER_DEPTH = 1000

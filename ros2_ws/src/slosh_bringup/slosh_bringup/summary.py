@@ -1,6 +1,6 @@
 """The pour's verdict: ``summary.json`` and the table printed at the end.
 
-The contract keys (INTERFACES.md, "Outputs of slosh-pour") are ``gains``, ``tuning``,
+The contract keys (docs/INTERFACES.md, "Outputs of slosh-pour") are ``gains``, ``tuning``,
 ``forward``, ``backward``, ``spilled``, ``constraints_held`` and ``paper_gains``. Non-finite
 numbers are written as ``null`` (a settling time of ``null`` means "not settled").
 """

@@ -1,5 +1,5 @@
 # Parameters of /slosh_controller with their defaults (the spec table in
-# slosh_controller/parameters.py is the source of truth; test_node_parameters.py checks that
+# slosh_controller/parameters.py is the source of truth; test/test_node_logic.py checks that
 # they agree).
 # Use: slosh-controller --ros-args --params-file $(ros2 pkg prefix slosh_controller)/share/slosh_controller/config/controller.yaml
 slosh_controller:

@@ -213,7 +213,7 @@ class TiltLaw:
         self._model_coefficients = chain_coefficients(self.system).kernel_arguments[:3]
 
     def reset(self) -> None:
-        """Zero the integral of e_t: a phase starts (NOTES: eq. (4) integrates from t = 0)."""
+        """Zero the integral of e_t: a phase starts (eq. (4) integrates from t = 0)."""
         self.integral = np.zeros(self.batch_shape)
 
     def update(self, t: float, dt: float, q_bar: np.ndarray, q_bar_dot: np.ndarray,

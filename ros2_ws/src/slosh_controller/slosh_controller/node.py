@@ -1,7 +1,7 @@
 """``/slosh_controller``: the law of eqs. (3)-(4) as an event-driven node with the Tilt action.
 
 A thin adapter around :class:`~slosh_controller.law.TiltLaw` (the same object the offline
-closed loop runs) and :mod:`slosh_controller.tilt_action`. Interfaces (INTERFACES.md):
+closed loop runs) and :mod:`slosh_controller.tilt_action`. Interfaces (docs/INTERFACES.md):
 
 - sub ``/joint_states`` (sensor_msgs/JointState, ``STREAM_READER`` with depth
   ``state_queue_depth``, default 1: best

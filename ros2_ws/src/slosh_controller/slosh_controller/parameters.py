@@ -101,7 +101,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
                   'Executor of the node process: the EventsExecutor (one thread) or a '
                   'two-thread MultiThreadedExecutor.', choices=EXECUTORS, read_only=True),
 )
-"""The controller's parameters (names of INTERFACES.md plus the node's own)."""
+"""The controller's parameters (names of docs/INTERFACES.md plus the node's own)."""
 
 _BY_NAME = {spec.name: spec for spec in PARAMETERS}
 GAIN_NAMES = ('gains.p', 'gains.i', 'gains.d', 'k1', 'k2')

@@ -7,7 +7,7 @@ joint state after the goal was accepted, :meth:`TiltRequest.start` builds the ph
 ``closed_loop.forward_tilt`` / ``backward_tilt`` do offline, and a :class:`TiltPhase` then
 watches every cycle until the goal ends.
 
-Defaults (empty arrays / zeros, INTERFACES.md):
+Defaults (empty arrays / zeros, docs/INTERFACES.md):
 
 - ``target_angle`` = ``-eta_c`` (forward) or ``0`` (backward);
 - ``grasp_start`` = the grasp point of the phase's first state;

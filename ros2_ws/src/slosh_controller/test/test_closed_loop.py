@@ -54,7 +54,7 @@ def test_forward_regression_values(paper_runs):
     assert r.max_abs_eta == pytest.approx(0.4037, abs=5e-5)
     assert r.settling_time == pytest.approx(8.4, abs=0.05)
     assert r.min_tank_angle == pytest.approx(-0.4037, abs=5e-5)
-    # the tank is still converging at 20 s: (8) and (9) sit at eta_c at rest (NOTES).
+    # the tank is still converging at 20 s: (8) and (9) sit at eta_c at rest (docs/CONVENTIONS.md).
     assert 0.0 < r.eta_margin < 1e-3
 
 

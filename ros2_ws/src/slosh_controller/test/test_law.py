@@ -1,6 +1,6 @@
 """The control law of eqs. (3)-(4) (slosh_controller/law.py), without ROS.
 
-References: eq. (3) and eq. (4) of the paper (Section III); NOTES.md for the conventions
+References: eq. (3) and eq. (4) of the paper (Section III); docs/CONVENTIONS.md for the conventions
 (D-bar, C-bar, G-bar at q_p = dq_p = 0; the integral of e_t starts at 0; tau = (u1 + u3,
 u2 + u3, u3)). With m_p -> 0 and c = 0 in both plant and controller model, eq. (3) is an
 exact inverse dynamics, so Section III's polynomials hold exactly in continuous time:
@@ -162,7 +162,7 @@ def test_eq3_against_explicit_blocks():
         np.testing.assert_allclose(out.auxiliary_input, w3, rtol=1e-12, atol=1e-15)
         u = out.generalized_force
         np.testing.assert_allclose(out.effort, [u[0] + u[2], u[1] + u[2], u[2]], rtol=1e-15)
-        assert out.i_term == 0.0  # eq. (4) integrates from t = 0 (NOTES)
+        assert out.i_term == 0.0  # eq. (4) integrates from t = 0 (docs/CONVENTIONS.md)
         np.testing.assert_allclose(law.integral, e_t * 1e-3, rtol=1e-15)
 
 

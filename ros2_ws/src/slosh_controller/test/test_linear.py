@@ -1,6 +1,6 @@
 """The linearized closed loop of eqs. (5)-(6) (closed_loop/linear.py) against the plant.
 
-References: (6a)'s block structure (Section III); NOTES.md: the 'locked' model holds the arm
+References: (6a)'s block structure (Section III); CONVENTIONS.md: the 'locked' model holds the arm
 on its trajectory (rows 3-4 of eq. (1) with d2q1 = d2q2 = 0) and its tank/pendulum rows do
 not depend on the arm configuration; the 'full' model is the Jacobian of the whole closed
 loop and has the higher sloshing frequency. The finite differences below are built from the
@@ -29,7 +29,7 @@ from slosh_model.trajectories import HoldPosition
 
 PAPER_GAINS = PidGains.from_paper(1.8566, 2.4191, 0.5634)
 ETA_C = 0.404
-Q_T0 = -ETA_C  # eq. (10), NOTES: the operating point is -eta_c
+Q_T0 = -ETA_C  # eq. (10), docs/CONVENTIONS.md: the operating point is -eta_c
 STEP = 1e-6  # central-difference step; truncation ~STEP^2, rounding ~1e-16 / STEP
 
 
@@ -168,7 +168,7 @@ def test_sloshing_poles_full_is_faster(models):
     print(f'\nsloshing poles, paper gains: locked {locked:.4f}, full {full:.4f}')
     for name, model in models.items():
         print(f'{name}: {np.sort_complex(model.poles(PAPER_GAINS))}')
-    assert abs(full.imag) > abs(locked.imag)  # NOTES: the arm's reaction raises it
+    assert abs(full.imag) > abs(locked.imag)  # docs/CONVENTIONS.md: the arm's reaction raises it
     assert np.all(models['locked'].poles(PAPER_GAINS).real < 0)
     assert np.all(models['full'].poles(PAPER_GAINS).real < 0)
     # locked: the arm's s^2 + k1 s + k2 poles (-5, -6) appear twice, exactly
@@ -224,7 +224,7 @@ def test_linear_matches_nonlinear_to_second_order(system, models):
 
 
 def test_locked_model_misses_the_arm_reaction(system, models):
-    """The locked model's error is first order: it neglects the arm's reaction (NOTES)."""
+    """The locked model's error is first order: it neglects the arm's reaction (CONVENTIONS.md)."""
     direction = np.array([0.0, 0.0, 1.0, 0.5, 0.0, 0.0, 2.0, -3.0])
     closed = models['locked'].augmented(PAPER_GAINS)
     scale = 1e-3

@@ -34,7 +34,7 @@ def is_spilling(q: np.ndarray, critical_angle: float) -> np.ndarray:
 
 def settling_time(t: np.ndarray, signal: np.ndarray, final_value: np.ndarray | float,
                   band: float) -> np.ndarray:
-    """Settling time: the last time that ``|signal(t) - final_value| > band`` (NOTES).
+    """Settling time: the last time that ``|signal(t) - final_value| > band`` (CONVENTIONS.md).
 
     Parameters
     ----------

@@ -11,7 +11,7 @@ RELATIVE_MAP = np.array([[1.0, 0.0, 0.0, 0.0],
                          [0.0, 1.0, 0.0, 0.0],
                          [-1.0, -1.0, 1.0, 0.0],
                          [0.0, 0.0, -1.0, 1.0]])
-"""A: Pinocchio's relative joint angles theta = A q (NOTES.md: q_t and q_p are absolute)."""
+"""A: Pinocchio's relative joint angles theta = A q (CONVENTIONS.md: q_t and q_p are absolute)."""
 
 
 @pytest.fixture(scope='session')
@@ -35,7 +35,7 @@ def random_states(rng: np.random.Generator):
 
 
 def build_pinocchio_model(system: PouringSystem, *, pendulum: bool = True):
-    """Pinocchio model of the planar chain of NOTES.md, built from Table I independently.
+    """Pinocchio model of the planar chain of CONVENTIONS.md, built from Table I independently.
 
     Revolute joints about z, gravity (0, -g, 0). Joint 1 at the origin, joint 2 at (l1, 0, 0)
     in link 1's frame, joint 3 (tank) at (l2, 0, 0) in link 2's frame, joint 4 (pendulum) at

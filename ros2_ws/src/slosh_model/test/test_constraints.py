@@ -1,4 +1,4 @@
-"""Spill criteria (8)-(9) and the settling time of NOTES.md (constraints.py)."""
+"""Spill criteria (8)-(9) and the settling time of docs/CONVENTIONS.md (constraints.py)."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ ETA_C = 0.404  # Section III
 
 
 def test_eta_and_margins():
-    """Surface angle eta = q_p - q_t (NOTES.md); margins eta_c - |eta| and eta_c - |q_t|."""
+    """Surface angle eta = q_p - q_t (CONVENTIONS.md); margins eta_c - |eta| and eta_c - |q_t|."""
     q = np.array([[0.0, 0.0, -0.404, 0.0],    # nominal operating point: eta = +eta_c
                   [0.0, 0.0, -0.3, 0.2],      # eta = 0.5 > eta_c: spilling
                   [0.0, 0.0, 0.1, 0.05]])     # eta = -0.05
@@ -44,7 +44,7 @@ def test_settling_time_never_outside_band():
 
 
 def test_settling_time_outside_at_horizon_is_infinite():
-    """Still outside the band at the last sample: inf (NOTES.md)."""
+    """Still outside the band at the last sample: inf (docs/CONVENTIONS.md)."""
     t = np.linspace(0.0, 1.0, 11)
     signal = np.zeros(11)
     signal[-1] = 1.0

@@ -49,7 +49,7 @@ def test_mass_matrix_positive_definite_batched(system, random_states):
 
 
 def test_mass_matrix_pendulum_entry(system, random_states):
-    """D_44 = m_p l_p^2: the bob is a point mass at l_p from its pivot (NOTES.md)."""
+    """D_44 = m_p l_p^2: the bob is a point mass at l_p from its pivot (docs/CONVENTIONS.md)."""
     q, _ = random_states(50)
     np.testing.assert_allclose(mass_matrix(q, system)[:, 3, 3], 2.744 * 0.0442 ** 2,
                                rtol=1e-14)
@@ -100,7 +100,7 @@ def test_forward_dynamics_solves_eq1(system, random_states, rng):
 
 
 def test_viscous_torque_formula(system):
-    """tau_c = -c l_p^2 cos^2(q_t) (dq_p - dq_t) (NOTES.md), Table I: c l_p^2 = 3.673e-3."""
+    """tau_c = -c l_p^2 cos^2(q_t) (dq_p - dq_t) (CONVENTIONS.md), Table I: c l_p^2 = 3.673e-3."""
     q = np.array([0.3, -0.2, 0.4, 0.1])
     q_dot = np.array([1.0, 2.0, 0.5, -0.7])
     expected = -1.88 * 0.0442 ** 2 * np.cos(0.4) ** 2 * (-0.7 - 0.5)
@@ -108,7 +108,7 @@ def test_viscous_torque_formula(system):
 
 
 def test_equilibrium_at_rest(system):
-    """(q_t, q_p) = (q_t0, 0) with u = G[:3] is an equilibrium (NOTES.md, eq. (5))."""
+    """(q_t, q_p) = (q_t0, 0) with u = G[:3] is an equilibrium (docs/CONVENTIONS.md, eq. (5))."""
     for q_t0 in (0.0, -0.404, 0.2):
         q = np.array([np.pi / 2, -np.pi / 2, q_t0, 0.0])
         u = gravity_vector(q, system)[:3]
@@ -174,7 +174,7 @@ def test_tiny_pendulum_does_not_move_the_arm(system, random_states, rng):
 
 
 def test_tiny_pendulum_viscosity_reacts_on_world_not_tank(system):
-    """With c > 0 the viscous torque sits on the q_p row only (NOTES.md decision).
+    """With c > 0 the viscous torque sits on the q_p row only (docs/CONVENTIONS.md decision).
 
     A torque on the q_p row of absolute angles acts from the world on the pendulum. As
     m_p -> 0 its reaction through the pivot tends to tau_c / l_p, independent of m_p, so

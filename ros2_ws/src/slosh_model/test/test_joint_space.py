@@ -1,4 +1,4 @@
-"""Generalized coordinates <-> physical joint space (joint_space.py, NOTES.md)."""
+"""Generalized coordinates <-> physical joint space (joint_space.py, docs/CONVENTIONS.md)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from slosh_model.joint_space import (
 
 
 def test_motor_torques_formula_and_round_trip(rng):
-    """Torques tau = (u1 + u3, u2 + u3, u3) (NOTES.md), and generalized_forces inverts it."""
+    """Torques tau = (u1 + u3, u2 + u3, u3) (CONVENTIONS.md), and generalized_forces inverts it."""
     u = rng.uniform(-600, 600, (100, 3))
     tau = motor_torques(u)
     np.testing.assert_array_equal(tau, np.stack([u[:, 0] + u[:, 2], u[:, 1] + u[:, 2],

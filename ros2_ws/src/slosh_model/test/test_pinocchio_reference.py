@@ -1,4 +1,6 @@
-"""The closed form of dynamics.py against Pinocchio's recursive algorithms (NOTES.md geometry).
+"""The closed form of dynamics.py against Pinocchio's recursive algorithms.
+
+Geometry and coordinates: docs/CONVENTIONS.md.
 
 Pinocchio works in relative joint angles theta = A q. Then D = A^T M A, G = A^T g and
 C dq = A^T (nle(theta, dtheta) - g); generalized forces map as f_theta = A^{-T} f_q.

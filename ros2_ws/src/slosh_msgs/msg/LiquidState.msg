@@ -1,5 +1,5 @@
 # Ground-truth state of the liquid (equivalent pendulum), for monitoring only.
-# Angles in rad, rates in rad/s, conventions of paper/NOTES.md.
+# Angles in rad, rates in rad/s, conventions of docs/CONVENTIONS.md.
 std_msgs/Header header      # stamp = plant time
 float64 liquid_angle        # q_p, rad: free surface vs horizontal
 float64 liquid_rate         # dq_p/dt, rad/s

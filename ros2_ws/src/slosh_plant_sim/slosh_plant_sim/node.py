@@ -1,7 +1,7 @@
 """``/slosh_plant_sim``: the pouring system as a 1 kHz node that stands in for a robot driver.
 
 A thin adapter around :class:`slosh_plant_sim.plant.PlantSimulator` (the physics is
-``slosh_model``'s). Interfaces (INTERFACES.md):
+``slosh_model``'s). Interfaces (docs/INTERFACES.md):
 
 - pub ``/joint_states`` (sensor_msgs/JointState): ``arm_joint_1, arm_joint_2, tank_joint``,
   position/velocity in physical joint space, effort = the motor torques applied; stamp = plant

@@ -7,7 +7,7 @@ what a robot driver would be, minus the transport:
 - **Zero-order hold.** :meth:`PlantSimulator.set_command` takes motor torques
   ``tau = [tau1, tau2, tau3]`` (N m). A command of the wrong length or with NaN/inf is
   rejected and counted; the last valid command stays. The plant integrates with the
-  generalized forces ``u = (tau1 - tau3, tau2 - tau3, tau3)`` (virtual work, NOTES.md).
+  generalized forces ``u = (tau1 - tau3, tau2 - tau3, tau3)`` (virtual work, docs/CONVENTIONS.md).
 - **Brakes.** When no valid command has arrived for ``command_timeout`` seconds of plant time,
   the brakes engage at the start of the next step: the actuated rates ``(dq1, dq2, dq_t)``
   are set to 0 (an ideal brake) and the state is integrated with

@@ -67,7 +67,7 @@ def test_validate_command_returns_a_copy():
 
 
 def test_step_is_rk4_with_the_zero_order_held_generalized_forces():
-    # Reference: slosh_model's RK4 with u = (tau1 - tau3, tau2 - tau3, tau3) (NOTES.md).
+    # Reference: slosh_model's RK4 with u = (tau1 - tau3, tau2 - tau3, tau3) (docs/CONVENTIONS.md).
     plant = make_plant(substeps=2)
     tau = np.array([40.0, -20.0, 1.5])
     plant.set_command(tau)

@@ -3,7 +3,7 @@
 For candidate gains ``f = (f1, f2, f3)`` (paper's names: ``p = f1``, ``d = f2``, ``i = f3``)
 the augmented closed loop of eqs. (4)-(6) is sampled exactly
 (:mod:`slosh_tuner.linear_simulation`) from Section III's initial values with the tank
-commanded to the operating point ``q_t0`` (NOTES conventions), and checked against
+commanded to the operating point ``q_t0`` (docs/CONVENTIONS.md), and checked against
 
 - (a) stability: every closed-loop pole has ``Re < 0``;
 - (b) ``|Im(pole)| < i_m``;
@@ -37,7 +37,7 @@ from slosh_model.trajectories import paper_tuning_trajectory
 from slosh_tuner.linear_simulation import simulate_linear, tuning_initial_state
 
 SETTLING_BAND_FRACTION = 0.02
-"""Settling band of eta, fraction of eta_c (NOTES)."""
+"""Settling band of eta, fraction of eta_c (docs/CONVENTIONS.md)."""
 
 DEFAULT_HORIZON = 20.0
 """s, of the linear tuning run: the paper's gains settle at ~11.7 s."""

@@ -67,7 +67,7 @@ class LinearRun:
 
 
 def tuning_initial_state(config: ModelConfig) -> np.ndarray:
-    """Section III's initial augmented state (NOTES conventions), (10,).
+    """Section III's initial augmented state (docs/CONVENTIONS.md), (10,).
 
     ``dq_t = eta_c / 2`` (so ``q_t = q_t0 + eta_c / 2``), ``q_p = eta_c / 12``,
     ``d(dq_t) = pi / 32``, ``dq_p = pi / 64``; ``e1 = e2 = 0`` and their rates 0; the

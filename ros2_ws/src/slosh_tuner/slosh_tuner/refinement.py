@@ -2,9 +2,9 @@
 
 The paper minimizes the settling time of eta on the linear model (5). Its optimum sits on
 constraint (8)'s boundary and spills on the nonlinear plant, where the arm's motion excites
-the liquid (NOTES), so the verified linear winner is a cautious, slower point. The refinement
-runs the same box search (:func:`slosh_tuner.search.random_search`) once more, started in a
-small box around that winner, with the objective measured where it matters:
+the liquid (docs/CONVENTIONS.md), so the verified linear winner is a cautious, slower point.
+The refinement runs the same box search (:func:`slosh_tuner.search.random_search`) once
+more, started in a small box around that winner, with the objective measured where it matters:
 
 - feasible: constraints (a)-(e) on the linear model, and (8), (9) and the torque limits on the
   nonlinear forward and backward tilts (screening horizons, shorter than the verification's);

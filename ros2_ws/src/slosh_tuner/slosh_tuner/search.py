@@ -2,7 +2,7 @@
 
 Reference [8]'s algorithm is not public. The paper describes it as "repeated random search
 within a hyperrectangle in the controller parameters space" whose "search area changes
-adaptively". The project implements that description as follows (NOTES.md):
+adaptively". The project implements that description as follows (docs/CONVENTIONS.md):
 
 1. The box starts as the paper's: ``f1 in [-1, 1]``, ``f2 in [-k1/k2, k1/k2]``,
    ``f3 in [-1, 1]`` (or the request's bounds); centre ``c``, half-widths ``h``.

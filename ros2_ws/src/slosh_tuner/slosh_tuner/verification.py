@@ -1,7 +1,7 @@
 """Nonlinear verification: candidate gains on the nonlinear forward and backward tilts.
 
 The paper tunes on the linear model only; gains optimal there can still spill on the
-nonlinear plant (NOTES). A candidate passes only if, on both nonlinear closed-loop runs of
+nonlinear plant (CONVENTIONS.md). A candidate passes only if, on both nonlinear closed-loop runs of
 :func:`slosh_controller.closed_loop.simulate_tilt` (eqs. (1), (3), (4) at 1 kHz),
 
 - constraint (8) ``|eta| <= eta_c``,

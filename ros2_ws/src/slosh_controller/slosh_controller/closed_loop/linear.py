@@ -4,7 +4,7 @@ States ``x = [e1, e2, dq_t, q_p, de1, de2, d(dq_t), dq_p]`` (``e_i = q_i - q_{d,
 ``dq_t = q_t - q_t0``) and input ``r = w_3 - w_30`` with ``w_30 = q_t0``, around the
 operating point ``q_t0`` (default ``-eta_c``, eq. (10)) with the liquid level and all rates 0.
 
-Two models (NOTES.md):
+Two models (docs/CONVENTIONS.md):
 
 - ``'locked'`` (default): the arm is held exactly on its trajectory. The tank/pendulum rows
   come from rows 3-4 of eq. (1) with ``d2q_1 = d2q_2 = 0``,

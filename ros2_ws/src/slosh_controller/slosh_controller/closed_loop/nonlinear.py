@@ -21,7 +21,7 @@ from slosh_model.joint_space import motor_torques
 from slosh_model.parameters import ModelConfig, load_config
 
 SETTLING_BAND_FRACTION = 0.02
-"""Settling band of eta: 2 % of eta_c (NOTES)."""
+"""Settling band of eta: 2 % of eta_c (docs/CONVENTIONS.md)."""
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,4 @@
-"""The paper's tilting phases as closed-loop scenarios (NOTES.md, "Phases").
+"""The paper's tilting phases as closed-loop scenarios (docs/CONVENTIONS.md, "Phases").
 
 - Forward (Phase I, Section IV): the grasp point moves (1, 1) -> (1.27, 1.27) in 2 s on the
   quintic line while the tank is commanded to -eta_c, from Section IV's initial values.
