@@ -134,6 +134,9 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
                         metavar=('F1', 'F2', 'F3'), help='a third gain set for the shaped '
                         'reference (the paper\'s f1 f2 f3): the load-disturbance rejection '
                         'the feed-forward leaves to the PID')
+    parser.add_argument('--delays', type=float, nargs='+', help='grid of delays (s)')
+    parser.add_argument('--durations', type=float, nargs='+', help='grid of durations (s)')
+    parser.add_argument('--offsets', type=float, nargs='+', help='grid of offsets (rad)')
     parser.add_argument('--skip', nargs='*', default=[], help='gain sets to leave out')
     parser.add_argument('--shapers', nargs='+', default=['zvd', 'none'],
                         choices=['zvd', 'zv', 'none'])
@@ -149,6 +152,10 @@ def main(argv: list[str] | None = None) -> int:
             'duration': np.round(np.arange(0.8, 2.41, 2 * step), 3),
             'offset': np.round(np.arange(0.0, 8.1e-3, 2e-3 if args.quick else 1e-3), 4),
             'shaper': args.shapers}
+    for key, values in (('delay', args.delays), ('duration', args.durations),
+                        ('offset', args.offsets)):
+        if values:
+            grid[key] = np.asarray(values, dtype=float)
     gain_sets = {'paper': PidGains.from_paper(*config.design.paper_gains),
                  'tuned': PidGains.from_paper(*TUNED_GAINS),
                  'stiff integral': PidGains.from_paper(*args.gains)}
@@ -156,7 +163,7 @@ def main(argv: list[str] | None = None) -> int:
     print('|---|---|---|---|')
     for label, gains in list(gain_sets.items())[:2]:
         settling = [float(simulate_tilt(gains, scenario_of(name, config, args.horizon),
-                                        config=config, record_every=10).settling_time)
+                                        config=config).settling_time)
                     for name in ('forward', 'backward')]
         print(f'| {label} | step | {settling[0]:.3f} | {settling[1]:.3f} |')
     for label, gains in gain_sets.items():
