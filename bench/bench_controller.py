@@ -305,7 +305,7 @@ def _lockstep(args: argparse.Namespace, workdir: Path, tools: dict) -> None:
 
 
 def _main(args: argparse.Namespace) -> int:
-    from slosh_bringup.processes import (
+    from slosh_testing.processes import (
         ManagedProcess,
         allocate_domain_id,
         cleanup_fastdds_shm,

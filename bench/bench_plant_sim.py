@@ -128,7 +128,7 @@ def _figures(label: str, periods_ms: np.ndarray) -> str:
 
 
 def _main(args: argparse.Namespace) -> int:
-    from slosh_bringup.processes import (
+    from slosh_testing.processes import (
         ManagedProcess,
         allocate_domain_id,
         cleanup_fastdds_shm,

@@ -1,4 +1,4 @@
-"""Monte Carlo study of disturbances and plant detuning (slosh_controller.monte_carlo).
+"""Monte Carlo study of disturbances and plant detuning (slosh_analysis.monte_carlo).
 
 Usage::
 
@@ -19,14 +19,14 @@ from pathlib import Path
 
 import numpy as np
 
-from slosh_controller.law import PidGains
-from slosh_controller.monte_carlo import (
+from slosh_analysis.monte_carlo import (
     DEFAULT_FACTORS,
     SCENARIOS,
     StudyResult,
     run_study,
     sweep_parameter,
 )
+from slosh_controller.law import PidGains
 from slosh_model.parameters import load_config
 
 

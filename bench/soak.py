@@ -173,7 +173,7 @@ def run(args: argparse.Namespace) -> dict:
     """Run the soak; return the figures."""
     import rclpy
 
-    from slosh_bringup.processes import (
+    from slosh_testing.processes import (
         ProcessGroup,
         allocate_domain_id,
         cleanup_fastdds_shm,

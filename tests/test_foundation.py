@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from slosh_bringup.processes import (
+from slosh_testing.processes import (
     ManagedProcess,
     ProcessGroup,
     allocate_domain_id,
@@ -163,7 +163,7 @@ def test_allocate_domain_id_is_unique_across_processes():
     mine = allocate_domain_id()
     try:
         code = (
-            'from slosh_bringup.processes import allocate_domain_id; '
+            'from slosh_testing.processes import allocate_domain_id; '
             'print(allocate_domain_id())'
         )
         theirs = int(subprocess.run([sys.executable, '-c', code], check=True,

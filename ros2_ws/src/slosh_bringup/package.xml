@@ -3,25 +3,22 @@
 <package format="3">
   <name>slosh_bringup</name>
   <version>0.1.0</version>
-  <description>Orchestration of the slosh nodes (the pour script) and the shared process handling, without ROS launch.</description>
+  <description>The pour: starts the slosh nodes, tunes, tilts forward and back, records and gives the verdict (slosh-pour), without ROS launch.</description>
   <maintainer email="slosh@example.com">slosh maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
-  <exec_depend>sensor_msgs</exec_depend>
-  <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>slosh_msgs</exec_depend>
   <exec_depend>slosh_model</exec_depend>
   <exec_depend>slosh_plant_sim</exec_depend>
   <exec_depend>slosh_controller</exec_depend>
   <exec_depend>slosh_tuner</exec_depend>
+  <exec_depend>slosh_testing</exec_depend>
+  <exec_depend>slosh_analysis</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- mcap and mcap-ros2-support come from pip (requirements/), not rosdep. -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -20,8 +20,8 @@ setup(
     maintainer='slosh maintainers',
     maintainer_email='slosh@example.com',
     description=(
-        'Orchestration of the slosh nodes (the pour script) and the shared process '
-        'handling, without ROS launch.'
+        'The pour: starts the slosh nodes, tunes, tilts forward and back, records and gives '
+        'the verdict, without ROS launch.'
     ),
     license='Apache-2.0',
     tests_require=['pytest'],

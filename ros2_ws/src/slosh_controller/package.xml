@@ -19,6 +19,7 @@
   <exec_depend>python3-numpy</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>slosh_testing</test_depend>
   <test_depend>slosh_plant_sim</test_depend>
 
   <export>

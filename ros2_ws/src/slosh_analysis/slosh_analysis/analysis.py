@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from slosh_bringup.recorder import Recorder
+from slosh_analysis.recorder import Recorder
 
 __all__ = ['PhaseWindow', 'RunSeries', 'phase_metrics', 'phase_windows', 'series_from_recorder']
 

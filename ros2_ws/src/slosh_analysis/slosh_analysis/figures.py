@@ -18,7 +18,7 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402 - after the backend choice
 import numpy as np  # noqa: E402
 
-from slosh_bringup.analysis import PhaseWindow, RunSeries  # noqa: E402
+from slosh_analysis.analysis import PhaseWindow, RunSeries  # noqa: E402
 
 __all__ = ['MAX_POINTS', 'write_figures']
 

@@ -42,6 +42,7 @@ import numpy as np
 from slosh_controller.closed_loop import backward_tilt, forward_tilt, simulate_tilt
 from slosh_controller.closed_loop.scenarios import DEFAULT_HORIZON, TiltScenario
 from slosh_controller.law import PidGains
+from slosh_model.detuning import detuned_plant
 from slosh_model.parameters import ModelConfig, PouringSystem, critical_angle, load_config
 
 ScenarioName = Literal['forward', 'backward']
@@ -260,13 +261,6 @@ def sample_plants(unit: np.ndarray, detuning: DetuningRanges | None = None,
     system = system or load_config().system
     scale = np.array([detuning.liquid_level, detuning.viscosity, detuning.tank_mass])
     return tuple(detuned_plant(system, *fractions) for fractions in unit[:, 4:7] * scale)
-
-
-def detuned_plant(system: PouringSystem, liquid_level: float = 0.0, viscosity: float = 0.0,
-                  tank_mass: float = 0.0) -> PouringSystem:
-    """Return ``system`` with relative changes of h_s (eq. (2) l_p, scaled m_p), c and m_t."""
-    plant = system.with_liquid_level(system.h_s * (1.0 + liquid_level))
-    return plant.replace(c=system.c * (1.0 + viscosity), m_t=system.m_t * (1.0 + tank_mass))
 
 
 def level_critical_angle(plants: tuple[PouringSystem, ...],

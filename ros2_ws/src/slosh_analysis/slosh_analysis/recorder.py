@@ -3,7 +3,7 @@
 The recorder subscribes with ``raw=True`` (the callbacks get the CDR bytes, nothing is
 deserialized while the run goes on), keeps every message in memory with its receive time, and
 writes ``recording.mcap`` at the end in the ROS 2 profile: schema encoding ``ros2msg`` with
-the full concatenated definitions (:mod:`slosh_bringup.message_definitions`), message encoding
+the full concatenated definitions (:mod:`slosh_analysis.message_definitions`), message encoding
 ``cdr``, log time = receive time (wall clock, ns), publish time = the header stamp (plant time)
 where the message has one. Foxglove and PlotJuggler open the file directly, and
 ``mcap_ros2.reader.read_ros2_messages`` decodes it.
@@ -28,7 +28,7 @@ from mcap.writer import CompressionType, Writer
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from slosh_bringup.message_definitions import full_definition
+from slosh_analysis.message_definitions import full_definition
 
 __all__ = ['RECORDED_TOPICS', 'Recorder', 'TopicSpec', 'message_class', 'stamp_ns']
 
@@ -193,7 +193,7 @@ class Recorder:
         written = {t.name: 0 for t in self.topics}
         with open(path, 'wb') as stream:
             writer = Writer(stream, compression=CompressionType.ZSTD)
-            writer.start(profile='ros2', library='slosh_bringup recorder')
+            writer.start(profile='ros2', library='slosh_analysis recorder')
             channels = {}
             for topic in self.topics:
                 schema = writer.register_schema(

@@ -1,4 +1,4 @@
-"""The Monte Carlo study (slosh_controller/monte_carlo.py): sampling, batching, results.
+"""The Monte Carlo study (slosh_analysis/monte_carlo.py): sampling, batching, results.
 
 The CI study is small (16 runs per scenario, seeded); the paper's gains must not spill in
 the nominal ranges (constraint (8), Section III).
@@ -11,19 +11,18 @@ import math
 import numpy as np
 import pytest
 
-from slosh_controller.closed_loop import forward_tilt, simulate_tilt
-from slosh_controller.law import PidGains
-from slosh_controller.monte_carlo import (
+from slosh_analysis.monte_carlo import (
     DetuningRanges,
     DisturbanceRanges,
-    detuned_plant,
     draw_unit_samples,
     initial_states,
     level_critical_angle,
     run_study,
     sample_plants,
 )
-from slosh_model.parameters import load_config, pendulum_length
+from slosh_controller.closed_loop import forward_tilt, simulate_tilt
+from slosh_controller.law import PidGains
+from slosh_model.parameters import load_config
 
 PAPER_GAINS = PidGains.from_paper(1.8566, 2.4191, 0.5634)
 ETA_C = 0.404
@@ -55,15 +54,8 @@ def test_initial_states_ranges():
         initial_states('sideways', unit)
 
 
-def test_detuned_plants_follow_eq2_and_scale_the_mass():
+def test_sampled_plants_stay_in_the_detuning_ranges():
     system = load_config().system
-    plant = detuned_plant(system, liquid_level=0.1, viscosity=-0.5, tank_mass=0.1)
-    ratio = (pendulum_length(0.154, system.R, system.g)
-             / pendulum_length(0.14, system.R, system.g))
-    assert plant.h_s == pytest.approx(0.154)
-    assert plant.l_p == pytest.approx(system.l_p * ratio, rel=1e-12)
-    assert plant.m_p == pytest.approx(system.m_p * 1.1, rel=1e-12)
-    assert plant.c == pytest.approx(0.94) and plant.m_t == pytest.approx(1.848)
     plants = sample_plants(draw_unit_samples(100, 1), DetuningRanges())
     levels = np.array([p.h_s for p in plants])
     assert np.all(np.abs(levels / 0.14 - 1.0) <= 0.1 + 1e-12)

@@ -1,4 +1,4 @@
-"""Unit tests of the pour's ROS-free parts: message definitions, summary, analysis, CLI."""
+"""Unit tests of the ROS-free parts of recording and analysis: definitions, metrics, summary."""
 
 from __future__ import annotations
 
@@ -8,16 +8,14 @@ import math
 import numpy as np
 import pytest
 
-from slosh_bringup.analysis import PhaseWindow, RunSeries, phase_metrics
-from slosh_bringup.message_definitions import (
+from slosh_analysis.analysis import PhaseWindow, RunSeries, phase_metrics
+from slosh_analysis.message_definitions import (
     SEPARATOR,
     full_definition,
     ros2msg_dependencies,
 )
-from slosh_bringup.nodes import NODES, node_command
-from slosh_bringup.pour import build_parser
-from slosh_bringup.recorder import RECORDED_TOPICS, stamp_ns
-from slosh_bringup.summary import format_table, json_ready, write_summary
+from slosh_analysis.recorder import RECORDED_TOPICS, stamp_ns
+from slosh_analysis.summary import format_table, json_ready, write_summary
 
 
 def test_dependencies_skip_constants_and_primitives() -> None:
@@ -45,24 +43,6 @@ def test_stamp_of_serialized_joint_state() -> None:
     msg = JointState(name=['a'], position=[1.0])
     msg.header.stamp.sec, msg.header.stamp.nanosec = 12, 345_000_000
     assert stamp_ns(serialize_message(msg)) == 12_345_000_000
-
-
-def test_node_command_uses_overrides_and_ros_args() -> None:
-    plant = NODES[0]
-    assert node_command(plant, ['-p', 'a:=1'], override="python -c 'x'") == [
-        'python', '-c', 'x', '--ros-args', '-p', 'a:=1']
-    assert node_command(plant, [], use_ros2cli=True)[1:] == [
-        'run', 'slosh_plant_sim', 'plant_sim', '--ros-args']
-    assert node_command(plant, [], use_ros2cli=False)[0].endswith('slosh-plant-sim')
-
-
-def test_parser_defaults_and_modes() -> None:
-    args = build_parser().parse_args([])
-    assert (args.clock_mode, args.seed, args.hold_time, args.gains) == ('lockstep', 1, 3.0,
-                                                                        None)
-    assert build_parser().parse_args(['--realtime']).clock_mode == 'realtime'
-    with pytest.raises(SystemExit):
-        build_parser().parse_args(['--realtime', '--lockstep'])
 
 
 def _series(n: int = 2001, eta_peak: float = 0.3, saturate: bool = False) -> RunSeries:

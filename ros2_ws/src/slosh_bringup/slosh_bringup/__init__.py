@@ -1,1 +1,1 @@
-"""Orchestration of the slosh nodes: process handling and the pour script."""
+"""The pour: start the slosh nodes, tune, tilt forward and back, record, give the verdict."""

@@ -27,7 +27,8 @@ from types import FrameType
 from typing import Any
 
 from slosh_bringup.nodes import find_params_file, ros2cli_works, start_nodes
-from slosh_bringup.processes import (
+from slosh_bringup.progress import step_line
+from slosh_testing.processes import (
     ManagedProcess,
     ProcessGroup,
     allocate_domain_id,
@@ -36,7 +37,6 @@ from slosh_bringup.processes import (
     release_domain_id,
     ros_environment,
 )
-from slosh_bringup.progress import step_line
 
 __all__ = ['Interrupted', 'build_parser', 'main']
 
@@ -204,10 +204,10 @@ class Pour:
 
     def connect(self) -> None:
         """Create the ROS session and wait until every node is reachable."""
-        from slosh_bringup.readiness import Requirement, wait_until_ready
-        from slosh_bringup.recorder import Recorder
-        from slosh_bringup.ros_session import RosSession
+        from slosh_analysis.recorder import Recorder
         from slosh_bringup.scenario import PourClients
+        from slosh_testing.readiness import Requirement, wait_until_ready
+        from slosh_testing.ros_session import RosSession
 
         self.session = RosSession(self.domain_id, executor=self.args.executor)
         node = self.session.node
@@ -256,8 +256,8 @@ class Pour:
     # -- the run -----------------------------------------------------------------------------
     def run_scenario(self) -> None:
         """Run the five steps (see :mod:`slosh_bringup.scenario`)."""
-        from slosh_bringup.ros_session import Watchdog
         from slosh_bringup.scenario import ScenarioOptions, run_scenario
+        from slosh_testing.ros_session import Watchdog
         args = self.args
         options = ScenarioOptions(
             seed=args.seed, gains=tuple(args.gains) if args.gains else None,
@@ -275,9 +275,9 @@ class Pour:
 
     def evaluate(self) -> int:
         """Write the recording, figures and summary; print the table; return the exit code."""
-        from slosh_bringup.analysis import phase_metrics, phase_windows, series_from_recorder
-        from slosh_bringup.figures import write_figures
-        from slosh_bringup.summary import format_table, write_summary
+        from slosh_analysis.analysis import phase_metrics, phase_windows, series_from_recorder
+        from slosh_analysis.figures import write_figures
+        from slosh_analysis.summary import format_table, write_summary
         from slosh_model.parameters import load_config
 
         step_line('writing recording.mcap')

@@ -16,12 +16,12 @@ from rclpy.action import ActionClient
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 
+from slosh_analysis.recorder import Recorder
 from slosh_bringup.progress import ProgressBar, step_line
-from slosh_bringup.recorder import Recorder
-from slosh_bringup.ros_session import RosSession, Watchdog
 from slosh_msgs.action import Tilt
 from slosh_msgs.msg import TuneProgress
 from slosh_msgs.srv import ResetPlant, TunePID
+from slosh_testing.ros_session import RosSession, Watchdog
 
 __all__ = ['CONTROLLER', 'PourClients', 'ScenarioOptions', 'StepRecord', 'run_scenario']
 
@@ -309,7 +309,7 @@ def run_scenario(clients: PourClients, recorder: Recorder, watchdog: Watchdog,
     Parameters
     ----------
     clients : PourClients
-        Ready clients (see :mod:`slosh_bringup.readiness`).
+        Ready clients (see :mod:`slosh_testing.readiness`).
     recorder : Recorder
         Subscribed; it starts keeping messages right before the reset.
     watchdog : Watchdog

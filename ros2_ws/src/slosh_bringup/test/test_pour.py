@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from slosh_bringup.processes import (
+from slosh_testing.processes import (
     ManagedProcess,
     domain_of_port,
     find_processes_with_env,

@@ -1,4 +1,4 @@
-"""Controller node tests with real processes over DDS on loopback (root conftest fixtures).
+"""Controller node tests with real processes over DDS on loopback (slosh_testing fixtures).
 
 Numbers are asserted against a lockstep plant, where each step waits for the controller's
 answer, so the run is the offline closed loop's. The bad-input, parameter and stale-state

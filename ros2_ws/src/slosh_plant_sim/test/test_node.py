@@ -1,4 +1,4 @@
-"""Node tests with real processes over DDS on loopback (fixtures from the root conftest.py).
+"""Node tests with real processes over DDS on loopback (fixtures from slosh_testing).
 
 Numbers are asserted in lockstep mode, where the plant steps only when this test's node
 answers a state; wall-clock behaviour (realtime mode) is asserted only loosely.

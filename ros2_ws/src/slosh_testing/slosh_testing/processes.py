@@ -1,9 +1,10 @@
 """Process handling for the slosh nodes, shared by the pour orchestrator and the tests.
 
-Standard library only, no ROS import. It provides
+Standard library and ``domain_coordinator`` only, no ROS import. It provides
 
 - :func:`allocate_domain_id`: a ``ROS_DOMAIN_ID`` unique on the machine for the caller's
-  lifetime (a held ``flock``), skipping domains that live Fast DDS processes use;
+  lifetime (``domain_coordinator``'s port reservation), skipping domains that live Fast DDS
+  processes use;
 - :func:`ros_environment`: the environment every ROS process of the project runs with
   (DDS on loopback only);
 - :class:`ManagedProcess` and :class:`ProcessGroup`: start commands in their own process
@@ -15,16 +16,19 @@ Standard library only, no ROS import. It provides
 
 from __future__ import annotations
 
-import fcntl
+import itertools
 import os
 import re
 import signal
 import subprocess
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
+from contextlib import AbstractContextManager
 from pathlib import Path
 from types import TracebackType
 from typing import IO, TypeVar
+
+import domain_coordinator
 
 __all__ = [
     'DEFAULT_DOMAIN_RANGE',
@@ -52,7 +56,7 @@ DOMAIN_RANGE_ENV = 'SLOSH_DOMAIN_RANGE'
 _PORT_BASE = 7400
 _DOMAIN_GAIN = 250
 
-_held_locks: dict[int, IO[str]] = {}
+_reservations: dict[int, AbstractContextManager[int]] = {}
 
 T = TypeVar('T')
 
@@ -84,24 +88,21 @@ def domain_of_port(port: int) -> int:
     return (port - _PORT_BASE) // _DOMAIN_GAIN
 
 
-def allocate_domain_id(
-    candidates: Iterable[int] | None = None,
-    lock_dir: str | os.PathLike[str] = '/tmp',
-) -> int:
+def allocate_domain_id(candidates: Iterable[int] | None = None) -> int:
     """Reserve a ROS domain ID unique on this machine for the caller's lifetime.
 
-    The reservation is an exclusive ``flock`` on ``<lock_dir>/slosh-domain-<id>.lock``, held
-    open by this process (and not inherited by children), so two concurrent test runs or
-    pours get different IDs. Domains whose Fast DDS port files a living process uses are
-    skipped too, which protects against processes that do not take the lock.
+    The reservation is :func:`domain_coordinator.domain_id`'s (the ROS 2 test tools'): a TCP
+    socket bound to port ``32768 + id`` and held by this process (sockets are not inherited
+    by children), so concurrent test runs and pours get different IDs, and a crashed
+    process frees its ID. Domains whose Fast DDS port files a living process uses are
+    skipped too, which protects against processes that reserve nothing (a node started by
+    hand).
 
     Parameters
     ----------
     candidates : iterable of int, optional
         IDs to try, in order. Default: the ``SLOSH_DOMAIN_RANGE`` environment variable
         (``"LOW-HIGH"``) if set, else :data:`DEFAULT_DOMAIN_RANGE`.
-    lock_dir : path-like, optional
-        Directory of the lock files.
 
     Returns
     -------
@@ -116,27 +117,17 @@ def allocate_domain_id(
     if candidates is None:
         candidates = _range_from_env() or DEFAULT_DOMAIN_RANGE
     ids = [int(c) for c in candidates]
-    busy_domains: set[int] | None = None
-    for domain_id in ids:
-        if domain_id in _held_locks:
-            continue
-        path = Path(lock_dir) / f'slosh-domain-{domain_id}.lock'
-        handle = open(path, 'a')  # noqa: SIM115 - held for the caller's lifetime
+    busy = _domains_in_use()
+    free = [d for d in ids if d not in _reservations and d not in busy]
+    if free:
+        reservation = domain_coordinator.domain_id(selector=itertools.cycle(free).__next__)
         try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            handle.close()
-            continue
-        if busy_domains is None:
-            busy_domains = _domains_in_use()
-        if domain_id in busy_domains:
-            handle.close()
-            continue
-        handle.truncate(0)
-        handle.write(f'{os.getpid()}\n')
-        handle.flush()
-        _held_locks[domain_id] = handle
-        return domain_id
+            domain_id = reservation.__enter__()
+        except RuntimeError:
+            pass  # every free candidate's port is bound by another process
+        else:
+            _reservations[domain_id] = reservation
+            return domain_id
     raise RuntimeError(f'no free ROS domain ID among {ids[:1]}..{ids[-1:]}')
 
 
@@ -148,9 +139,9 @@ def release_domain_id(domain_id: int) -> None:
     domain_id : int
         The ID to release.
     """
-    handle = _held_locks.pop(domain_id, None)
-    if handle is not None:
-        handle.close()
+    reservation = _reservations.pop(domain_id, None)
+    if reservation is not None:
+        reservation.__exit__(None, None, None)
 
 
 def ros_environment(

@@ -1,15 +1,19 @@
-"""Shared pytest fixtures of the slosh workspace.
+"""The pytest plugin of slosh: fixtures for tests that run real ROS node processes.
+
+It is registered through the ``pytest11`` entry point of ``slosh_testing``, so pytest loads
+it wherever the package is installed: a package whose tests use these fixtures declares
+``<test_depend>slosh_testing</test_depend>``.
 
 ROS tests run real node processes, each in its own process group, in a ``ROS_DOMAIN_ID``
 reserved for the session (unique on the machine, see
-:func:`slosh_bringup.processes.allocate_domain_id`), with DDS on loopback only.
+:func:`slosh_testing.processes.allocate_domain_id`), with DDS on loopback only.
 
 Fixtures
 --------
 ros_domain : int (session)
     The session's domain ID.
 ros_env : dict (session)
-    Environment for ROS processes: :func:`slosh_bringup.processes.ros_environment`.
+    Environment for ROS processes: :func:`slosh_testing.processes.ros_environment`.
 launch : callable
     ``launch(executable, *args, name=None, env=None, ros_args=None) -> ManagedProcess``
     starts a console script (``slosh-plant-sim``...) or any command, logging to the test's
@@ -34,7 +38,7 @@ from typing import Any
 
 import pytest
 
-from slosh_bringup.processes import (
+from slosh_testing.processes import (
     ManagedProcess,
     ProcessGroup,
     allocate_domain_id,

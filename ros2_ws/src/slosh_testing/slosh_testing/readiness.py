@@ -13,8 +13,8 @@ import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
-from slosh_bringup.processes import ManagedProcess
-from slosh_bringup.ros_session import NodeFailure, RosSession, Watchdog, describe_log
+from slosh_testing.processes import ManagedProcess
+from slosh_testing.ros_session import NodeFailure, RosSession, Watchdog, describe_log
 
 __all__ = ['Requirement', 'wait_until_ready']
 

@@ -17,7 +17,7 @@ from rclpy.context import Context
 from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
 
-from slosh_bringup.processes import ManagedProcess
+from slosh_testing.processes import ManagedProcess
 
 __all__ = ['NodeFailure', 'RosSession', 'Watchdog']
 

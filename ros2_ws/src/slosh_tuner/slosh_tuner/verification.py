@@ -24,8 +24,8 @@ import numpy as np
 
 from slosh_controller.closed_loop import backward_tilt, forward_tilt, simulate_tilt
 from slosh_controller.law import PidGains
-from slosh_controller.monte_carlo import detuned_plant
 from slosh_model.constraints import ConstraintMargins
+from slosh_model.detuning import detuned_plant
 from slosh_model.parameters import ModelConfig
 
 
@@ -43,7 +43,7 @@ class VerificationSettings:
     """Samples kept for the settling time (10 ms); maxima use every step."""
     robust_corners: tuple[tuple[float, float, float], ...] = ((0.10, -0.50, -0.10),)
     """Detuned plants a candidate must pass too, as relative (liquid level, viscosity, tank
-    mass) offsets (:func:`slosh_controller.monte_carlo.detuned_plant`): the corner of the
+    mass) offsets (:func:`slosh_model.detuning.detuned_plant`): the corner of the
     Monte Carlo's nominal detuning range that lowers the forward eta margin on all three."""
 
 

@@ -1,0 +1,25 @@
+"""Setup script of the slosh_analysis package."""
+
+from setuptools import find_packages, setup
+
+package_name = 'slosh_analysis'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=False,
+    maintainer='slosh maintainers',
+    maintainer_email='slosh@example.com',
+    description=(
+        'Recording, phase metrics, figures and summary of slosh runs, and the Monte Carlo '
+        'study.'
+    ),
+    license='Apache-2.0',
+    tests_require=['pytest'],
+)
