@@ -13,7 +13,7 @@ For the paper's gains and the robust tuned gains, the script
    the nominal nonlinear closed loop with the arm moving, keeping (8), (9) and the torque
    limits with a required eta margin;
 3. runs the Monte Carlo (``--runs`` per tilt, the nominal ranges of
-   slosh_controller.monte_carlo) for the best candidate at each required margin: the
+   slosh_analysis.monte_carlo) for the best candidate at each required margin: the
    trade-off curve of settling time against spills.
 
 Every reference of a batch is designed for the nominal start (Section IV's q_t(0) forward,
@@ -30,10 +30,10 @@ import time
 
 import numpy as np
 
+from slosh_analysis.monte_carlo import draw_unit_samples, initial_states, sample_plants
 from slosh_controller.closed_loop import backward_tilt, forward_tilt, simulate_tilt
 from slosh_controller.closed_loop.scenarios import TiltScenario
 from slosh_controller.law import PhaseReference, PidGains
-from slosh_controller.monte_carlo import draw_unit_samples, initial_states, sample_plants
 from slosh_model.parameters import ModelConfig, load_config
 from slosh_model.tank_reference import (
     ShapedTankReference,

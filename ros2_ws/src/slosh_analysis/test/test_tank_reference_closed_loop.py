@@ -11,10 +11,10 @@ import inspect
 import numpy as np
 import pytest
 
+from slosh_analysis.monte_carlo import draw_unit_samples, initial_states, sample_plants
 from slosh_controller.closed_loop import backward_tilt, forward_tilt, simulate_tilt
 from slosh_controller.closed_loop.scenarios import TiltScenario
 from slosh_controller.law import PhaseReference, PidGains
-from slosh_controller.monte_carlo import draw_unit_samples, initial_states, sample_plants
 from slosh_model.parameters import load_config
 from slosh_model.tank_reference import (
     BACKWARD_SHAPING,
