@@ -19,7 +19,7 @@ eq. (4). With ``w_3 = PID(e_t)`` alone the integral of ``e_t`` has to carry the 
 
 Why ZVD of a smooth profile rather than a trajectory optimization: the tilt itself is a weak
 exciter (the pendulum pivots only ``l_t`` = 3.3 cm below the CR), the closed form makes the
-design instant (a goal is designed when it arrives) and checkable, and ZVD keeps the
+design fast (~0.1 s: a node can design a goal when it arrives) and checkable, and ZVD keeps the
 cancellation under the +-10 % level (frequency) and +-50 % viscosity spread of the Monte
 Carlo. The arm's grasp-path motion, the main exciter, is fixed by the task; the reference
 accounts for it through its timing (``delay``, ``duration``) and the target ``offset``, which
@@ -282,8 +282,10 @@ class ShapingParameters:
     shaper: str = 'zvd'
 
 
-FORWARD_SHAPING = ShapingParameters(delay=0.6, duration=2.4, offset=0.004)
-"""Forward tilt with the arm on Section IV's 2 s path (bench/bench_tank_reference.py)."""
+FORWARD_SHAPING = ShapingParameters(delay=1.2, duration=2.4, offset=0.006)
+"""Forward tilt with the arm on Section IV's 2 s path: nominal settling 3.79 s; with the gains
+(f1, f2, f3) = (8, 2.4191, 10), 0 of 200 Monte Carlo runs spill (bench/bench_tank_reference.py,
+docs/BENCHMARKS.md). (0.6, 2.4, 0.004) settles in 3.02 s but spills in 89 of 200."""
 
 BACKWARD_SHAPING = ShapingParameters(delay=0.0, duration=1.0, offset=0.0)
 """Backward tilt with the arm holding."""
