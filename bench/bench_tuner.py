@@ -27,7 +27,7 @@ import time
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from slosh_controller.law import PidGains, partial_inverse_dynamics
+from slosh_controller.law import LawSettings, PidGains, law_on_the_arm_path
 from slosh_model.parameters import load_config
 from slosh_tuner.design import TuneRequest, tune
 from slosh_tuner.evaluation import (
@@ -63,13 +63,9 @@ def naive_evaluate(problem, f: np.ndarray, tolerances: dict | None = None) -> bo
     settle = interpolated_settling_time(problem.t, eta + q_t0, SETTLING_BAND_FRACTION * eta_c)
     if np.abs(eta).max() > eta_c or np.abs(q_t).max() > eta_c:
         return False
-    arm = problem.arm
-    w3 = f[0] * (-x[2]) - f[1] * x[6] + f[2] * x[8]
-    q_bar = np.column_stack([arm.position, q_t])
-    q_bar_dot = np.column_stack([arm.velocity, x[6]])
-    v = np.column_stack([arm.acceleration,
-                         -closed_loop.k1 * x[6] - closed_loop.k2 * q_t + closed_loop.k2 * w3])
-    u = partial_inverse_dynamics(q_bar, q_bar_dot, v, problem.config.system)
+    settings = LawSettings(gains=gains, k1=closed_loop.k1, k2=closed_loop.k2)
+    u = law_on_the_arm_path(problem.arm, q_t, x[6], q_t0, gains, gains.i * x[8], settings,
+                            problem.config.system).demanded_force
     del settle  # computed as the search needs it; feasibility does not depend on it
     return bool(np.all(np.abs(u).max(axis=0) <= problem.torque_limits))
 

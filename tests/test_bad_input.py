@@ -365,7 +365,7 @@ def test_effort_arrays_of_any_shape_to_a_lockstep_plant(launch, probe):
 SPECS = {spec.name: spec for spec in CONTROLLER_PARAMETERS}
 GAINS = ('gains.p', 'gains.i', 'gains.d')
 PARAMETER_NAMES = [*GAINS, 'k1', 'k2', 'torque_limits', 'settle_tolerance', 'state_timeout',
-                   'status_decimation', 'anti_windup', 'derivative_on_measurement',
+                   'status_decimation', 'antiwindup_strategy', 'derivative_on_measurement',
                    'joint_names', 'executor', 'feedback_period']
 VALUES = st.one_of(
     st.floats(-5.0, 5.0), st.sampled_from(SPECIAL), st.floats(),

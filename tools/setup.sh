@@ -104,7 +104,7 @@ done
 # 6. Compile the numba kernels once (numba caches them in __pycache__), so that no node or
 #    test pays for it. numba's cache does not notice changes in functions that a kernel
 #    calls from another file, so the whole cache is dropped whenever a kernel source changes.
-kernels_key=$(find "$ws/src" -name '_*kernel*.py' ! -path '*/build/*' -print0 | hash_files)
+kernels_key=$(find "$ws/src" -name '*kernel*.py' ! -path '*/build/*' -print0 | hash_files)
 if ! stamp_ok kernels "$kernels_key"; then
     log "compiling the numba kernels"
     find "$ws/src" -path '*__pycache__*' \( -name '*.nbi' -o -name '*.nbc' \) -delete

@@ -18,10 +18,10 @@ slosh_controller:
     default_tilt_timeout: 30.0    # s of phase time, for a goal with timeout 0
     state_timeout: 0.1            # wall s without a valid state -> stop commanding
     nominal_period: 0.001         # s, integration step before the plant period is known
-    anti_windup: conditional      # 'conditional' | 'back_calculation' | 'none'
-    tracking_time: 0.1            # s, back-calculation time constant
+    antiwindup_strategy: back_calculation  # 'back_calculation' | 'conditional_integration' | 'none'
+    tracking_time_constant: 0.1   # s, back-calculation time constant
     derivative_on_measurement: false
-    status_decimation: 1          # ~/status every N cycles
-    feedback_period: 0.04         # wall s between Tilt feedback messages
+    status_decimation: 100        # ~/status every N cycles (1 = every cycle)
+    feedback_period: 0.04         # wall s between Tilt feedback messages (0 = every cycle)
     state_queue_depth: 1          # /joint_states reader depth (read-only)
     executor: events              # 'events' | 'multi_threaded' (read-only)

@@ -28,21 +28,26 @@ from typing import Literal
 
 import numpy as np
 
-from slosh_controller._law_kernel import (
-    BACK_CALCULATION,
-    CONDITIONAL,
-    NO_ANTI_WINDUP,
-    OUTPUT_SIZE,
+from slosh_controller.law_kernel import (
+    ANTIWINDUP_CODES,
+    LAW_CONSTANTS,
+    LAW_INPUT,
+    LAW_OUTPUT,
+    LAW_REFERENCE,
+    control_cycle,
     law_kernel,
 )
-from slosh_model.dynamics import arm_tank_inverse_dynamics, chain_coefficients
+from slosh_model.dynamics import (
+    ChainCoefficients,
+    SystemLike,
+    arm_tank_inverse_dynamics,
+    chain_coefficients,
+)
 from slosh_model.parameters import PouringSystem
-from slosh_model.trajectories import ArmTrajectory, HoldPosition, quintic_blend
+from slosh_model.trajectories import ArmTrajectory, HoldPosition, JointReference, quintic_blend
 
-AntiWindup = Literal['conditional', 'back_calculation', 'none']
-ANTI_WINDUP_CODES = {'conditional': CONDITIONAL, 'back_calculation': BACK_CALCULATION,
-                     'none': NO_ANTI_WINDUP}
-ANTI_WINDUP_STRATEGIES: tuple[str, ...] = tuple(ANTI_WINDUP_CODES)
+AntiwindupStrategy = Literal['back_calculation', 'conditional_integration', 'none']
+ANTIWINDUP_STRATEGIES: tuple[str, ...] = tuple(ANTIWINDUP_CODES)
 
 Scalar = float | np.ndarray
 
@@ -70,7 +75,7 @@ class PidGains:
 
 @dataclass(frozen=True)
 class LawSettings:
-    """Constants of eqs. (3)-(4) and of the saturation."""
+    """Constants of eqs. (3)-(4) and of the saturation (control_toolbox's PID names)."""
 
     gains: PidGains
     k1: float = 11.0
@@ -79,16 +84,16 @@ class LawSettings:
     """Proportional gain of eq. (3), 1/s^2."""
     torque_limits: tuple[float, float, float] = (572.79, 191.69, 12.96)
     """u_p,i, N m, on the generalized forces."""
-    anti_windup: AntiWindup = 'conditional'
-    """Integrator policy while u_3 saturates."""
-    tracking_time: float = 0.1
+    antiwindup_strategy: AntiwindupStrategy = 'back_calculation'
+    """PID integrator policy while u_3 saturates (control_toolbox's names)."""
+    tracking_time_constant: float = 0.1
     """Back-calculation time constant T_t, s."""
     derivative_on_measurement: bool = False
     """Use -dq_t instead of de_t/dt (differs only for a moving tank reference)."""
 
     def __post_init__(self) -> None:
         """Reject settings that make the law meaningless, naming the field."""
-        for name in ('k1', 'k2', 'tracking_time'):
+        for name in ('k1', 'k2', 'tracking_time_constant'):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f'LawSettings.{name} must be finite and > 0, got {value!r}')
@@ -96,12 +101,36 @@ class LawSettings:
         if limits.shape != (3,) or not np.all(np.isfinite(limits) & (limits > 0.0)):
             raise ValueError(f'LawSettings.torque_limits must be 3 finite values > 0, '
                              f'got {self.torque_limits!r}')
-        if self.anti_windup not in ANTI_WINDUP_STRATEGIES:
-            raise ValueError(f'LawSettings.anti_windup must be one of {ANTI_WINDUP_STRATEGIES}, '
-                             f'got {self.anti_windup!r}')
+        if self.antiwindup_strategy not in ANTIWINDUP_STRATEGIES:
+            raise ValueError(f'LawSettings.antiwindup_strategy must be one of '
+                             f'{ANTIWINDUP_STRATEGIES}, got {self.antiwindup_strategy!r}')
         for name in ('p', 'i', 'd'):
             if not np.all(np.isfinite(getattr(self.gains, name))):
                 raise ValueError(f'gains.{name} must be finite')
+
+
+def law_constants(settings: LawSettings, system: SystemLike) -> np.ndarray:
+    """Build the :data:`~slosh_controller.law_kernel.LAW_CONSTANTS` record (shape (1,)).
+
+    The one place where ``settings`` and the controller model (one plant) are laid out for
+    the compiled law; the node, ``TiltLaw``, the offline closed loop and the tuner call it.
+    """
+    coefficients = system if isinstance(system, ChainCoefficients) else (
+        chain_coefficients(system))
+    products, gravity_torques, rotational_inertia, _ = coefficients.kernel_arguments
+    if products.shape[0] != 1:
+        raise ValueError('the controller model is one plant, got a batch')
+    constants = np.zeros(1, LAW_CONSTANTS)
+    record = constants[0]
+    record['k1'], record['k2'] = settings.k1, settings.k2
+    record['torque_limits'] = settings.torque_limits
+    record['antiwindup_strategy'] = ANTIWINDUP_CODES[settings.antiwindup_strategy]
+    record['tracking_time_constant'] = settings.tracking_time_constant
+    record['derivative_on_measurement'] = settings.derivative_on_measurement
+    record['products'] = products[0]
+    record['gravity_torques'] = gravity_torques[0]
+    record['rotational_inertia'] = rotational_inertia[0]
+    return constants
 
 
 @dataclass(frozen=True)
@@ -143,6 +172,79 @@ def hold_reference(q_bar: np.ndarray) -> PhaseReference:
                           tank=TankReference(target=float(q_bar[2])), tank_pid=False)
 
 
+def reference_records(arm: JointReference, tank_command: Scalar, tank_command_rate: Scalar,
+                      tank_pid: bool = True) -> np.ndarray:
+    """:data:`~slosh_controller.law_kernel.LAW_REFERENCE` records of evaluated references.
+
+    ``arm`` holds (..., 2) arrays; the tank command and rate broadcast against ``...``.
+    """
+    shape = np.broadcast_shapes(np.shape(arm.position)[:-1], np.shape(tank_command),
+                                np.shape(tank_command_rate))
+    records = np.zeros(shape, LAW_REFERENCE)
+    records['arm_position'] = arm.position
+    records['arm_velocity'] = arm.velocity
+    records['arm_acceleration'] = arm.acceleration
+    records['tank_command'] = tank_command
+    records['tank_command_rate'] = tank_command_rate
+    records['tank_pid'] = tank_pid
+    return records
+
+
+def reference_table(reference: PhaseReference, t: Scalar) -> np.ndarray:
+    """Evaluate the phase's references at the times t (s): LAW_REFERENCE records, t's shape."""
+    tank_command, tank_command_rate = reference.tank(t)
+    return reference_records(reference.arm(t), tank_command, tank_command_rate,
+                             reference.tank_pid)
+
+
+def law_inputs(q_bar: np.ndarray, q_bar_dot: np.ndarray, references: np.ndarray,
+               gains: PidGains, i_term: Scalar, dt: float = 0.0) -> np.ndarray:
+    """:data:`~slosh_controller.law_kernel.LAW_INPUT` records, broadcast to one batch shape.
+
+    ``q_bar``, ``q_bar_dot`` (..., 3); ``references`` LAW_REFERENCE records; gains and the
+    PID's integral term ``i_term`` (``i * int e_t dt``) scalars or arrays.
+    """
+    gain_stack = np.stack(np.broadcast_arrays(*(np.asarray(value, dtype=float) for value in
+                                                (gains.p, gains.i, gains.d))), axis=-1)
+    shape = np.broadcast_shapes(np.shape(q_bar)[:-1], np.shape(q_bar_dot)[:-1],
+                                references.shape, gain_stack.shape[:-1], np.shape(i_term))
+    inputs = np.zeros(shape, LAW_INPUT)
+    inputs['q_bar'], inputs['q_bar_dot'] = q_bar, q_bar_dot
+    for name in LAW_REFERENCE.names:
+        inputs[name] = references[name]
+    inputs['gains'] = gain_stack
+    inputs['i_term'] = i_term
+    inputs['dt'] = dt
+    return inputs
+
+
+def evaluate_law(inputs: np.ndarray, constants: np.ndarray) -> np.ndarray:
+    """Eqs. (3)-(4) for LAW_INPUT records of any shape: LAW_OUTPUT records of that shape."""
+    flat = np.ascontiguousarray(inputs).reshape(-1)
+    out = np.zeros(flat.shape, LAW_OUTPUT)
+    law_kernel(flat, constants, out)
+    return out.reshape(inputs.shape)
+
+
+def law_on_the_arm_path(arm: JointReference, q_t: np.ndarray, q_t_rate: np.ndarray,
+                        tank_command: Scalar, gains: PidGains, i_term: Scalar,
+                        settings: LawSettings, system: SystemLike) -> LawOutput:
+    """Eqs. (3)-(4) with the arm exactly on its references and the tank at ``q_t``.
+
+    ``q_bar = (q_d1, q_d2, q_t)``, ``dq_bar = (dq_d1, dq_d2, dq_t)`` on the samples of
+    ``arm`` (..., 2), for a constant tank command: what constraint (e) of the tuner checks.
+    ``q_t``, ``q_t_rate`` and ``i_term`` (``i * int e_t dt``) broadcast against ``...``.
+    """
+    shape = np.broadcast_shapes(np.shape(q_t), np.shape(arm.position)[:-1])
+    q_bar = np.empty(shape + (3,))
+    q_bar_dot = np.empty(shape + (3,))
+    q_bar[..., :2], q_bar[..., 2] = arm.position, q_t
+    q_bar_dot[..., :2], q_bar_dot[..., 2] = arm.velocity, q_t_rate
+    inputs = law_inputs(q_bar, q_bar_dot, reference_records(arm, tank_command, 0.0), gains,
+                        i_term)
+    return LawOutput.from_records(evaluate_law(inputs, law_constants(settings, system)))
+
+
 @dataclass(frozen=True)
 class LawOutput:
     """One cycle of the law: shapes (..., 3) or (...)."""
@@ -159,9 +261,20 @@ class LawOutput:
     """q_d - q for q1, q2 and q_t, rad."""
     p_term: np.ndarray
     i_term: np.ndarray
+    """The PID's integral term ``i * int e_t dt`` used in this cycle."""
     d_term: np.ndarray
     auxiliary_input: np.ndarray
     """w_3 of eq. (4), rad."""
+
+    @classmethod
+    def from_records(cls, out: np.ndarray) -> LawOutput:
+        """Name the fields of LAW_OUTPUT records."""
+        return cls(generalized_force=out['generalized_force'],
+                   demanded_force=out['demanded_force'], effort=out['effort'],
+                   saturated=out['saturated'].astype(bool),
+                   tracking_error=out['tracking_error'], p_term=out['p_term'],
+                   i_term=out['i_term'], d_term=out['d_term'],
+                   auxiliary_input=out['auxiliary_input'])
 
 
 def partial_inverse_dynamics(q_bar: np.ndarray, q_bar_dot: np.ndarray, v: np.ndarray,
@@ -181,44 +294,40 @@ def tank_inertia(system: PouringSystem) -> float:
 
 @dataclass
 class TiltLaw:
-    """The stateful controller of eqs. (3)-(4): it owns the PID integral of e_t.
+    """The stateful controller of eqs. (3)-(4): it owns the PID's integral term.
 
     Parameters
     ----------
     system : PouringSystem — the controller's model (nominal Table I).
     settings : LawSettings.
     batch_shape : tuple — leading shape of the integral state (offline batches).
+
+    ``i_term`` is control_toolbox's: ``i * int e_t dt``, so replacing ``settings.gains``
+    (a live retune) leaves w_3 continuous in the integral part.
     """
 
     system: PouringSystem
     settings: LawSettings
     batch_shape: tuple[int, ...] = ()
-    integral: np.ndarray = field(init=False)
+    i_term: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
-        """Lay the settings out for the compiled law and start with a zero integral."""
+        """Lay the settings out for the compiled law and start with a zero integral term."""
         self._lay_out()
         self.reset()
 
     def _lay_out(self) -> None:
-        """Arrange ``settings`` for the compiled law (again whenever they are replaced)."""
-        s = self.settings
-        self._laid_out = s
-        gains = [np.asarray(value, dtype=float) for value in (s.gains.p, s.gains.i, s.gains.d)]
-        shape = np.broadcast_shapes(*(value.shape for value in gains))
-        self._gains = np.stack([np.broadcast_to(value, shape).reshape(-1) for value in gains],
-                               axis=-1)
-        self._limits = np.asarray(s.torque_limits, dtype=float)
-        self._anti_windup = ANTI_WINDUP_CODES[s.anti_windup]
-        self._model_coefficients = chain_coefficients(self.system).kernel_arguments[:3]
+        """Build the constants record of ``settings`` (again whenever they are replaced)."""
+        self._laid_out = self.settings
+        self.constants = law_constants(self.settings, self.system)
 
     def reset(self) -> None:
-        """Zero the integral of e_t: a phase starts (eq. (4) integrates from t = 0)."""
-        self.integral = np.zeros(self.batch_shape)
+        """Zero the integral term: a phase starts (eq. (4) integrates from t = 0)."""
+        self.i_term = np.zeros(self.batch_shape)
 
     def update(self, t: float, dt: float, q_bar: np.ndarray, q_bar_dot: np.ndarray,
                reference: PhaseReference) -> LawOutput:
-        """Compute one cycle and advance the integral by ``dt``.
+        """Compute one cycle and advance the integral term by ``dt``.
 
         Parameters
         ----------
@@ -231,27 +340,77 @@ class TiltLaw:
         -------
         LawOutput.
         """
-        s = self.settings
-        if s is not self._laid_out:  # new settings take effect at this cycle
+        if self.settings is not self._laid_out:  # new settings take effect at this cycle
             self._lay_out()
-        arm = reference.arm(t)
-        tank_command, tank_command_rate = reference.tank(t)
-        batch = q_bar.shape[:-1]
-        count = q_bar.size // 3
-        out = np.empty((count, OUTPUT_SIZE))
-        integral = np.array(np.broadcast_to(self.integral, batch), dtype=float).reshape(count)
-        law_kernel(q_bar.reshape(count, 3), q_bar_dot.reshape(count, 3),
-                   np.reshape(arm.position, (-1, 2)), np.reshape(arm.velocity, (-1, 2)),
-                   np.reshape(arm.acceleration, (-1, 2)),
-                   np.reshape(tank_command, -1).astype(float),
-                   np.reshape(tank_command_rate, -1).astype(float), self._gains, integral,
-                   reference.tank_pid, s.k1, s.k2, self._limits, self._anti_windup,
-                   s.tracking_time, s.derivative_on_measurement, float(dt),
-                   *self._model_coefficients, out)
-        self.integral = integral.reshape(batch)
-        out = out.reshape(batch + (OUTPUT_SIZE,))
-        return LawOutput(
-            generalized_force=out[..., 0:3], demanded_force=out[..., 3:6],
-            effort=out[..., 13:16], saturated=out[..., 16:19] > 0.0,
-            tracking_error=out[..., 6:9], p_term=out[..., 9], i_term=out[..., 10],
-            d_term=out[..., 11], auxiliary_input=out[..., 12])
+        inputs = law_inputs(q_bar, q_bar_dot, reference_table(reference, t),
+                            self.settings.gains, self.i_term, float(dt))
+        out = evaluate_law(inputs, self.constants)
+        self.i_term = out['next_i_term'].copy()
+        return LawOutput.from_records(out)
+
+
+class ControlCycle:
+    """The law for one state at a time, with every record preallocated: the 1 kHz path.
+
+    One call (:meth:`__call__`) is one compiled call of
+    :func:`~slosh_controller.law_kernel.control_cycle`: references looked up in the phase's
+    table, eqs. (3)-(4), the integral term advanced. The same law as :class:`TiltLaw`
+    (``law_kernel.law_cycle``); :attr:`output` names the last cycle's results.
+
+    ``settings`` may be replaced from another thread (a parameter change): the constants and
+    gains are swapped in one assignment and take effect at the next cycle; the integral term
+    is kept (bumpless, control_toolbox's ``i_term``).
+    """
+
+    def __init__(self, system: SystemLike, settings: LawSettings) -> None:
+        self._coefficients = system if isinstance(system, ChainCoefficients) else (
+            chain_coefficients(system))
+        self._state = np.zeros(1, LAW_INPUT)
+        self._out = np.zeros(1, LAW_OUTPUT)
+        self.output = self._out[0]
+        """The last cycle's LAW_OUTPUT record (fields by name)."""
+        self.effort = self._out['effort'][0]
+        """View of the last cycle's motor torques tau, (3,) N m."""
+        self.settings = settings
+        self._table, self._step = np.zeros(1, LAW_REFERENCE), 1.0
+
+    @property
+    def settings(self) -> LawSettings:
+        """The law's settings; assigning new ones takes effect at the next cycle."""
+        return self._settings
+
+    @settings.setter
+    def settings(self, settings: LawSettings) -> None:
+        gains = np.array([settings.gains.p, settings.gains.i, settings.gains.d], dtype=float)
+        self._parameters = (law_constants(settings, self._coefficients), gains)
+        self._settings = settings
+
+    @property
+    def i_term(self) -> float:
+        """The PID's integral term ``i * int e_t dt`` for the next cycle."""
+        return float(self._state['i_term'][0])
+
+    @i_term.setter
+    def i_term(self, value: float) -> None:
+        self._state['i_term'] = value
+
+    def start(self, reference: PhaseReference, step: float, duration: float,
+              reset: bool = True) -> None:
+        """Run ``reference`` from phase time 0.
+
+        It is tabulated on ``t_k = k step`` (s) over [0, duration]; ``reset`` zeroes the
+        integral term (eq. (4) integrates from 0).
+        """
+        steps = max(int(math.ceil(duration / step - 1e-9)), 0)
+        self._table = reference_table(reference, np.arange(steps + 1) * step)
+        self._step = step
+        if reset:
+            self._state['i_term'] = 0.0
+
+    def __call__(self, q_bar: tuple[float, float, float],
+                 q_bar_dot: tuple[float, float, float], phase_time: float,
+                 dt: float) -> bool:
+        """Compute one cycle; True if tau is finite and u within its limits (send it)."""
+        constants, gains = self._parameters
+        return control_cycle(q_bar, q_bar_dot, phase_time, dt, self._table, self._step, gains,
+                             self._state, constants, self._out)

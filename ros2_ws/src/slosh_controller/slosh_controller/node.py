@@ -295,6 +295,7 @@ class ControllerNode(Node):
         if self._last_stamp_ns is not None and not self._stale:
             self._last_interval = (stamp_ns - self._last_stamp_ns) * 1e-9
         self._last_stamp_ns = stamp_ns
+        resumed = self._stale
         if self._stale:
             self._stale = False
             if self._ever_valid:
@@ -335,7 +336,7 @@ class ControllerNode(Node):
         self._command_pub.publish(self._command)
 
         self._cycles += 1
-        if self._cycles % self._settings.status_decimation == 0:
+        if resumed or self._cycles % self._settings.status_decimation == 0:
             self._publish_status(msg, phase_time, q_bar, output, tau, u)
         if self._job is not None:
             self._account(phase_time, q_bar, q_bar_dot, output)

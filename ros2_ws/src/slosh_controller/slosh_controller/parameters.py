@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from slosh_common.parameter_spec import ParameterSpec, check_all
-from slosh_controller.law import ANTI_WINDUP_STRATEGIES, LawSettings, PidGains
+from slosh_controller.law import ANTIWINDUP_STRATEGIES, LawSettings, PidGains
 from slosh_model.parameters import load_config
 
 _DESIGN = load_config().design
@@ -39,7 +39,8 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
                   constraints='closed loop linearized at q_t0 = -eta_c must be stable'),
     ParameterSpec('gains.i', float, float(_F3),
                   "PID integral gain on the integral of e_t, eq. (4); the paper's f3. "
-                  'Live: next cycle; the integral state is kept.', unit='1/s',
+                  'Live: next cycle, bumpless (the state is the integral term i * int e_t, '
+                  'as in control_toolbox).', unit='1/s',
                   minimum=-1e3, maximum=1e3,
                   constraints='closed loop linearized at q_t0 = -eta_c must be stable'),
     ParameterSpec('gains.d', float, float(_F2),
@@ -80,19 +81,23 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec('nominal_period', float, 1e-3,
                   'Integration step assumed before two valid states gave the plant period.',
                   unit='s', minimum=1e-6, maximum=1.0),
-    ParameterSpec('anti_windup', str, 'conditional',
-                  'Integrator policy while u_3 saturates.', choices=ANTI_WINDUP_STRATEGIES),
-    ParameterSpec('tracking_time', float, 0.1,
-                  'Back-calculation time constant T_t (anti_windup = back_calculation).',
-                  unit='s', minimum=1e-6, maximum=1e3),
+    ParameterSpec('antiwindup_strategy', str, 'back_calculation',
+                  "PID integrator policy while u_3 saturates (control_toolbox's names): "
+                  'back_calculation bounds the integral term in a saturated limit cycle; '
+                  'conditional_integration stops it only while the clamp holds.',
+                  choices=ANTIWINDUP_STRATEGIES),
+    ParameterSpec('tracking_time_constant', float, 0.1,
+                  'Back-calculation time constant T_t (antiwindup_strategy = '
+                  'back_calculation).', unit='s', minimum=1e-6, maximum=1e3),
     ParameterSpec('derivative_on_measurement', bool, False,
                   'PID derivative on -dq_t instead of de_t/dt (same for a constant target).'),
-    ParameterSpec('status_decimation', int, 1,
-                  'Publish ~/status every N control cycles (1 = every cycle).',
+    ParameterSpec('status_decimation', int, 100,
+                  'Publish ~/status every N control cycles (default 100: 10 Hz at 1 kHz; '
+                  '1 = every cycle, e.g. for a recording in lockstep).',
                   minimum=1, maximum=10000),
     ParameterSpec('feedback_period', float, 0.04,
-                  'Wall time between Tilt feedback messages (25 Hz).', unit='s',
-                  minimum=1e-3, maximum=10.0),
+                  'Wall time between Tilt feedback messages (25 Hz; 0 = every cycle).',
+                  unit='s', minimum=0.0, maximum=10.0),
     ParameterSpec('state_queue_depth', int, 1,
                   'Depth of the /joint_states reader: 1 answers the newest state after a late '
                   'cycle; more queues bursts (e.g. states published back to back by a test).',
@@ -125,8 +130,8 @@ class ControllerSettings:
     default_tilt_timeout: float
     state_timeout: float
     nominal_period: float
-    anti_windup: str
-    tracking_time: float
+    antiwindup_strategy: str
+    tracking_time_constant: float
     derivative_on_measurement: bool
     status_decimation: int
     feedback_period: float
@@ -159,8 +164,9 @@ class ControllerSettings:
     def law_settings(self) -> LawSettings:
         """Build the :class:`~slosh_controller.law.LawSettings` of these values."""
         return LawSettings(gains=self.gains, k1=self.k1, k2=self.k2,
-                           torque_limits=self.torque_limits, anti_windup=self.anti_windup,
-                           tracking_time=self.tracking_time,
+                           torque_limits=self.torque_limits,
+                           antiwindup_strategy=self.antiwindup_strategy,
+                           tracking_time_constant=self.tracking_time_constant,
                            derivative_on_measurement=self.derivative_on_measurement)
 
 

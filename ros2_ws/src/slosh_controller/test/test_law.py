@@ -100,7 +100,7 @@ def _continuous(config, system, reference, q0, q_dot0, gains=PAPER_GAINS):
     law = TiltLaw(system, LawSettings(gains=gains, k1=K1, k2=K2))
 
     def field(t, x):
-        law.integral = np.asarray(x[8])
+        law.i_term = np.asarray(gains.i * x[8])  # i_term = i * int e_t
         output = law.update(t, 0.0, x[:3], x[4:7], reference)
         q_ddot = forward_dynamics(x[:4], x[4:8], output.generalized_force, system)
         e_t = output.tracking_error[2] if reference.tank_pid else 0.0
@@ -163,7 +163,7 @@ def test_eq3_against_explicit_blocks():
         u = out.generalized_force
         np.testing.assert_allclose(out.effort, [u[0] + u[2], u[1] + u[2], u[2]], rtol=1e-15)
         assert out.i_term == 0.0  # eq. (4) integrates from t = 0 (docs/CONVENTIONS.md)
-        np.testing.assert_allclose(law.integral, e_t * 1e-3, rtol=1e-15)
+        np.testing.assert_allclose(law.i_term, PAPER_GAINS.i * e_t * 1e-3, rtol=1e-15)
 
 
 def test_hold_reference_is_gravity_compensation_at_rest():
@@ -174,7 +174,7 @@ def test_hold_reference_is_gravity_compensation_at_rest():
     out = law.update(0.0, 1e-3, q_bar, np.zeros(3), hold_reference(q_bar))
     np.testing.assert_allclose(out.demanded_force,
                                gravity_vector(np.append(q_bar, 0.0), system)[:3], rtol=1e-12)
-    assert np.all(law.integral == 0.0)
+    assert np.all(law.i_term == 0.0)
 
 
 def test_batched_law_equals_per_element():
@@ -191,7 +191,7 @@ def test_batched_law_equals_per_element():
         for _ in range(3):
             out = single.update(0.0, 1e-3, q_bar[n], q_bar_dot[n], reference)
         np.testing.assert_allclose(batched.demanded_force[n], out.demanded_force, rtol=1e-14)
-        np.testing.assert_allclose(law.integral[n], single.integral, rtol=1e-14)
+        np.testing.assert_allclose(law.i_term[n], single.i_term, rtol=1e-14)
 
 
 # --- m_p -> 0: Section III's polynomials ------------------------------------------------
@@ -282,14 +282,14 @@ def test_anti_windup_with_a_frozen_plant():
     q_bar, q_bar_dot = np.array([1.2, -0.9, 0.0]), np.zeros(3)
     reference = PhaseReference(HoldPosition((1.2, -0.9)), TankReference(-0.404))
     final = {}
-    for mode in ('conditional', 'back_calculation', 'none'):
+    for mode in ('conditional_integration', 'back_calculation', 'none'):
         law = TiltLaw(system, LawSettings(gains=PAPER_GAINS, torque_limits=(1e3, 1e3, 1e-3),
-                                          anti_windup=mode))
+                                          antiwindup_strategy=mode))
         for k in range(5000):
             out = law.update(k * 1e-3, 1e-3, q_bar, q_bar_dot, reference)
             assert out.saturated[2] and abs(out.generalized_force[2]) <= 1e-3
-        final[mode] = float(law.integral)
-    assert final['conditional'] == 0.0  # every step would push u3 further out
+        final[mode] = float(law.i_term) / PAPER_GAINS.i  # z = int e_t
+    assert final['conditional_integration'] == 0.0  # every step would push u3 further out
     np.testing.assert_allclose(final['none'], -0.404 * 5.0, rtol=1e-12)  # e_t * t
     # back-calculation: z settles where e_t + (u3_sat - u3) / (k2 D33 f3 T_t) = 0, i.e.
     # w3 = (u3_sat - G3) / (k2 D33) + q_t + f3 T_t e_t: z opposes the P term, bounded.
@@ -300,7 +300,7 @@ def test_anti_windup_with_a_frozen_plant():
     np.testing.assert_allclose(final['back_calculation'], (w3 - f1 * e_t) / f3, rtol=1e-9)
 
 
-def _windup_run(anti_windup: str, limit_u3: float = 1.0, seconds: float = 16.0,
+def _windup_run(antiwindup_strategy: str, limit_u3: float = 1.0, seconds: float = 16.0,
                 dt: float = 1e-3):
     """Closed loop, arm held at the grasp end, tank from rest at 0 commanded to -eta_c.
 
@@ -311,7 +311,7 @@ def _windup_run(anti_windup: str, limit_u3: float = 1.0, seconds: float = 16.0,
     system = config.system
     limits = (572.79, 191.69, limit_u3)
     law = TiltLaw(system, LawSettings(gains=PAPER_GAINS, torque_limits=limits,
-                                      anti_windup=anti_windup))
+                                      antiwindup_strategy=antiwindup_strategy))
     arm = inverse_kinematics(np.array(config.grasp_path.end), system)
     reference = PhaseReference(HoldPosition(tuple(arm)), TankReference(-0.404))
     x = np.array([arm[0], arm[1], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
@@ -323,13 +323,14 @@ def _windup_run(anti_windup: str, limit_u3: float = 1.0, seconds: float = 16.0,
         max_u = np.maximum(max_u, np.abs(out.generalized_force))
         x = plant_step(x, out.generalized_force, dt, system)
         if k == steps // 2:
-            at_half = float(law.integral)
-    return at_half, float(law.integral), max_u, np.asarray(limits)
+            at_half = float(law.i_term) / PAPER_GAINS.i
+    return at_half, float(law.i_term) / PAPER_GAINS.i, max_u, np.asarray(limits)
 
 
 @pytest.fixture(scope='module')
 def windup_runs():
-    return {mode: _windup_run(mode) for mode in ('conditional', 'back_calculation', 'none')}
+    return {mode: _windup_run(mode)
+            for mode in ('conditional_integration', 'back_calculation', 'none')}
 
 
 def test_closed_loop_saturation_holds_and_none_winds_up(windup_runs):
@@ -340,22 +341,25 @@ def test_closed_loop_saturation_holds_and_none_winds_up(windup_runs):
     assert end < half < 0.0 and end - half < -0.5  # ~ e_t * 8 s, e_t ~ -0.1 rad
 
 
-def test_back_calculation_bounds_the_integral(windup_runs):
+def test_the_default_strategy_bounds_the_integral_in_the_limit_cycle(windup_runs):
+    """The default ``antiwindup_strategy`` bounds z in the saturated limit cycle.
+
+    With u3 limited below the holding torque the tank and liquid enter a limit cycle
+    (~0.6 s) that leaves saturation ~40 % of the time. ``conditional_integration`` integrates
+    e_t ~ -0.1 rad in every unsaturated step, so z drifts (control_toolbox's rule does the
+    same); back-calculation pulls z back towards the clamp in every step and bounds it.
+    """
+    assert LawSettings(gains=PAPER_GAINS).antiwindup_strategy == 'back_calculation'
     half, end, _, _ = windup_runs['back_calculation']
     drift_none = windup_runs['none'][1] - windup_runs['none'][0]
     assert abs(end - half) < 0.05 * abs(drift_none)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "_law_kernel.law_row, anti_windup 'conditional': with u3 limited below the holding "
-    'torque the tank and liquid enter a limit cycle (~0.6 s) that leaves saturation ~40 % of '
-    'the time; '
-    'each unsaturated step integrates e_t ~ -0.1 rad, so z drifts (~ -0.05/s at u_p3 = 1 N m,'
-    ' and at 0.3 N m the tank eventually flips over). Reported to the lead.'))
-def test_conditional_bounds_the_integral(windup_runs):
-    half, end, _, _ = windup_runs['conditional']
+def test_conditional_integration_drifts_in_the_limit_cycle(windup_runs):
+    """Why it is not the default: in that limit cycle z drifts like a third of 'none'."""
+    half, end, _, _ = windup_runs['conditional_integration']
     drift_none = windup_runs['none'][1] - windup_runs['none'][0]
-    assert abs(end - half) < 0.05 * abs(drift_none)
+    assert end < half and abs(end - half) > 0.1 * abs(drift_none)
 
 
 def test_replaced_settings_take_effect_at_the_next_update():

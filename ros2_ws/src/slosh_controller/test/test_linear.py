@@ -194,7 +194,7 @@ def _nonlinear_pid(system, deviation, horizon):
 
     def field(t, state):
         x, z = state[:8] + offset, state[8]
-        law.integral = np.asarray(z)
+        law.i_term = np.asarray(f3 * z)  # i_term = i * int e_t
         out = law.update(t, 0.0, x[:3], x[4:7], reference)
         q_ddot = forward_dynamics(x[:4], x[4:], out.generalized_force, system)
         return np.concatenate([x[4:], q_ddot, [out.tracking_error[2]]])

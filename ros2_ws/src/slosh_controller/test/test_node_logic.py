@@ -63,7 +63,7 @@ def test_defaults_are_the_papers():
     ({'torque_limits': [1.0, 2.0]}, ["'torque_limits'", '3 elements', 'got 2']),
     ({'torque_limits': [1.0, 2.0, 0.0]}, ["'torque_limits'", '>=', '0.0']),
     ({'torque_limits': [1.0, 2.0, math.nan]}, ["'torque_limits'", 'finite']),
-    ({'anti_windup': 'clamp'}, ["'anti_windup'", 'one of', "'clamp'"]),
+    ({'antiwindup_strategy': 'clamp'}, ["'antiwindup_strategy'", 'one of', "'clamp'"]),
     ({'settle_tolerance': 0.0}, ["'settle_tolerance'", '>=']),
 ])
 def test_validate_rejects_with_reason(changes, words):

@@ -27,7 +27,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from slosh_model._kernels import (
+from slosh_model.kernels import (
     arm_tank_inverse_dynamics_kernel,
     forward_dynamics_kernel,
     plant_rk4_kernel,
@@ -179,7 +179,7 @@ def forward_dynamics(q: np.ndarray, q_dot: np.ndarray, u: np.ndarray,
     Solved in the absolute angles, where the forces are ``S^{-T} u``:
     ``M(phi) d2phi = S^{-T}[u, tau_c] - h(phi, dphi) - g(phi)`` with
     ``h_j = sum_k P_jk sin(phi_j - phi_k) dphi_k^2``, then ``d2q = S^{-1} d2phi``; compiled
-    (:mod:`slosh_model._kernels`).
+    (:mod:`slosh_model.kernels`).
 
     Parameters
     ----------

@@ -15,10 +15,15 @@ def joint_positions(q: np.ndarray) -> np.ndarray:
     return np.stack([q[..., 0], q[..., 1], q[..., 2] - q[..., 0] - q[..., 1]], axis=-1)
 
 
+def arm_tank_coordinates(theta_1: float, theta_2: float, theta_3: float
+                         ) -> tuple[float, float, float]:
+    """(q1, q2, q_t) from the three joint angles or rates (floats or arrays of one shape)."""
+    return theta_1, theta_2, theta_1 + theta_2 + theta_3
+
+
 def generalized_arm_tank(theta: np.ndarray) -> np.ndarray:
     """(q1, q2, q_t) from physical joint angles or rates theta of shape (..., 3)."""
-    return np.stack([theta[..., 0], theta[..., 1],
-                     theta[..., 0] + theta[..., 1] + theta[..., 2]], axis=-1)
+    return np.stack(arm_tank_coordinates(theta[..., 0], theta[..., 1], theta[..., 2]), axis=-1)
 
 
 def motor_torques(u: np.ndarray) -> np.ndarray:

@@ -1,4 +1,4 @@
-# Status of /slosh_controller, published every control step.
+# Status of /slosh_controller, published every status_decimation control steps.
 uint8 IDLE=0
 uint8 FORWARD=1
 uint8 BACKWARD=2
@@ -15,3 +15,5 @@ float64[3] effort             # N*m, tau sent to the robot
 bool[3] saturated             # per component of u: true if clipped to its torque limit
 bool state_stale              # true if no joint state arrived within state_timeout
 uint32 rejected_states        # joint-state messages rejected (wrong names, sizes, non-finite) so far
+uint64 skipped_states          # states never answered: a newer one was answered instead (stamp gaps) so far
+uint64 late_answers            # commands sent more than one state period after their state's stamp so far

@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from slosh_controller.closed_loop.linear import LINEAR_MODELS, LinearClosedLoop, linearize
-from slosh_controller.law import PidGains, partial_inverse_dynamics
+from slosh_controller.law import LawSettings, PidGains, law_on_the_arm_path
 from slosh_model.constraints import ConstraintMargins
 from slosh_model.parameters import ModelConfig
 from slosh_model.trajectories import paper_tuning_trajectory
@@ -228,26 +228,16 @@ def evaluate_linear(problem: DesignProblem, f: np.ndarray, *,
 
 def _max_abs_force(problem: DesignProblem, f: np.ndarray, run, rows: np.ndarray
                    ) -> np.ndarray:
-    """max_t |u_i(t)| of eq. (3) along the paper's arm trajectories, (N, 3)."""
+    """max_t |u_i(t)| of the controller's law, eqs. (3)-(4), on the paper's arm paths, (N, 3).
+
+    The tank command is q_t0; the linear state holds q_t - q_t0, dq_t and z = int e_t.
+    """
     closed_loop = problem.closed_loop
-    q_t0 = closed_loop.operating_point
-    k1, k2 = closed_loop.k1, closed_loop.k2
-    offset = run.state(2)[rows]
-    q_t = q_t0 + offset
-    q_t_rate = run.state(6)[rows]
-    tank_error = -offset  # e_t = q_t0 - q_t (the command is q_t0)
-    w3 = (f[:, 0, None] * tank_error - f[:, 1, None] * q_t_rate
-          + f[:, 2, None] * run.state(8)[rows])
-    count, samples = q_t.shape
-    arm = problem.arm
-    q_bar = np.empty((count, samples, 3))
-    q_bar[..., :2] = arm.position
-    q_bar[..., 2] = q_t
-    q_bar_dot = np.empty((count, samples, 3))
-    q_bar_dot[..., :2] = arm.velocity
-    q_bar_dot[..., 2] = q_t_rate
-    v = np.empty((count, samples, 3))
-    v[..., :2] = arm.acceleration
-    v[..., 2] = -k1 * q_t_rate - k2 * q_t + k2 * w3
-    u = partial_inverse_dynamics(q_bar, q_bar_dot, v, problem.config.system)
-    return np.abs(u).max(axis=-2)
+    gains = PidGains.from_paper(f[:, 0, None], f[:, 1, None], f[:, 2, None])
+    settings = LawSettings(gains=gains, k1=closed_loop.k1, k2=closed_loop.k2,
+                           torque_limits=tuple(problem.torque_limits))
+    output = law_on_the_arm_path(
+        problem.arm, closed_loop.operating_point + run.state(2)[rows], run.state(6)[rows],
+        closed_loop.operating_point, gains, gains.i * run.state(8)[rows], settings,
+        problem.config.system)
+    return np.abs(output.demanded_force).max(axis=-2)

@@ -1,6 +1,6 @@
 """The offline closed loop: the law of eqs. (3)-(4) at 1 kHz, zero-order hold, on eq. (1).
 
-It runs the law the node runs (:func:`slosh_controller._law_kernel.law_row`, behind
+It runs the law the node runs (:func:`slosh_controller.law_kernel.law_cycle`, behind
 :class:`~slosh_controller.law.TiltLaw`), with no ROS, against the slosh_model plant step,
 compiled end to end, over a batch of runs at once (gains, initial states and plants may vary
 along the leading axis).
@@ -12,9 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from slosh_controller._law_kernel import closed_loop_kernel
+from slosh_controller.closed_loop.kernel import closed_loop_kernel
 from slosh_controller.closed_loop.scenarios import TiltScenario
-from slosh_controller.law import ANTI_WINDUP_CODES, LawSettings, PidGains
+from slosh_controller.law import LawSettings, PidGains, law_constants, reference_table
 from slosh_model.constraints import ConstraintMargins, settling_time, surface_tank_angle
 from slosh_model.dynamics import SystemLike, chain_coefficients
 from slosh_model.joint_space import motor_torques
@@ -103,20 +103,15 @@ def simulate_tilt(gains: PidGains, scenario: TiltScenario, *,
                            .reshape(runs) for value in (gains.p, gains.i, gains.d)], axis=-1)
     steps = int(round(scenario.horizon / dt))
     grid = np.arange(steps + 1) * dt
-    arm = scenario.reference.arm(grid)
-    tank_command, tank_command_rate = scenario.reference.tank(grid)
+    references = reference_table(scenario.reference, grid)
     samples = len(range(0, steps + 1, record_every))
     states = np.empty((runs, samples, 8))
     forces = np.empty((runs, samples, 3))
     statistics = np.empty((runs, 10))
-    closed_loop_kernel(
-        x0, gain_table, arm.position, arm.velocity, arm.acceleration,
-        np.asarray(tank_command, dtype=float), np.asarray(tank_command_rate, dtype=float),
-        scenario.reference.tank_pid, settings.k1, settings.k2,
-        np.asarray(settings.torque_limits, dtype=float), ANTI_WINDUP_CODES[settings.anti_windup],
-        settings.tracking_time, settings.derivative_on_measurement, float(dt), int(substeps),
-        chain_coefficients(config.system).kernel_arguments[:3], coefficients.kernel_arguments,
-        int(record_every), states, forces, statistics)
+    closed_loop_kernel(x0, gain_table, references, float(dt),
+                       int(substeps), law_constants(settings, config.system),
+                       coefficients.kernel_arguments, int(record_every), states, forces,
+                       statistics)
 
     def per_run(array: np.ndarray) -> np.ndarray:
         return array.reshape(batch_shape + array.shape[1:])
@@ -127,7 +122,7 @@ def simulate_tilt(gains: PidGains, scenario: TiltScenario, *,
     band = SETTLING_BAND_FRACTION * design.critical_angle
     return ClosedLoopResult(
         t=t, q=states[..., :4], q_dot=states[..., 4:], generalized_force=forces,
-        effort=motor_torques(forces), arm_reference=arm.position[::record_every],
+        effort=motor_torques(forces), arm_reference=references['arm_position'][::record_every],
         eta=eta, max_abs_eta=statistics[..., 0],
         max_abs_tank_angle=np.maximum(np.abs(statistics[..., 1]), np.abs(statistics[..., 2])),
         min_tank_angle=statistics[..., 1], max_tank_angle=statistics[..., 2],
