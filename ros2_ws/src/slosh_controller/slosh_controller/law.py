@@ -370,7 +370,11 @@ class ControlCycle:
         self.output = self._out[0]
         """The last cycle's LAW_OUTPUT record (fields by name)."""
         self.effort = self._out['effort'][0]
-        """View of the last cycle's motor torques tau, (3,) N m."""
+        """Views of the last cycle's motor torques tau (3,) N m, u before saturation, the
+        saturation flags and q_d - q (the node reads these without allocating)."""
+        self.demanded_force = self._out['demanded_force'][0]
+        self.saturated = self._out['saturated'][0]
+        self.tracking_error = self._out['tracking_error'][0]
         self.settings = settings
         self._table, self._step = np.zeros(1, LAW_REFERENCE), 1.0
 

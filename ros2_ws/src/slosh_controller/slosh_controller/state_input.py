@@ -1,0 +1,88 @@
+"""Joint states in, the law's inputs out, without ROS: checks, the joint map, dt, skips.
+
+:meth:`StateInput.read` takes the fields of a ``sensor_msgs/JointState`` and either returns
+the reason to skip it (a mapped joint missing, arrays of another length than ``name``, a
+non-finite position or velocity of a mapped joint, a stamp not newer than the last valid
+one) or sets ``q_bar``, ``q_bar_dot`` (tuples, through ``joint_space.arm_tank_coordinates``),
+``stamp_ns`` and ``dt``: the interval between the last two valid stamps (``nominal_period``
+before two states were seen, and after :meth:`restart`). So a driver at 500 Hz, 2 kHz or
+with jitter gets the right integral.
+
+Skipped states: a stamp gap of ``n`` state periods means ``n - 1`` states were published
+that this reader never took (the controller answers the newest state, so under overload the
+older ones are dropped). The period is the smallest recent interval: it starts at the first
+interval and follows any interval below 1.5 times it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+from slosh_model.joint_space import arm_tank_coordinates
+
+SKIP_RATIO = 1.5
+"""A stamp gap above this many periods counts skipped states."""
+
+
+class StateInput:
+    """The controller's reading of joint states; see the module docstring."""
+
+    def __init__(self, joint_names: Sequence[str], nominal_period: float) -> None:
+        self.joint_names = tuple(joint_names)
+        self.nominal_period = nominal_period
+        self.q_bar: tuple[float, float, float] = (0.0, 0.0, 0.0)
+        self.q_bar_dot: tuple[float, float, float] = (0.0, 0.0, 0.0)
+        self.stamp_ns: int | None = None
+        self.dt = nominal_period
+        """s: the interval of the last two valid stamps (the PID integral's step)."""
+        self.period: float | None = None
+        """s: the driver's state period as seen here (None before two states)."""
+        self.skipped_states = 0
+        self._names: list[str] | None = None
+        self._indices = (0, 0, 0)
+
+    def restart(self) -> None:
+        """Start a new time base: the next valid state is accepted whatever its stamp."""
+        self.stamp_ns = None
+        self.dt = self.nominal_period
+
+    def read(self, names: Sequence[str], position: Sequence[float],
+             velocity: Sequence[float], stamp_ns: int) -> str | None:
+        """Take one state; the reason to skip it, or None (then the fields are set)."""
+        if self._names is None or self._names != names:
+            try:
+                self._indices = tuple(names.index(joint) for joint in self.joint_names)
+            except ValueError:
+                missing = [joint for joint in self.joint_names if joint not in names]
+                return f'joint(s) {missing} missing from {list(names)}'
+            self._names = list(names)
+        count = len(names)
+        if len(position) != count or len(velocity) != count:
+            return (f'{count} names but {len(position)} positions and {len(velocity)} '
+                    'velocities')
+        i, j, k = self._indices
+        theta = (position[i], position[j], position[k])
+        rate = (velocity[i], velocity[j], velocity[k])
+        if not all(map(math.isfinite, theta + rate)):
+            return f'non-finite position or velocity {list(theta + rate)}'
+        last = self.stamp_ns
+        if last is not None:
+            if stamp_ns <= last:
+                return f'stamp {stamp_ns} ns not newer than the last valid one {last}'
+            self._count_skips((stamp_ns - last) * 1e-9)
+        self.stamp_ns = stamp_ns
+        self.q_bar = arm_tank_coordinates(*theta)
+        self.q_bar_dot = arm_tank_coordinates(*rate)
+        return None
+
+    def _count_skips(self, interval: float) -> None:
+        self.dt = interval
+        period = self.period
+        if period is None or interval < SKIP_RATIO * period:
+            self.period = interval
+        else:
+            self.skipped_states += round(interval / period) - 1
+
+
+__all__ = ['StateInput']

@@ -1,0 +1,188 @@
+"""The Tilt goal state machine without ROS: hand-over, preemption, cancel, the hold.
+
+The action server's callbacks (any thread) :meth:`~TiltSupervisor.submit` a checked goal as
+a :class:`Job` and :meth:`~TiltSupervisor.cancel` it; the control callback calls
+:meth:`~TiltSupervisor.begin_cycle` before the law and :meth:`~TiltSupervisor.end_cycle`
+after it. The supervisor owns what the law runs (:class:`~slosh_controller.law.ControlCycle`
+``start``):
+
+- A job starts at the first valid state after it was submitted, with the integral term
+  reset, on the references :meth:`TiltRequest.start` builds from that state, tabulated on
+  the state period. A job submitted while another waits preempts the waiting one ("preempted
+  by ... before it started"); a job that starts while another runs preempts the running one.
+- Cancel: a waiting job ends as canceled before it starts; a running one ends at the next
+  cycle, and the controller holds the pose of that cycle's state.
+- With no job, the law holds the pose captured at the first cycle of the hold
+  (``fast_hold_reference``: gravity compensation plus the PD, no PID): after start-up, a
+  cancel, a failure, or :meth:`abort` (stale state). After a success the phase's law runs
+  on (same references and integral term), so q_t keeps converging to the target.
+- Each cycle of a running job goes to its :class:`~slosh_controller.tilt_action.TiltPhase`
+  (settle rule, timeout, in phase time); feedback every ``feedback_period`` wall s.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+from slosh_controller.law import ControlCycle
+from slosh_controller.parameters import ControllerSettings
+from slosh_controller.tilt_action import (
+    TiltOutcome,
+    TiltPhase,
+    TiltRequest,
+    fast_hold_reference,
+)
+from slosh_model.parameters import ModelConfig
+
+SUCCEEDED, ABORTED, CANCELED = 'succeeded', 'aborted', 'canceled'
+
+
+class Feedback(Protocol):
+    """Where a running job's feedback goes (the goal handle's ``publish_feedback``)."""
+
+    def __call__(self, phase_time: float, tank_angle: float, tank_error: float,
+                 max_abs_force: list[float]) -> None:
+        """Publish one feedback message."""
+
+
+@dataclass
+class Job:
+    """A checked Tilt goal: ``finish`` receives (status, outcome) once."""
+
+    request: TiltRequest
+    label: str
+    finish_callback: Callable[[str, TiltOutcome], None]
+    feedback: Feedback
+    key: Any = None
+    """What the action side names the goal by (its goal handle)."""
+    cancel_requested: bool = False
+    done: bool = field(default=False, init=False)
+
+    def finish(self, status: str, outcome: TiltOutcome) -> None:
+        """Hand the outcome over, once."""
+        if not self.done:
+            self.done = True
+            self.finish_callback(status, outcome)
+
+
+def no_phase_outcome(message: str) -> TiltOutcome:
+    """Build the outcome of a goal that never ran a phase."""
+    return TiltOutcome(success=False, message=message, max_abs_tank_angle=0.0,
+                       max_abs_generalized_force=(0.0, 0.0, 0.0), torque_limits_held=True,
+                       final_tank_error=math.nan, settle_time=math.inf)
+
+
+class TiltSupervisor:
+    """Runs Tilt goals on a :class:`ControlCycle`; see the module docstring."""
+
+    def __init__(self, law: ControlCycle, config: ModelConfig,
+                 settings: Callable[[], ControllerSettings],
+                 log: Callable[[str], None] = lambda message: None,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self._law, self._config, self._settings = law, config, settings
+        self._log, self._clock = log, clock
+        self._lock = threading.Lock()
+        self._pending: Job | None = None
+        self.job: Job | None = None
+        """The running job."""
+        self.phase: TiltPhase | None = None
+        self._holding = False
+        self._time_base_ns = 0
+        self._last_feedback = -math.inf
+
+    # -- action side -------------------------------------------------------------------------
+    def submit(self, job: Job) -> None:
+        """Hand ``job`` to the control side; a job still waiting is preempted."""
+        with self._lock:
+            previous, self._pending = self._pending, job
+        if previous is not None:
+            previous.finish(ABORTED, no_phase_outcome(f'preempted by {job.label} before it '
+                                                      'started'))
+
+    def cancel(self, key: Any) -> None:
+        """Request the cancel of the waiting or running job named ``key``."""
+        with self._lock:
+            for job in (self._pending, self.job):
+                if job is not None and job.key is key:
+                    job.cancel_requested = True
+
+    # -- control side ------------------------------------------------------------------------
+    def begin_cycle(self, stamp_ns: int, q_bar: tuple[float, float, float],
+                    period: float) -> float:
+        """Start, cancel or hold before this cycle's law; return its phase time (s)."""
+        if self._pending is not None:
+            self._start_pending(stamp_ns, q_bar, period)
+        job = self.job
+        if job is not None and job.cancel_requested:
+            self._end(CANCELED, self.phase.outcome(False, 'canceled: holding the pose'))
+        if self.job is None and not self._holding:
+            self._law.start(fast_hold_reference(q_bar), 1.0, 0.0, reset=False)
+            self._holding, self._time_base_ns = True, stamp_ns
+        return (stamp_ns - self._time_base_ns) * 1e-9
+
+    def end_cycle(self, phase_time: float, tank_angle: float, tank_rate: float) -> None:
+        """Account the law's output of this cycle to the running job, if any."""
+        phase = self.phase
+        if phase is None:
+            return
+        law = self._law
+        tank_error = float(law.tracking_error[2])
+        outcome = phase.update(phase_time, tank_angle, tank_rate, tank_error,
+                               law.demanded_force, law.saturated)
+        if outcome is not None:
+            self._end(SUCCEEDED if outcome.success else ABORTED, outcome)
+            return
+        now = self._clock()
+        if now - self._last_feedback >= self._settings().feedback_period:
+            self._last_feedback = now
+            self.job.feedback(phase_time, phase.tank_angle, tank_error,
+                              list(phase.max_abs_force))
+
+    def abort(self, message: str) -> None:
+        """End the running job (stale state); the next cycle captures a new hold."""
+        if self.job is not None:
+            self._end(ABORTED, self.phase.outcome(False, message))
+        self._holding = False
+
+    def _start_pending(self, stamp_ns: int, q_bar: tuple[float, float, float],
+                       period: float) -> None:
+        with self._lock:
+            job, self._pending = self._pending, None
+        if job is None:
+            return
+        if job.cancel_requested:
+            job.finish(CANCELED, no_phase_outcome('canceled before it started'))
+            return
+        if self.job is not None:
+            self._end(ABORTED, self.phase.outcome(False, f'preempted by {job.label}'))
+        grid = round(period * 1e9) * 1e-9
+        try:
+            reference = job.request.start(q_bar, self._config, grid)
+        except ValueError as error:
+            job.finish(ABORTED, no_phase_outcome(f'invalid goal: {error}'))
+            return
+        s = self._settings()
+        self._law.start(reference, grid, job.request.duration)
+        self.job, self._holding, self._time_base_ns = job, False, stamp_ns
+        self.phase = TiltPhase(job.request, stamp_ns, s.settle_tolerance,
+                               s.settle_rate_tolerance, s.settle_dwell)
+        self._last_feedback = -math.inf
+        self._log(f'{job.label}: {job.request.name} tilt to q_t = {job.request.target:.4f} '
+                  f'rad started at stamp {stamp_ns} ns')
+
+    def _end(self, status: str, outcome: TiltOutcome) -> None:
+        """End the running job; after a success its law runs on as the hold."""
+        job = self.job
+        self._holding = status == SUCCEEDED
+        self.job = self.phase = None
+        self._log(f'{job.label} {status}: {outcome.message}')
+        job.finish(status, outcome)
+
+
+__all__ = ['ABORTED', 'CANCELED', 'SUCCEEDED', 'Feedback', 'Job', 'TiltSupervisor',
+           'no_phase_outcome']

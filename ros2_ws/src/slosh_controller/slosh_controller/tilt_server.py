@@ -1,0 +1,100 @@
+"""The ``~/tilt`` action server of ``/slosh_controller``: ROS glue around the supervisor.
+
+Every goal is accepted; the execute callback checks it
+(:func:`~slosh_controller.tilt_action.resolve_request`) and aborts an invalid one at once
+with the reason in ``result.message`` (a rejected goal could not tell the client why), so
+an invalid goal leaves a running one alone. A valid goal becomes a
+:class:`~slosh_controller.supervisor.Job`; the execute coroutine awaits the future that the
+control side completes, so nothing long runs in a callback. The server has a reentrant
+callback group of its own.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import Any
+
+from action_msgs.msg import GoalStatus
+from rclpy.action import ActionServer, CancelResponse
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.node import Node
+from rclpy.task import Future
+
+from slosh_controller.parameters import ControllerSettings
+from slosh_controller.supervisor import (
+    CANCELED,
+    SUCCEEDED,
+    Job,
+    TiltSupervisor,
+    no_phase_outcome,
+)
+from slosh_controller.tilt_action import TiltOutcome, resolve_request
+from slosh_model.parameters import ModelConfig
+from slosh_msgs.action import Tilt
+
+
+class TiltServer:
+    """The Tilt action server of ``node``, feeding ``supervisor``."""
+
+    def __init__(self, node: Node, supervisor: TiltSupervisor, config: ModelConfig,
+                 settings: Callable[[], ControllerSettings], stale: Callable[[], bool]
+                 ) -> None:
+        self._node, self._supervisor, self._config = node, supervisor, config
+        self._settings, self._stale = settings, stale
+        self._goal_count = 0
+        self._server = ActionServer(node, Tilt, '~/tilt', execute_callback=self._execute,
+                                    cancel_callback=self._on_cancel,
+                                    callback_group=ReentrantCallbackGroup())
+
+    def _on_cancel(self, goal_handle: Any) -> CancelResponse:
+        """Accept; the control side ends the goal and holds the pose at its next cycle."""
+        self._supervisor.cancel(goal_handle)
+        return CancelResponse.ACCEPT
+
+    async def _execute(self, goal_handle: Any) -> Tilt.Result:
+        """Check the goal, hand it to the supervisor and await its outcome."""
+        goal = goal_handle.request
+        self._goal_count += 1
+        label = f'goal {self._goal_count}'
+        try:
+            request = resolve_request(goal.direction, goal.target_angle, goal.grasp_start,
+                                      goal.grasp_end, goal.duration, goal.timeout,
+                                      config=self._config,
+                                      default_timeout=self._settings().default_tilt_timeout)
+        except ValueError as error:
+            self._node.get_logger().warn(f'{label} aborted: invalid goal: {error}')
+            goal_handle.abort()
+            return _result(no_phase_outcome(f'invalid goal: {error}'))
+        if self._stale():
+            goal_handle.abort()
+            return _result(no_phase_outcome('no valid joint state within state_timeout: '
+                                            'cannot tilt'))
+        future = Future()
+
+        def feedback(phase_time: float, tank_angle: float, tank_error: float,
+                     max_abs_force: list[float]) -> None:
+            goal_handle.publish_feedback(Tilt.Feedback(
+                phase_time=phase_time, tank_angle=tank_angle, tank_error=tank_error,
+                max_abs_generalized_force=max_abs_force))
+
+        self._supervisor.submit(Job(request, label, lambda *ending: future.set_result(ending),
+                                    feedback, key=goal_handle,
+                                    cancel_requested=goal_handle.is_cancel_requested))
+        status, outcome = await future
+        if status == SUCCEEDED:
+            goal_handle.succeed()
+        elif status == CANCELED and goal_handle.status == GoalStatus.STATUS_CANCELING:
+            goal_handle.canceled()
+        else:
+            goal_handle.abort()
+        return _result(outcome)
+
+
+def _result(outcome: TiltOutcome) -> Tilt.Result:
+    fields = dataclasses.asdict(outcome)
+    fields['max_abs_generalized_force'] = list(outcome.max_abs_generalized_force)
+    return Tilt.Result(**fields)
+
+
+__all__ = ['TiltServer']
