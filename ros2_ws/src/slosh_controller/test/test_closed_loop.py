@@ -46,7 +46,13 @@ def test_paper_gains_meet_the_constraints(paper_runs, name):
     assert np.isfinite(r.settling_time)
     # the recorded series agree with the running figures
     assert np.max(np.abs(r.eta)) <= r.max_abs_eta + 1e-15
-    np.testing.assert_allclose(r.eta, r.q[:, 3] - r.q[:, 2], rtol=0, atol=1e-15)
+    # eta by geometry, not by its formula: the signed angle from the tank axis to the
+    # pendulum (both hang along -y at 0; the free surface is normal to the pendulum).
+    axis = np.stack([np.sin(r.q[:, 2]), -np.cos(r.q[:, 2])], axis=-1)
+    pendulum = np.stack([np.sin(r.q[:, 3]), -np.cos(r.q[:, 3])], axis=-1)
+    cross = axis[:, 0] * pendulum[:, 1] - axis[:, 1] * pendulum[:, 0]
+    np.testing.assert_allclose(r.eta, np.arctan2(cross, np.sum(axis * pendulum, axis=-1)),
+                               rtol=0, atol=1e-12)
 
 
 def test_forward_regression_values(paper_runs):

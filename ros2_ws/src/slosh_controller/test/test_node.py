@@ -56,7 +56,6 @@ class Harness:
         self.executor = EventsExecutor(context=node.context)
         self.executor.add_node(node)
         reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-        best_effort = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
         self.joint_states: dict[int, JointState] = {}
         self.liquid: dict[int, LiquidState] = {}
         self.status: list[ControllerStatus] = []
@@ -69,7 +68,7 @@ class Harness:
         node.create_subscription(ControllerStatus, '/slosh_controller/status',
                                  self.status.append, reliable)
         node.create_subscription(Float64MultiArray, '/effort_controller/commands',
-                                 lambda m: self.commands.append(list(m.data)), best_effort)
+                                 lambda m: self.commands.append(list(m.data)), reliable)
         self.state_pub = node.create_publisher(JointState, '/joint_states', reliable)
         self.tilt = ActionClient(node, Tilt, '/slosh_controller/tilt')
         self.parameters = AsyncParameterClient(node, 'slosh_controller')
@@ -125,6 +124,10 @@ def test_forward_tilt_matches_the_offline_closed_loop(launch, harness):
     harness.spin_until(lambda: any(not s.state_stale for s in harness.status), 30.0,
                        'a status computed from a plant state')
     assert plant.running(), plant.log_text()
+    # The plant's states reach this node reliably once its readers have matched the plant's
+    # writers: wait for that before the phase starts, or its first states are never seen.
+    harness.spin_until(lambda: harness.joint_states and harness.liquid, 30.0,
+                       'the plant states at the test node')
 
     # The controller reads nothing of the liquid: its subscriptions are the joint states only.
     harness.spin_until(lambda: 'slosh_controller' in harness.node.get_node_names(), 10.0,
@@ -152,7 +155,7 @@ def test_forward_tilt_matches_the_offline_closed_loop(launch, harness):
     start = stamp_ns(forward[0]) - round(forward[0].phase_time * 1e9)
     steps = math.ceil(round((result.settle_time + SETTLE_DWELL) * 1e9) / 1e6)
     end = start + steps * 1_000_000
-    harness.spin_until(lambda: max(harness.joint_states) >= end, 10.0,
+    harness.spin_until(lambda: max(harness.joint_states, default=0) >= end, 10.0,
                        'the plant states of the whole phase')
     assert start in harness.joint_states and start in harness.liquid, (
         'the test node missed the plant state at the phase start (overloaded machine?)')
@@ -206,8 +209,9 @@ def test_preempt_and_cancel(launch, harness):
 
 
 def test_bad_states_are_skipped_and_stale_state_stops_commanding(launch, harness):
+    """Over DDS: what StateInput rejects (test_state_input.py) is never answered."""
     controller = launch('slosh-controller', name='controller',
-                        ros_args=['-p', 'state_timeout:=0.2', '-p', 'state_queue_depth:=10'])
+                        ros_args=['-p', 'state_timeout:=1.0', '-p', 'state_queue_depth:=10'])
     harness.wait_controller(controller)
     assert last_status(harness).state_stale, 'stale before any state arrived'
     q, q_dot = initial_state('section_iv')
@@ -227,7 +231,6 @@ def test_bad_states_are_skipped_and_stale_state_stops_commanding(launch, harness
         (stamp + 2_000_000, [math.nan, *position[1:]], velocity, None),        # NaN
         (stamp + 3_000_000, position, [*velocity[:2], math.inf], None),        # inf
         (stamp + 4_000_000, position, velocity[:2], None),                     # unequal lengths
-        (stamp, position, velocity, None),                                     # stamp not newer
     ]
     for state in bad:
         harness.publish_state(*state)

@@ -1,0 +1,66 @@
+"""Joint states in, law inputs out (slosh_controller/state_input.py), without ROS."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from slosh_controller.state_input import StateInput
+
+JOINTS = ('arm_joint_1', 'arm_joint_2', 'tank_joint')
+THETA, RATE = [0.5, -0.25, 0.125], [1.0, 2.0, -4.0]
+
+
+def reader() -> StateInput:
+    state = StateInput(JOINTS, 1e-3)
+    assert state.read(list(JOINTS), THETA, RATE, 1_000_000_000) is None
+    return state
+
+
+def test_q_bar_is_the_generalized_arm_tank_of_the_joints():
+    state = reader()
+    assert state.q_bar == (0.5, -0.25, 0.375) and state.q_bar_dot == (1.0, 2.0, -1.0)
+    assert state.dt == 1e-3 and state.stamp_ns == 1_000_000_000  # nominal before 2 states
+
+
+@pytest.mark.parametrize(('names', 'position', 'velocity', 'stamp', 'words'), [
+    (list(JOINTS[:2]), THETA[:2], RATE[:2], 2, ["['tank_joint'] missing"]),
+    (list(JOINTS), [math.nan, *THETA[1:]], RATE, 2, ['non-finite']),
+    (list(JOINTS), THETA, [*RATE[:2], math.inf], 2, ['non-finite']),
+    (list(JOINTS), THETA, RATE[:2], 2, ['3 names but 3 positions and 2 velocities']),
+    (list(JOINTS), THETA, RATE, 0, ['not newer']),
+    (list(JOINTS), THETA, RATE, -5, ['not newer']),
+], ids=['missing', 'nan', 'inf', 'lengths', 'same stamp', 'older stamp'])
+def test_a_bad_state_is_skipped_with_its_reason_and_changes_nothing(names, position,
+                                                                    velocity, stamp, words):
+    state = reader()
+    before = (state.q_bar, state.q_bar_dot, state.stamp_ns, state.dt)
+    reason = state.read(names, [2 * v for v in position], velocity,
+                        1_000_000_000 + stamp * 1_000_000)
+    assert reason is not None and all(word in reason for word in words), reason
+    assert (state.q_bar, state.q_bar_dot, state.stamp_ns, state.dt) == before
+
+
+def test_other_joints_in_any_order_are_ignored():
+    state = reader()
+    names = ['gripper', 'tank_joint', 'arm_joint_2', 'arm_joint_1']
+    assert state.read(names, [9.9, THETA[2], THETA[1], THETA[0]],
+                      [math.nan, RATE[2], RATE[1], RATE[0]], 1_002_000_000) is None
+    assert state.q_bar == (0.5, -0.25, 0.375) and state.dt == pytest.approx(2e-3)
+
+
+def test_stamp_gaps_count_the_states_never_taken():
+    state = StateInput(JOINTS, 1e-3)
+    for stamp_ms in (0, 2, 4, 6, 12, 14, 20, 21, 22):  # a 500 Hz driver, then 1 kHz
+        assert state.read(list(JOINTS), THETA, RATE, stamp_ms * 1_000_000) is None
+    assert state.skipped_states == 2 + 2  # 6 -> 12 and 14 -> 20 ms at 2 ms
+    assert state.period == pytest.approx(1e-3) and state.dt == pytest.approx(1e-3)
+
+
+def test_restart_accepts_any_stamp_and_forgets_the_interval():
+    state = reader()
+    assert state.read(list(JOINTS), THETA, RATE, 1_002_000_000) is None
+    state.restart()
+    assert state.read(list(JOINTS), THETA, RATE, 5_000_000) is None
+    assert state.dt == 1e-3 and state.skipped_states == 0
