@@ -243,27 +243,26 @@ def _realtime(args: argparse.Namespace, label: str, loop: list[tuple[str, list[s
     print(f'realtime 1 kHz, {label}, {args.duration:g} s: {states} states, {latencies.size} '
           f'answered, {lost} unanswered ({unanswered:.3f} %), {extra} extra commands; state '
           f'-> command at the observer p50 {p50:.0f} us, p99 {p99:.0f} us, max {peak:.0f} us')
+
+    def counted(node: str, key: str) -> int:
+        """Return what ``node``'s diagnostics counter ``key`` counted in the window."""
+        return (int(diagnostics['end'][node].get(key, 0))
+                - int(diagnostics['start'].get(node, {}).get(key, 0)))
+
     ctl = diagnostics['end'].get('slosh_controller')
     if ctl:
-        ctl_start = diagnostics['start'].get('slosh_controller', {})
-
-        def counted(key: str) -> int:
-            return int(ctl.get(key, 0)) - int(ctl_start.get(key, 0))
-
         print(f"  controller: own cycle p50 {ctl.get('cycle_p50_us')} us, p99 "
               f"{ctl.get('cycle_p99_us')} us, max {ctl.get('cycle_max_us')} us; in the window "
-              f"{counted('skipped_states')} skipped states, {counted('late_answers')} late "
-              f"answers, {counted('rejected_states')} rejected")
-    plant_end = diagnostics['end'].get('slosh_plant_sim')
-    if plant_end:
-        plant_start = diagnostics['start'].get('slosh_plant_sim', {})
-
-        def delta(key: str) -> int:
-            return int(plant_end.get(key, 0)) - int(plant_start.get(key, 0))
-
-        print(f"  plant: {delta('steps')} steps, {delta('accepted_commands')} commands "
-              f"accepted, {delta('late_periods')} late and {delta('missed_periods')} missed "
-              f"periods, scheduling {plant_end.get('scheduling')}")
+              f"{counted('slosh_controller', 'skipped_states')} skipped states, "
+              f"{counted('slosh_controller', 'late_answers')} late answers, "
+              f"{counted('slosh_controller', 'rejected_states')} rejected")
+    plant = diagnostics['end'].get('slosh_plant_sim')
+    if plant:
+        steps, accepted, late, missed = (
+            counted('slosh_plant_sim', key)
+            for key in ('steps', 'accepted_commands', 'late_periods', 'missed_periods'))
+        print(f'  plant: {steps} steps, {accepted} commands accepted, {late} late and '
+              f"{missed} missed periods, scheduling {plant.get('scheduling')}")
 
 
 def _baseline_lockstep(args: argparse.Namespace, qos: str, workdir: Path, tools: dict,

@@ -78,13 +78,12 @@ def _echo(args: argparse.Namespace) -> int:
     gc.collect()
     gc.freeze()
     try:
-        while rclpy.ok():
+        while rclpy.ok():  # until the bench stops this process (SIGINT)
             executor.spin_once(timeout_sec=0.1)
     except KeyboardInterrupt:
-        pass
-    finally:
-        executor.shutdown(timeout_sec=1.0)
-        rclpy.try_shutdown()
+        return 0
+    executor.shutdown(timeout_sec=1.0)
+    rclpy.try_shutdown()
     return 0
 
 
