@@ -380,7 +380,7 @@ def _summary(results: dict) -> None:
 
 
 def _main(args: argparse.Namespace) -> int:
-    from slosh_bringup.processes import (
+    from slosh_testing.processes import (
         ManagedProcess,
         allocate_domain_id,
         cleanup_fastdds_shm,
