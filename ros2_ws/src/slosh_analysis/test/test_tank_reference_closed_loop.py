@@ -81,8 +81,8 @@ def test_small_monte_carlo_of_the_shaped_tilt(name):
 
     Every run's reference is designed from its own measured start q_t(0), as a node does.
     Forward, with the stiff integral, (8), (9) and the limits hold in every run (0 of 200 in
-    the full study). Backward the shaped blend leaves the rim too slowly (99 of 200 spill in
-    the full study): only the torque limits and finiteness are required there.
+    the full study). Backward the start sits on the rim and 1 of 200 runs spills (by
+    0.45 mrad) in the full study: only the torque limits and finiteness are required there.
     """
     runs = 6
     unit = draw_unit_samples(runs, 3)

@@ -287,8 +287,9 @@ FORWARD_SHAPING = ShapingParameters(delay=1.2, duration=2.4, offset=0.006)
 (f1, f2, f3) = (8, 2.4191, 10), 0 of 200 Monte Carlo runs spill (bench/bench_tank_reference.py,
 docs/BENCHMARKS.md). (0.6, 2.4, 0.004) settles in 3.02 s but spills in 89 of 200."""
 
-BACKWARD_SHAPING = ShapingParameters(delay=0.0, duration=1.0, offset=0.0)
-"""Backward tilt with the arm holding."""
+BACKWARD_SHAPING = ShapingParameters(delay=0.0, duration=0.4, offset=0.0)
+"""Backward tilt with the arm holding: the start is on the rim, so the blend leaves it fast;
+nominal settling 0.73 s, 1 of 200 Monte Carlo runs spills (by 0.45 mrad, gains as above)."""
 
 
 def design_tilt_reference(system: PouringSystem, loop: TankLoop | None, start: float,
