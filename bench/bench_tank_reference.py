@@ -171,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:
             continue
         print(f'\n## {label} gains, shaped reference (ZVD septic + feed-forward through the PID)')
         started = time.perf_counter()
-        backward_grid = {'delay': np.array([0.0]), 'duration': np.array([0.8, 1.0, 1.2]),
+        backward_grid = {'delay': np.array([0.0]), 'duration': np.array([0.4, 0.6, 0.8, 1.0]),
                          'offset': np.array([0.0]), 'shaper': ['zvd']}
         rows = {'forward': search(config, gains, 'forward', grid, min(args.horizon, 10.0)),
                 'backward': search(config, gains, 'backward', backward_grid,
