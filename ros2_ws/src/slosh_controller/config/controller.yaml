@@ -23,5 +23,9 @@ slosh_controller:
     derivative_on_measurement: false
     status_decimation: 100        # ~/status every N cycles (1 = every cycle)
     feedback_period: 0.04         # wall s between Tilt feedback messages (0 = every cycle)
+    tank_reference: step          # 'step' (the paper's) | 'zvd' (model-designed), for goals with ''
+    zvd:
+      forward: [1.2, 2.4, 0.006]  # delay s, duration s, offset rad of the 'zvd' forward tilt
+      backward: [-0.06, 0.4, 0.0] # the same, backward (delay < 0: a lead)
     state_queue_depth: 1          # /joint_states reader depth (read-only)
     executor: events              # 'events' | 'multi_threaded' (read-only)

@@ -144,6 +144,16 @@ class TankReference:
     start: float = 0.0
     blend_duration: float = 0.0
 
+    @property
+    def motion_end(self) -> float:
+        """Phase time (s) at which the desired tank motion is at rest."""
+        return max(self.blend_duration, 0.0)
+
+    @property
+    def horizon(self) -> float:
+        """Phase time (s) after which the command is constant."""
+        return self.motion_end
+
     def __call__(self, t: Scalar) -> tuple[np.ndarray, np.ndarray]:
         """q_dt (rad) and dq_dt/dt (rad/s) at phase time t."""
         if self.blend_duration <= 0.0:

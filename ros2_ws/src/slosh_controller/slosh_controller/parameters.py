@@ -25,6 +25,13 @@ import numpy as np
 from slosh_common.parameter_spec import ParameterSpec, check_all
 from slosh_controller.law import ANTIWINDUP_STRATEGIES, LawSettings, PidGains
 from slosh_model.parameters import load_config
+from slosh_model.tank_reference import (
+    BACKWARD_SHAPING,
+    FORWARD_SHAPING,
+    TANK_REFERENCES,
+    ShapingParameters,
+    TankLoop,
+)
 
 _DESIGN = load_config().design
 _F1, _F2, _F3 = _DESIGN.paper_gains
@@ -98,6 +105,22 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec('feedback_period', float, 0.04,
                   'Wall time between Tilt feedback messages (25 Hz; 0 = every cycle).',
                   unit='s', minimum=0.0, maximum=10.0),
+    ParameterSpec('tank_reference', str, 'step',
+                  "Tank reference of a Tilt goal whose tank_reference is '': 'step' (the "
+                  "paper's step command) or 'zvd' (the model-designed ZVD-shaped motion fed "
+                  'forward, docs/CONVENTIONS.md). Live: next goal.', choices=TANK_REFERENCES),
+    ParameterSpec('zvd.forward', float, (FORWARD_SHAPING.delay, FORWARD_SHAPING.duration,
+                                         FORWARD_SHAPING.offset),
+                  "The 'zvd' reference's free parameters of a forward tilt: [delay (s after "
+                  'the goal starts), duration (s of the blend), offset (rad short of the '
+                  'target)]. Live: next goal.', unit='s, s, rad', minimum=-60.0,
+                  maximum=60.0, array=True, length=3,
+                  constraints='duration > 0, delay >= -duration (a lead), offset >= 0'),
+    ParameterSpec('zvd.backward', float, (BACKWARD_SHAPING.delay, BACKWARD_SHAPING.duration,
+                                          BACKWARD_SHAPING.offset),
+                  "The same for a backward tilt. Live: next goal.", unit='s, s, rad',
+                  minimum=-60.0, maximum=60.0, array=True, length=3,
+                  constraints='duration > 0, delay >= -duration (a lead), offset >= 0'),
     ParameterSpec('state_queue_depth', int, 1,
                   'Depth of the /joint_states reader: 1 answers the newest state after a late '
                   'cycle; more queues bursts (e.g. states published back to back by a test).',
@@ -135,6 +158,9 @@ class ControllerSettings:
     derivative_on_measurement: bool
     status_decimation: int
     feedback_period: float
+    tank_reference: str
+    zvd_forward: tuple[float, float, float]
+    zvd_backward: tuple[float, float, float]
     state_queue_depth: int
     executor: str
 
@@ -161,6 +187,15 @@ class ControllerSettings:
         """The PID gains of eq. (4)."""
         return PidGains(p=self.gain_p, i=self.gain_i, d=self.gain_d)
 
+    @property
+    def shaping(self) -> tuple[ShapingParameters, ShapingParameters]:
+        """The 'zvd' reference's free parameters of (forward, backward) tilts."""
+        return (ShapingParameters(*self.zvd_forward), ShapingParameters(*self.zvd_backward))
+
+    def tank_loop(self) -> TankLoop:
+        """Return the law's tank row and PID gains, which a shaped reference is designed for."""
+        return TankLoop(k1=self.k1, k2=self.k2, p=self.gain_p, i=self.gain_i, d=self.gain_d)
+
     def law_settings(self) -> LawSettings:
         """Build the :class:`~slosh_controller.law.LawSettings` of these values."""
         return LawSettings(gains=self.gains, k1=self.k1, k2=self.k2,
@@ -171,11 +206,11 @@ class ControllerSettings:
 
 
 def _field_name(parameter: str) -> str:
-    return parameter.replace('gains.', 'gain_')
+    return parameter.replace('gains.', 'gain_').replace('zvd.', 'zvd_')
 
 
 def _parameter_name(field_name: str) -> str:
-    return field_name.replace('gain_', 'gains.')
+    return field_name.replace('gain_', 'gains.').replace('zvd_', 'zvd.')
 
 
 @lru_cache(maxsize=32)
@@ -215,6 +250,11 @@ def validate(changes: Mapping[str, Any], current: ControllerSettings) -> str:
                                  candidate.k1, candidate.k2)
         if reason:
             return reason
+    for name in ('zvd.forward', 'zvd.backward'):
+        delay, duration, offset = candidate.values()[name]
+        if name in own and not (duration > 0.0 and delay >= -duration and offset >= 0.0):
+            return (f'{name} = [delay, duration, offset] needs duration > 0 s, delay >= '
+                    f'-duration and offset >= 0, got {list(own[name])}')
     try:
         candidate.law_settings()
     except ValueError as error:

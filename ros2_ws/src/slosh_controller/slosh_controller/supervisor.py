@@ -7,9 +7,11 @@ after it. The supervisor owns what the law runs (:class:`~slosh_controller.law.C
 ``start``):
 
 - A job starts at the first valid state after it was submitted, with the integral term
-  reset, on the references :meth:`TiltRequest.start` builds from that state, tabulated on
-  the state period. A job submitted while another waits preempts the waiting one ("preempted
-  by ... before it started"); a job that starts while another runs preempts the running one.
+  reset, on the references :meth:`TiltRequest.start` builds from that state (a shaped tank
+  reference is designed there, for the gains in force), tabulated on the state period until
+  both the arm motion and the tank command are at rest. A job submitted while another
+  waits preempts the waiting one ("preempted by ... before it started"); a job that
+  starts while another runs preempts the running one.
 - Cancel: a waiting job ends as canceled before it starts; a running one ends at the next
   cycle, and the controller holds the pose of that cycle's state.
 - With no job, the law holds the pose captured at the first cycle of the hold
@@ -161,19 +163,20 @@ class TiltSupervisor:
         if self.job is not None:
             self._end(ABORTED, self.phase.outcome(False, f'preempted by {job.label}'))
         grid = round(period * 1e9) * 1e-9
+        s = self._settings()
         try:
-            reference = job.request.start(q_bar, self._config, grid)
+            reference = job.request.start(q_bar, self._config, grid, s.tank_loop())
         except ValueError as error:
             job.finish(ABORTED, no_phase_outcome(f'invalid goal: {error}'))
             return
-        s = self._settings()
-        self._law.start(reference, grid, job.request.duration)
+        self._law.start(reference, grid, max(job.request.duration, reference.tank.horizon))
         self.job, self._holding, self._time_base_ns = job, False, stamp_ns
         self.phase = TiltPhase(job.request, stamp_ns, s.settle_tolerance,
-                               s.settle_rate_tolerance, s.settle_dwell)
+                               s.settle_rate_tolerance, s.settle_dwell,
+                               motion_end=reference.tank.motion_end)
         self._last_feedback = -math.inf
         self._log(f'{job.label}: {job.request.name} tilt to q_t = {job.request.target:.4f} '
-                  f'rad started at stamp {stamp_ns} ns')
+                  f'rad ({job.request.tank_reference} reference) started at stamp {stamp_ns} ns')
 
     def _end(self, status: str, outcome: TiltOutcome) -> None:
         """End the running job; after a success its law runs on as the hold."""

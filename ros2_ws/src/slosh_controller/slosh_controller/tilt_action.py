@@ -12,10 +12,14 @@ Defaults (empty arrays / zeros, docs/INTERFACES.md):
 - ``target_angle`` = ``-eta_c`` (forward) or ``0`` (backward);
 - ``grasp_start`` = the grasp point of the phase's first state;
 - ``grasp_end`` = Section IV's end point (forward) or hold the arm (backward);
-- ``duration`` = 2 s (the grasp path's); ``timeout`` = the ``default_tilt_timeout`` parameter.
+- ``duration`` = 2 s (the grasp path's); ``timeout`` = the ``default_tilt_timeout`` parameter;
+- ``tank_reference`` = the ``tank_reference`` parameter: ``"step"`` (the paper's) or ``"zvd"``,
+  the model-designed reference of ``slosh_model.tank_reference``, designed at the phase's
+  start from the measured q_t, the target, the model and the PID gains only.
 
 Settle rule (:class:`TiltPhase`): the goal succeeds at the first cycle where, for at least
-``dwell`` s of phase time without a break, the phase time is past the arm motion,
+``dwell`` s of phase time without a break, the phase time is past the arm motion and the
+desired tank motion (``motion_end``),
 ``|e_t| <= tolerance`` and ``|dq_t| <= rate_tolerance``. ``settle_time`` is the phase time
 at which that unbroken run began. The goal fails at ``timeout`` s of phase time. Times are
 plant times (JointState stamps), so lockstep runs end exactly like the offline loop.
@@ -32,6 +36,15 @@ import numpy as np
 from slosh_controller.law import PhaseReference, TankReference, hold_reference
 from slosh_model.kinematics import grasp_point, inverse_kinematics
 from slosh_model.parameters import ModelConfig
+from slosh_model.tank_reference import (
+    BACKWARD_SHAPING,
+    FORWARD_SHAPING,
+    TANK_REFERENCES,
+    ShapedTankReference,
+    ShapingParameters,
+    TankLoop,
+    design_tilt_reference,
+)
 from slosh_model.trajectories import GraspLine, JointReference, TabulatedTrajectory
 
 FORWARD = 1
@@ -56,25 +69,32 @@ class TiltRequest:
     """s of the arm motion."""
     timeout: float
     """s of phase time."""
+    tank_reference: str = 'step'
+    """One of TANK_REFERENCES."""
+    shaping: ShapingParameters | None = None
+    """The free parameters of a shaped reference (None with the step)."""
 
     @property
     def name(self) -> str:
         """'forward' or 'backward'."""
         return DIRECTION_NAMES[self.direction]
 
-    def start(self, q_bar: np.ndarray, config: ModelConfig,
-              grid: float) -> PhaseReference:
+    def start(self, q_bar: np.ndarray, config: ModelConfig, grid: float,
+              loop: TankLoop | None = None) -> PhaseReference:
         """Build the phase's references from its first state ``q_bar = [q1, q2, q_t]`` (rad).
 
-        A grasp line is tabulated on ``t_k = k grid`` over the arm motion (the inverse
-        kinematics are solved once here, not per cycle); it holds its end afterwards.
+        ``loop`` (the law's tank row and PID gains) is needed by a shaped tank reference,
+        which is designed here from ``q_bar[2]``, the target and the model. A grasp
+        line is tabulated on ``t_k = k grid`` over the arm motion (the inverse kinematics
+        are solved once here, not per cycle); it holds its end afterwards.
 
         Raises
         ------
         ValueError
-            If the path leaves the reachable workspace.
+            If the path leaves the reachable workspace or the shaped reference cannot be
+            designed (e.g. its offset exceeds the tilt).
         """
-        tank = TankReference(target=self.target)
+        tank = self.tank_command(float(q_bar[2]), config, loop)
         if self.grasp_end is None and self.grasp_start is None:
             return PhaseReference(FixedPose((float(q_bar[0]), float(q_bar[1]))), tank)
         start = self.grasp_start
@@ -84,6 +104,15 @@ class TiltRequest:
         end = start if self.grasp_end is None else self.grasp_end
         line = GraspLine(start=start, end=end, duration=self.duration, system=config.system)
         return PhaseReference(TabulatedTrajectory(line, grid, self.duration), tank)
+
+    def tank_command(self, start: float, config: ModelConfig, loop: TankLoop | None
+                     ) -> TankReference | ShapedTankReference:
+        """Build the tank command of the phase from the measured start angle ``start`` (rad)."""
+        if self.shaping is None:
+            return TankReference(target=self.target)
+        if loop is None:
+            raise ValueError(f'the {self.tank_reference!r} tank reference needs the PID gains')
+        return design_tilt_reference(config.system, loop, start, self.target, self.shaping)
 
 
 class FixedPose:
@@ -112,8 +141,10 @@ def fast_hold_reference(q_bar: np.ndarray) -> PhaseReference:
 
 def resolve_request(direction: int, target_angle: Sequence[float],
                     grasp_start: Sequence[float], grasp_end: Sequence[float], duration: float,
-                    timeout: float, *, config: ModelConfig,
-                    default_timeout: float) -> TiltRequest:
+                    timeout: float, *, config: ModelConfig, default_timeout: float,
+                    tank_reference: str = '', default_reference: str = 'step',
+                    shaping: tuple[ShapingParameters, ShapingParameters] = (
+                        FORWARD_SHAPING, BACKWARD_SHAPING)) -> TiltRequest:
     """Check a Tilt goal's fields and fill the defaults; raises ``ValueError`` naming the field.
 
     Parameters
@@ -125,9 +156,15 @@ def resolve_request(direction: int, target_angle: Sequence[float],
     timeout : float, s — >= 0 (0 = ``default_timeout``); must exceed the duration.
     config : ModelConfig — Table I, the design constants and the grasp path.
     default_timeout : float, s.
+    tank_reference : str — '' (= ``default_reference``) or one of TANK_REFERENCES.
+    shaping : the shaped reference's free parameters (forward, backward).
     """
     if direction not in DIRECTION_NAMES:
         raise ValueError(f'direction must be FORWARD (1) or BACKWARD (2), got {direction}')
+    reference = tank_reference or default_reference
+    if reference not in TANK_REFERENCES:
+        raise ValueError(f'tank_reference must be "" (the default) or one of '
+                         f'{list(TANK_REFERENCES)}, got {tank_reference!r}')
     target = _optional(target_angle, 1, 'target_angle')
     start = _optional(grasp_start, 2, 'grasp_start')
     end = _optional(grasp_end, 2, 'grasp_end')
@@ -156,7 +193,9 @@ def resolve_request(direction: int, target_angle: Sequence[float],
                          f'({duration:g} s)')
     return TiltRequest(direction=direction,
                        target=default_target if target is None else target[0],
-                       grasp_start=start, grasp_end=end, duration=duration, timeout=timeout)
+                       grasp_start=start, grasp_end=end, duration=duration, timeout=timeout,
+                       tank_reference=reference,
+                       shaping=None if reference == 'step' else shaping[direction - 1])
 
 
 def _optional(values: Sequence[float], length: int, name: str) -> tuple[float, ...] | None:
@@ -195,6 +234,8 @@ class TiltPhase:
     tolerance: float
     rate_tolerance: float
     dwell: float
+    motion_end: float = 0.0
+    """s of phase time at which the tank reference's desired motion is at rest."""
     max_abs_tank_angle: float = 0.0
     max_abs_force: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     torque_limits_held: bool = True
@@ -224,7 +265,8 @@ class TiltPhase:
                 maxima[index] = value
         if saturated[0] or saturated[1] or saturated[2]:
             self.torque_limits_held = False
-        in_band = (phase_time >= self.request.duration and abs(tank_error) <= self.tolerance
+        in_band = (phase_time >= max(self.request.duration, self.motion_end)
+                   and abs(tank_error) <= self.tolerance
                    and abs(tank_rate) <= self.rate_tolerance)
         if not in_band:
             self._band_since = None

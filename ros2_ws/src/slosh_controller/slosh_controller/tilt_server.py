@@ -58,10 +58,14 @@ class TiltServer:
         self._goal_count += 1
         label = f'goal {self._goal_count}'
         try:
+            settings = self._settings()
             request = resolve_request(goal.direction, goal.target_angle, goal.grasp_start,
                                       goal.grasp_end, goal.duration, goal.timeout,
                                       config=self._config,
-                                      default_timeout=self._settings().default_tilt_timeout)
+                                      default_timeout=settings.default_tilt_timeout,
+                                      tank_reference=goal.tank_reference,
+                                      default_reference=settings.tank_reference,
+                                      shaping=settings.shaping)
         except ValueError as error:
             self._node.get_logger().warn(f'{label} aborted: invalid goal: {error}')
             goal_handle.abort()

@@ -300,3 +300,36 @@ def test_parameter_sets_are_checked(launch, harness):
                   'getting the gains').values
     assert [v.double_value for v in values] == [2.0, 0.5, 2.5]
     assert controller.running(), controller.log_text()
+
+
+def test_forward_tilt_with_the_zvd_reference_holds_the_constraints(launch, harness):
+    """A goal's ``tank_reference`` picks the model-designed reference (issue 14).
+
+    Designed in the node from the measured start, it holds (8), (9) and the torque limits
+    in lockstep.
+    """
+    stiff = ['-p', 'gains.p:=8.0', '-p', 'gains.d:=2.4191', '-p', 'gains.i:=10.0']
+    launch('slosh-plant-sim', name='plant', ros_args=LOCKSTEP)
+    controller = launch('slosh-controller', name='controller',
+                        ros_args=PATIENT + stiff + ['-p', f'settle_dwell:={SETTLE_DWELL}'])
+    harness.wait_controller(controller)
+    harness.spin_until(lambda: any(not s.state_stale for s in harness.status), 30.0,
+                       'a status computed from a plant state')
+    harness.spin_until(lambda: harness.liquid, 30.0, 'the plant states at the test node')
+    handle = harness.send_goal(Tilt.Goal(direction=Tilt.Goal.FORWARD, tank_reference='zvd'))
+    result = harness.result(handle, 60.0).result
+    assert result.success, result.message
+    assert result.torque_limits_held and max(result.max_abs_generalized_force) > 0.0
+    eta_c = CONFIG.design.critical_angle
+    assert result.max_abs_tank_angle <= eta_c                                   # (9)
+    # Past the desired motion's end (delay + ZVD length + blend), not at the arm's 2 s.
+    assert 4.0 < result.settle_time < 10.0 and abs(result.final_tank_error) <= 0.01
+    forward = [s for s in harness.status if s.phase == ControllerStatus.FORWARD]
+    start = stamp_ns(forward[0]) - round(forward[0].phase_time * 1e9)
+    end = start + round((result.settle_time + SETTLE_DWELL) * 1e9)
+    harness.spin_until(lambda: max(harness.liquid, default=0) >= end, 10.0,
+                       'the liquid states of the whole phase')
+    phase = [m for stamp, m in harness.liquid.items() if start <= stamp <= end]
+    assert len(phase) >= 0.9 * (end - start) / 1e6
+    assert max(abs(m.eta) for m in phase) <= eta_c                               # (8)
+    assert controller.running(), controller.log_text()

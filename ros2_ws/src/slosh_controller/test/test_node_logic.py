@@ -65,6 +65,10 @@ def test_defaults_are_the_papers():
     ({'torque_limits': [1.0, 2.0, math.nan]}, ["'torque_limits'", 'finite']),
     ({'antiwindup_strategy': 'clamp'}, ["'antiwindup_strategy'", 'one of', "'clamp'"]),
     ({'settle_tolerance': 0.0}, ["'settle_tolerance'", '>=']),
+    ({'tank_reference': 'shaped'}, ["'tank_reference'", 'one of', "'shaped'"]),
+    ({'zvd.forward': [1.0, 2.0]}, ["'zvd.forward'", '3 elements']),
+    ({'zvd.backward': [0.0, 0.0, 0.0]}, ['zvd.backward', 'duration > 0']),
+    ({'zvd.forward': [-1.0, 0.5, 0.0]}, ['zvd.forward', 'delay >= -duration']),
 ])
 def test_validate_rejects_with_reason(changes, words):
     reason = validate(changes, CURRENT)
@@ -131,6 +135,7 @@ def test_fast_hold_equals_hold_reference():
     ({'duration': -1.0}, ['duration', '>= 0']),
     ({'timeout': -0.5}, ['timeout', '>= 0']),
     ({'duration': 3.0, 'timeout': 2.0}, ['timeout', 'exceed']),
+    ({'tank_reference': 'shaped'}, ['tank_reference', "'shaped'", 'zvd']),
 ])
 def test_invalid_goals_are_named(fields, words):
     goal = {'direction': FORWARD, 'target_angle': [], 'grasp_start': [], 'grasp_end': [],
@@ -139,7 +144,7 @@ def test_invalid_goals_are_named(fields, words):
     with pytest.raises(ValueError) as error:
         resolve_request(goal['direction'], goal['target_angle'], goal['grasp_start'],
                         goal['grasp_end'], goal['duration'], goal['timeout'], config=CONFIG,
-                        default_timeout=30.0)
+                        default_timeout=30.0, tank_reference=goal.get('tank_reference', ''))
     for word in words:
         assert word in str(error.value)
 

@@ -11,8 +11,15 @@ import math
 import numpy as np
 import pytest
 
+from slosh_controller.closed_loop import forward_tilt, simulate_tilt
+from slosh_controller.closed_loop.scenarios import TiltScenario
+from slosh_controller.law import PhaseReference
 from slosh_controller.supervisor import ABORTED, CANCELED, SUCCEEDED
 from slosh_controller.tilt_action import BACKWARD
+from slosh_model.parameters import load_config
+from slosh_model.tank_reference import FORWARD_SHAPING
+
+CONFIG = load_config()
 
 DT = 1e-3
 
@@ -117,3 +124,36 @@ def test_stale_state_aborts_the_goal_and_a_new_hold_starts(make_loop):
     q = loop.x[:3].copy()
     assert loop.cycle() == 0.0  # a new hold's time base
     assert loop.table()[0]['tank_command'] == pytest.approx(q[2], abs=1e-15)
+
+
+def test_a_zvd_goal_runs_the_model_designed_reference_of_its_start(make_loop):
+    """A zvd goal runs the shaped reference designed from its own start.
+
+    The node designs it from the measured q_t(0), the target, the model and its gains (never
+    the liquid), tabulates it until it is constant, settles only after the desired motion,
+    and runs exactly the offline closed loop of that design.
+    """
+    stiff = {'gains.p': 8.0, 'gains.d': 2.4191, 'gains.i': 10.0}
+    loop = make_loop(settle_tolerance=0.01, settle_dwell=0.1, **stiff)
+    loop.run(3)
+    q0, q_dot0 = loop.x[:4].copy(), loop.x[4:].copy()
+    job = loop.job(tank_reference='zvd', shaping=FORWARD_SHAPING)
+    loop.supervisor.submit(job)
+    states = []
+    while 'goal' not in loop.endings:
+        states.append(loop.x[:4].copy())
+        loop.cycle()
+    status, outcome = loop.endings['goal']
+    assert status == SUCCEEDED and outcome.torque_limits_held, outcome.message
+    designed = job.request.tank_command(float(q0[2]), CONFIG, loop.settings.tank_loop())
+    assert outcome.settle_time >= designed.motion_end > job.request.duration
+    table = loop.table()
+    assert len(table) == round(designed.horizon / DT) + 1
+    grid = np.arange(len(table)) * DT
+    np.testing.assert_allclose(table['tank_command'], designed(grid)[0], atol=1e-12)
+    scenario = forward_tilt(CONFIG, q0=q0, q_dot0=q_dot0, horizon=(len(states) - 1) * DT)
+    offline = simulate_tilt(loop.settings.gains, TiltScenario(
+        scenario.name, q0, q_dot0, PhaseReference(scenario.reference.arm, designed),
+        scenario.horizon), config=CONFIG, settings=loop.settings.law_settings())
+    assert np.abs(np.array(states) - offline.q).max() <= 1e-6
+    assert bool(offline.constraints_held)

@@ -41,6 +41,9 @@ from scipy.linalg import expm
 
 from slosh_model.parameters import PouringSystem
 
+TANK_REFERENCES: tuple[str, ...] = ('step', 'zvd')
+"""Names of the tank references (docs/INTERFACES.md): the paper's step, this module's ZVD."""
+
 SHAPERS: tuple[str, ...] = ('none', 'zv', 'zvd')
 """Input shapers: none (the blend alone), zero vibration (2 impulses), zero vibration and
 derivative (3)."""
@@ -184,7 +187,9 @@ class ShapedTankReference:
     ----------
     start, target : rad — tank angle at the goal's start and the goal's target.
     duration : s — the unshaped septic's duration.
-    delay : s — from the goal's start to the start of the motion.
+    delay : s — from the goal's start to the start of the motion; negative (a lead, at least
+        ``-duration``): the blend is already ``-delay`` s under way at the start, so the
+        command steps there and the tank leaves a start on the rim at once.
     offset : rad — the motion stops this far short of ``target`` (towards ``start``).
     frequency, damping : the shaper's mode (see :func:`pendulum_mode`).
     shaper : 'zvd' (default), 'zv' or 'none'.
@@ -213,13 +218,14 @@ class ShapedTankReference:
                 raise ValueError(f'ShapedTankReference.{name} must be finite, got {value!r}')
         if self.duration <= 0.0 or self.dt <= 0.0:
             raise ValueError('ShapedTankReference: duration and dt must be > 0')
-        if self.delay < 0.0 or self.offset < 0.0:
-            raise ValueError('ShapedTankReference: delay and offset must be >= 0')
+        if self.delay < -self.duration or self.offset < 0.0:
+            raise ValueError('ShapedTankReference: delay must be >= -duration and offset >= 0, '
+                             f'got delay {self.delay!r}, offset {self.offset!r}')
         span = abs(self.target - self.start)
         if self.offset > span:
             raise ValueError(f'ShapedTankReference.offset {self.offset} exceeds the tilt {span}')
         shaper = self.impulses
-        end = self.delay + shaper.length + self.duration
+        end = max(self.delay + shaper.length + self.duration, 0.0)
         tail = 0.0 if self.loop is None else min(12.0 / max(self.loop.slowest_rate, 0.1), 120.0)
         t = np.arange(int(math.ceil((end + tail) / self.dt)) + 2) * self.dt
         motion, rate, acceleration = self.motion(t)
@@ -243,6 +249,11 @@ class ShapedTankReference:
     def motion_end(self) -> float:
         """Time the desired tank motion comes to rest, s."""
         return self.delay + self.impulses.length + self.duration
+
+    @property
+    def horizon(self) -> float:
+        """Phase time (s) after which the command is constant: the end of its table."""
+        return float(self._table[0][-1])
 
     def motion(self, t: np.ndarray | float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Desired tank motion q_d,t, its rate and acceleration at t: the shaped septic."""
@@ -274,7 +285,7 @@ class ShapingParameters:
     """The free parameters of a shaped tilt (see :class:`ShapedTankReference`)."""
 
     delay: float
-    """s from the goal's start to the motion's start."""
+    """s from the goal's start to the motion's start (< 0: a lead, see ShapedTankReference)."""
     duration: float
     """s of the unshaped septic blend."""
     offset: float
@@ -287,9 +298,12 @@ FORWARD_SHAPING = ShapingParameters(delay=1.2, duration=2.4, offset=0.006)
 (f1, f2, f3) = (8, 2.4191, 10), 0 of 200 Monte Carlo runs spill (bench/bench_tank_reference.py,
 docs/BENCHMARKS.md). (0.6, 2.4, 0.004) settles in 3.02 s but spills in 89 of 200."""
 
-BACKWARD_SHAPING = ShapingParameters(delay=0.0, duration=0.4, offset=0.0)
-"""Backward tilt with the arm holding: the start is on the rim, so the blend leaves it fast;
-nominal settling 0.73 s, 1 of 200 Monte Carlo runs spills (by 0.45 mrad, gains as above)."""
+BACKWARD_SHAPING = ShapingParameters(delay=-0.06, duration=0.4, offset=0.0)
+"""Backward tilt with the arm holding: the start is on the rim, so the blend leaves it fast,
+with a 60 ms lead (the command steps 0.8 % of the tilt at once): without it the tank of the
+detuned corner (10 % lighter) sags past the rim by 0.07-0.4 mrad before the blend pulls it
+back. Nominal settling 0.66 s with the gains above (without the lead: 0.73 s, 1 of 200
+Monte Carlo runs spilled by 0.45 mrad)."""
 
 
 def design_tilt_reference(system: PouringSystem, loop: TankLoop | None, start: float,

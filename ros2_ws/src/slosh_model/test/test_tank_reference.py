@@ -131,7 +131,7 @@ def test_offset_stops_short_of_the_target_towards_the_start():
     np.testing.assert_allclose(rate, 0.0, atol=1e-8)
 
 
-@pytest.mark.parametrize('changes', [{'duration': 0.0}, {'delay': -1.0}, {'offset': -1e-3},
+@pytest.mark.parametrize('changes', [{'duration': 0.0}, {'delay': -1.5}, {'offset': -1e-3},
                                      {'offset': 1.0}, {'target': math.nan},
                                      {'shaper': 'zvdd'}, {'damping': 1.0},
                                      {'frequency': 0.0}])
