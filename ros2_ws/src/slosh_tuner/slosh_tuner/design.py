@@ -18,6 +18,11 @@ messages):
    only by gains that pass the full verification and settle faster on the forward tilt;
 5. evaluate the paper's gains (1.8566, 2.4191, 0.5634) with the same checker.
 
+That is the ``"step"`` tank reference, the paper's procedure. With ``"zvd"`` (the
+model-designed reference) steps 2-4 are the joint search of :mod:`slosh_tuner.shaped`
+instead: the gains and the reference's free parameters together, with the same nonlinear
+constraints and detuned corners; step 5 stays the paper's gains with the step.
+
 With ``strict`` the search also rejects gains whose slowest tank/liquid/integral mode
 oscillates, and the nonlinear checks run even if ``skip_nonlinear_verification`` is set.
 """
@@ -33,9 +38,11 @@ import numpy as np
 
 from slosh_controller.closed_loop.linear import LINEAR_MODELS
 from slosh_model.parameters import ModelConfig, load_config
+from slosh_model.tank_reference import TANK_REFERENCES, ShapingParameters
 from slosh_tuner.evaluation import LinearEvaluation, evaluate_linear, make_problem
 from slosh_tuner.refinement import RefinementSettings, refine
 from slosh_tuner.search import HistoryEntry, SearchSettings, random_search
+from slosh_tuner.shaped import ShapedSettings, search_shaped
 from slosh_tuner.verification import (
     ScenarioReport,
     VerificationSettings,
@@ -58,6 +65,9 @@ MAX_ROUNDS = 4
 MAX_REFINE_EVALUATIONS = 4096
 """Nonlinear refinement candidates a request may ask for (each costs two tilts)."""
 
+DEFAULT_TANK_REFERENCE = 'step'
+"""The tank reference of a request whose ``tank_reference`` is ''."""
+
 
 @dataclass(frozen=True)
 class TuneRequest:
@@ -76,6 +86,8 @@ class TuneRequest:
     strict: bool = False
     refine_evaluations: int = 0
     skip_refinement: bool = False
+    tank_reference: str = ''
+    """'' = DEFAULT_TANK_REFERENCE, or one of TANK_REFERENCES."""
 
 
 def initial_box(config: ModelConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -122,6 +134,9 @@ def check_request(request: TuneRequest) -> str:
         return f'max_imag must be > 0, got {request.max_imag}'
     if request.operating_point is not None and not -math.pi / 2 < request.operating_point < 0.0:
         return f'operating_point must lie in (-pi/2, 0) rad, got {request.operating_point}'
+    if request.tank_reference and request.tank_reference not in TANK_REFERENCES:
+        return (f'tank_reference must be one of {list(TANK_REFERENCES)} (or empty), '
+                f'got {request.tank_reference!r}')
     if request.linear_model not in LINEAR_MODELS:
         return (f'linear_model must be one of {list(LINEAR_MODELS)} (or empty), '
                 f'got {request.linear_model!r}')
@@ -203,6 +218,10 @@ class TuneResult:
     stop_reason: str
     verified_candidates: int = 0
     timings: dict[str, float] = field(default_factory=dict)
+    tank_reference: str = 'step'
+    """The reference the gains were tuned for."""
+    shaping: tuple[ShapingParameters, ShapingParameters] | None = None
+    """Its (forward, backward) free parameters; None with the step."""
 
     @property
     def gains(self) -> dict[str, float] | None:
@@ -278,6 +297,9 @@ def tune(request: TuneRequest, config: ModelConfig | None = None, *,
         max_evaluations=request.max_evaluations or DEFAULT_MAX_EVALUATIONS,
         time_budget=budget, slowest_of_interest=max(paper_linear.settling_time, 1.0))
 
+    if (request.tank_reference or DEFAULT_TANK_REFERENCE) != 'step':
+        return _tune_shaped(request, problem, config, paper_linear, verification, start,
+                            progress, should_stop)
     search = random_search(problem, lower, upper, np.random.default_rng(request.seed),
                            settings, progress=progress, should_stop=should_stop)
     timings = {'search': search.elapsed}
@@ -377,6 +399,49 @@ def tune(request: TuneRequest, config: ModelConfig | None = None, *,
                       paper_linear, paper_forward, paper_backward,
                       elapsed=time.perf_counter() - start, verified_candidates=verified,
                       **common)
+
+
+def _tune_shaped(request: TuneRequest, problem, config: ModelConfig,
+                 paper_linear: Report, verification: VerificationSettings, start: float,
+                 progress: Callable[[HistoryEntry], None] | None,
+                 should_stop: Callable[[], bool] | None) -> TuneResult:
+    """Answer a ``"zvd"`` request: the joint search of :mod:`slosh_tuner.shaped`, then reports."""
+    settings = ShapedSettings(evaluations=request.max_evaluations
+                              or ShapedSettings.evaluations)
+    began = time.perf_counter()
+    design = search_shaped(problem, config, np.random.default_rng(request.seed), settings,
+                           verification, progress=progress, should_stop=should_stop)
+    timings = {'shaped_search': time.perf_counter() - began}
+    paper = np.asarray(config.design.paper_gains, dtype=float)
+    key = (config, verification)
+    if key not in _PAPER_NONLINEAR:
+        forward, backward = verify_nonlinear(config, paper[None], verification)
+        _PAPER_NONLINEAR[key] = (forward, backward)
+    paper_forward, paper_backward = (Report.from_nonlinear(r) for r in _PAPER_NONLINEAR[key])
+    if design is None:
+        return TuneResult(False, 'no gains and zvd shaping passed the nonlinear forward and '
+                          'backward tilts; raise max_evaluations or relax the constraints',
+                          None, Report.not_run('no_feasible_point'), Report.not_run(),
+                          Report.not_run(), paper_linear, paper_forward, paper_backward,
+                          0, 0, time.perf_counter() - start, [], 'no feasible point',
+                          timings=timings, tank_reference='zvd')
+    forward_shape, backward_shape = design.shaping
+    message = (f'tuned with the zvd tank reference on the nonlinear forward and backward '
+               f'tilts (nominal and detuned): settling time {design.forward.settling_time[0]:.3f} '
+               f's forward, {design.backward.settling_time[0]:.3f} s backward (paper, step: '
+               f'{paper_forward.settling_time:.3f} s, {paper_backward.settling_time:.3f} s); '
+               f'forward (delay, duration, offset) = ({forward_shape.delay:.3f} s, '
+               f'{forward_shape.duration:.3f} s, {forward_shape.offset * 1e3:.2f} mrad), '
+               f'backward ({backward_shape.delay:.3f} s, {backward_shape.duration:.3f} s, '
+               f'{backward_shape.offset * 1e3:.2f} mrad)')
+    return TuneResult(True, message, tuple(float(v) for v in design.f),
+                      Report.from_linear(evaluate_linear(problem, design.f[None])),
+                      Report.from_nonlinear(design.forward),
+                      Report.from_nonlinear(design.backward),
+                      paper_linear, paper_forward, paper_backward, design.evaluations,
+                      design.feasible_evaluations, time.perf_counter() - start, [],
+                      'evaluation budget', verified_candidates=design.evaluations,
+                      timings=timings, tank_reference='zvd', shaping=design.shaping)
 
 
 def _triple(values) -> tuple[float, float, float]:

@@ -76,7 +76,8 @@ def request_from_msg(msg: TunePID.Request) -> tuple[TuneRequest | None, str]:
                           skip_nonlinear_verification=bool(msg.skip_nonlinear_verification),
                           strict=bool(msg.strict),
                           refine_evaluations=int(msg.refine_evaluations),
-                          skip_refinement=bool(msg.skip_refinement), **fields)
+                          skip_refinement=bool(msg.skip_refinement),
+                          tank_reference=str(msg.tank_reference), **fields)
     reason = check_request(request)
     return (None, reason) if reason else (request, '')
 
@@ -169,11 +170,16 @@ class TunerNode(Node):
             f1, f2, f3 = result.f
             response.f1, response.f2, response.f3 = f1, f2, f3
             response.p, response.i, response.d = f1, f3, f2
+        response.tank_reference = result.tank_reference
+        if result.shaping is not None:
+            response.forward_shaping, response.backward_shaping = (
+                _shaping_values(shape) for shape in result.shaping)
         if result.success:
             self.set_parameters(_gain_parameters(response.p, response.i, response.d))
             if apply_to:
                 response.applied, response.apply_message = self._apply(
-                    apply_to, response.p, response.i, response.d)
+                    apply_to, _gain_parameters(response.p, response.i, response.d)
+                    + _reference_parameters(result))
         elif apply_to:
             response.apply_message = 'not applied: the tuning did not succeed'
         logger.info(f'{"success" if result.success else "failure"}: {result.message} '
@@ -195,7 +201,7 @@ class TunerNode(Node):
                 return f'apply_to node {full!r} does not exist (known: {sorted(known)})'
             time.sleep(0.05)
 
-    def _apply(self, name: str, p: float, i: float, d: float) -> tuple[bool, str]:
+    def _apply(self, name: str, parameters: list[Parameter]) -> tuple[bool, str]:
         full = name if name.startswith('/') else '/' + name
         client = AsyncParameterClient(self, full, callback_group=self._client_group)
         try:
@@ -203,14 +209,15 @@ class TunerNode(Node):
                 return False, f'{full}: parameter services not available'
             done = threading.Event()
             future = client.set_parameters_atomically(
-                _gain_parameters(p, i, d), callback=lambda _: done.set())
+                parameters, callback=lambda _: done.set())
             if not done.wait(APPLY_TIMEOUT):
                 future.cancel()
                 return False, f'{full}: no answer to set_parameters_atomically in ' \
                               f'{APPLY_TIMEOUT:g} s'
             verdict = future.result().result
             if verdict.successful:
-                return True, f'{full} accepted gains.p/i/d'
+                extra = ', tank_reference and zvd.*' if len(parameters) > 3 else ''
+                return True, f'{full} accepted gains.p/i/d{extra}'
             return False, f'{full} rejected the gains: {verdict.reason}'
         finally:
             for service_client in (client._get_parameter_client, client._list_parameter_client,
@@ -225,6 +232,20 @@ def _gain_parameters(p: float, i: float, d: float) -> list[Parameter]:
     return [Parameter('gains.p', Parameter.Type.DOUBLE, float(p)),
             Parameter('gains.i', Parameter.Type.DOUBLE, float(i)),
             Parameter('gains.d', Parameter.Type.DOUBLE, float(d))]
+
+
+def _shaping_values(shape) -> list[float]:
+    return [float(shape.delay), float(shape.duration), float(shape.offset)]
+
+
+def _reference_parameters(result) -> list[Parameter]:
+    """Return what a shaped result also sets: tank_reference and zvd.* of the controller."""
+    if result.shaping is None:
+        return []
+    forward, backward = (_shaping_values(shape) for shape in result.shaping)
+    return [Parameter('tank_reference', Parameter.Type.STRING, result.tank_reference),
+            Parameter('zvd.forward', Parameter.Type.DOUBLE_ARRAY, forward),
+            Parameter('zvd.backward', Parameter.Type.DOUBLE_ARRAY, backward)]
 
 
 def _blank(response: TunePID.Response) -> None:

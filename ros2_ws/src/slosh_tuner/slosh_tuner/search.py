@@ -112,7 +112,8 @@ def random_search(problem: DesignProblem | Evaluator, lower: np.ndarray, upper: 
     ----------
     problem : DesignProblem (the linear closed loop and its constraints), or any
         :data:`Evaluator` (the design's nonlinear refinement uses one).
-    lower, upper : (3,) arrays — the initial box in (f1, f2, f3), ``lower < upper``.
+    lower, upper : (3,) arrays — the initial box in (f1, f2, f3), ``lower < upper`` (an
+        :data:`Evaluator` may search more coordinates: the gains come first).
     rng : numpy Generator — the only source of randomness.
     settings : SearchSettings.
     progress : called with each iteration's :class:`HistoryEntry`.
@@ -128,7 +129,7 @@ def random_search(problem: DesignProblem | Evaluator, lower: np.ndarray, upper: 
     best_f: np.ndarray | None = None
     best_time = np.inf
     evaluations = feasible_count = 0
-    archive_f = np.empty((0, 3))
+    archive_f = np.empty((0, len(centre)))
     archive_t = np.empty(0)
     history: list[HistoryEntry] = []
     stop_reason = ''
@@ -146,7 +147,7 @@ def random_search(problem: DesignProblem | Evaluator, lower: np.ndarray, upper: 
             stop_reason = 'stopped'
             break
         count = min(settings.batch_size, settings.max_evaluations - evaluations)
-        points = centre + half * rng.uniform(-1.0, 1.0, size=(count, 3))
+        points = centre + half * rng.uniform(-1.0, 1.0, size=(count, len(centre)))
         threshold = min(settings.slowest_of_interest,
                         archive_t[-1] if len(archive_t) >= settings.archive_size else np.inf)
         feasible, settling = evaluate(points, threshold)
@@ -173,7 +174,7 @@ def random_search(problem: DesignProblem | Evaluator, lower: np.ndarray, upper: 
             evaluations=evaluations, feasible_evaluations=feasible_count,
             best_settling_time=best_time,
             best_f=tuple(float(v) for v in (best_f if best_f is not None
-                                            else np.full(3, np.nan))),
+                                            else np.full(len(centre), np.nan))),
             box_lower=tuple(float(v) for v in centre - half),
             box_upper=tuple(float(v) for v in centre + half),
             elapsed=time.perf_counter() - start)

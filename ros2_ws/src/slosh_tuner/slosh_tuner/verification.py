@@ -18,15 +18,18 @@ the reports give are those within the horizon (inf if not settled by then).
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from slosh_controller.closed_loop import backward_tilt, forward_tilt, simulate_tilt
+from slosh_controller.closed_loop.scenarios import TiltScenario
 from slosh_controller.law import PidGains
 from slosh_model.constraints import ConstraintMargins
 from slosh_model.detuning import detuned_plant
 from slosh_model.parameters import ModelConfig
+from slosh_model.tank_reference import ShapingParameters, TankLoop, design_tilt_reference
 
 
 @dataclass(frozen=True)
@@ -85,6 +88,17 @@ class ScenarioReport(ConstraintMargins):
             names.append('detuned_plant')
         return names
 
+    @staticmethod
+    def concatenate(reports: Sequence[ScenarioReport]) -> ScenarioReport:
+        """One report of the candidates of several (same scenario and limits)."""
+        def joined(name: str) -> np.ndarray:
+            return np.concatenate([getattr(report, name) for report in reports])
+        return dataclasses.replace(
+            reports[0], max_abs_eta=joined('max_abs_eta'),
+            max_abs_tank_angle=joined('max_abs_tank_angle'),
+            max_abs_generalized_force=joined('max_abs_generalized_force'),
+            settling_time=joined('settling_time'), robust=joined('robust'))
+
     def take(self, index: int | np.ndarray) -> ScenarioReport:
         """Keep the report of some candidates only."""
         index = np.atleast_1d(index)
@@ -105,11 +119,16 @@ def with_torque_limits(config: ModelConfig, torque_limits: np.ndarray) -> ModelC
 
 
 def verify_nonlinear(config: ModelConfig, f: np.ndarray,
-                     settings: VerificationSettings = VerificationSettings()
-                     ) -> tuple[ScenarioReport, ScenarioReport]:
+                     settings: VerificationSettings = VerificationSettings(),
+                     shaping: Sequence[tuple[ShapingParameters, ShapingParameters]] | None
+                     = None) -> tuple[ScenarioReport, ScenarioReport]:
     """Run the forward and backward tilts for candidates ``f`` (N, 3), batched.
 
     ``config.design.torque_limits`` are the limits checked (see :func:`with_torque_limits`).
+    ``shaping`` None runs the paper's step; otherwise candidate k runs the model-designed
+    tank reference (:func:`slosh_model.tank_reference.design_tilt_reference`, for its own
+    gains and the scenario's start) with ``shaping[k]`` = its (forward, backward) free
+    parameters: one batch (its plants) per candidate, since each has its own reference.
 
     Returns
     -------
@@ -118,27 +137,43 @@ def verify_nonlinear(config: ModelConfig, f: np.ndarray,
     f = np.atleast_2d(np.asarray(f, dtype=float))
     plants = (config.system, *(detuned_plant(config.system, *corner)
                                for corner in settings.robust_corners))
+    scenarios = (forward_tilt(config, horizon=settings.forward_horizon),
+                 backward_tilt(config, horizon=settings.backward_horizon))
+    if shaping is None:
+        return tuple(_scenario_report(config, f, plants, scenario, settings)
+                     for scenario in scenarios)
+    reports: list[list[ScenarioReport]] = [[], []]
+    for k, parameters in enumerate(shaping):
+        loop = TankLoop(config.design.k1, config.design.k2, float(f[k, 0]), float(f[k, 2]),
+                        float(f[k, 1]))
+        for index, (scenario, shape) in enumerate(zip(scenarios, parameters)):
+            tank = design_tilt_reference(config.system, loop, float(scenario.q0[2]),
+                                         scenario.reference.tank.target, shape)
+            shaped = dataclasses.replace(scenario, reference=dataclasses.replace(
+                scenario.reference, tank=tank))
+            reports[index].append(_scenario_report(config, f[k:k + 1], plants, shaped,
+                                                   settings))
+    return tuple(ScenarioReport.concatenate(parts) for parts in reports)
+
+
+def _scenario_report(config: ModelConfig, f: np.ndarray, plants: tuple, scenario: TiltScenario,
+                     settings: VerificationSettings) -> ScenarioReport:
+    """Run one scenario for candidates ``f`` on every plant (one batch), report them."""
     # One batch: every candidate on every plant, plant-major per candidate.
     batch = np.repeat(f, len(plants), axis=0)
     gains = PidGains.from_paper(batch[:, 0], batch[:, 1], batch[:, 2])
-    plant_batch = plants * len(f)
-    reports = []
-    for name, scenario in (('forward', forward_tilt(config, horizon=settings.forward_horizon)),
-                           ('backward', backward_tilt(config,
-                                                      horizon=settings.backward_horizon))):
-        result = simulate_tilt(gains, scenario, config=config, plant=plant_batch,
-                               dt=settings.dt, record_every=settings.record_every)
+    result = simulate_tilt(gains, scenario, config=config, plant=plants * len(f),
+                           dt=settings.dt, record_every=settings.record_every)
 
-        def nominal(values: np.ndarray) -> np.ndarray:
-            return np.asarray(values, dtype=float).reshape(len(f), len(plants),
-                                                           *np.shape(values)[1:])[:, 0]
+    def nominal(values: np.ndarray) -> np.ndarray:
+        return np.asarray(values, dtype=float).reshape(len(f), len(plants),
+                                                       *np.shape(values)[1:])[:, 0]
 
-        held = np.asarray(result.constraints_held).reshape(len(f), len(plants))
-        reports.append(ScenarioReport(
-            scenario=name, max_abs_eta=nominal(result.max_abs_eta),
-            max_abs_tank_angle=nominal(result.max_abs_tank_angle),
-            max_abs_generalized_force=nominal(result.max_abs_generalized_force),
-            settling_time=nominal(result.settling_time),
-            critical_angle=config.design.critical_angle,
-            torque_limits=config.design.torque_limit_array, robust=held.all(axis=1)))
-    return reports[0], reports[1]
+    held = np.asarray(result.constraints_held).reshape(len(f), len(plants))
+    return ScenarioReport(
+        scenario=scenario.name, max_abs_eta=nominal(result.max_abs_eta),
+        max_abs_tank_angle=nominal(result.max_abs_tank_angle),
+        max_abs_generalized_force=nominal(result.max_abs_generalized_force),
+        settling_time=nominal(result.settling_time),
+        critical_angle=config.design.critical_angle,
+        torque_limits=config.design.torque_limit_array, robust=held.all(axis=1))

@@ -73,6 +73,7 @@ def test_box_moves_out_of_the_initial_box(config):
     ({'max_imag': math.inf}, 'max_imag'),
     ({'operating_point': 0.5}, 'operating_point'),
     ({'linear_model': 'rigid'}, 'linear_model'),
+    ({'tank_reference': 'shaped'}, 'tank_reference'),
 ])
 def test_bad_requests_are_refused(changes, match):
     request = TuneRequest(**changes)
