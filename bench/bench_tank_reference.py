@@ -4,6 +4,7 @@ Usage::
 
     python bench/bench_tank_reference.py                 # search, Monte Carlo, trade-off
     python bench/bench_tank_reference.py --runs 50 --quick
+    python bench/bench_tank_reference.py --evaluate F1 F2 F3 FD FT FO BD BT BO  # one point
 
 For the paper's gains and the robust tuned gains, the script
 
@@ -121,6 +122,32 @@ def monte_carlo(config: ModelConfig, gains: PidGains, name: str, parameters: dic
             'settling_p50': float(np.median(settling)), 'settling_max': float(np.max(settling))}
 
 
+def evaluate_point(config: ModelConfig, args: argparse.Namespace) -> int:
+    """Print the nominal settling and the Monte Carlo of one (gains, shaping) point."""
+    x = args.evaluate
+    gains = PidGains.from_paper(*x[:3])
+    print(f'gains (f1, f2, f3) = {tuple(x[:3])}; {args.runs} runs per tilt, seed {args.seed}')
+    print('| tilt | delay (s) | duration (s) | offset (mrad) | nominal settling (s) '
+          '| nominal margin (mrad) | MC spills | (9) / torque | MC min margin (mrad) '
+          '| MC settling p50 / max (s) | wall (s) |')
+    print('|---|---|---|---|---|---|---|---|---|---|---|')
+    for name, (delay, duration, offset) in (('forward', x[3:6]), ('backward', x[6:9])):
+        started = time.perf_counter()
+        scenario = scenario_of(name, config, args.horizon)
+        reference = shaped_reference(config, gains, float(scenario.q0[2]),
+                                     scenario.reference.tank.target, delay, duration, offset)
+        nominal = simulate_tilt(gains, with_reference(scenario, reference), config=config)
+        mc = monte_carlo(config, gains, name, {'delay': delay, 'duration': duration,
+                                               'offset': offset, 'shaper': 'zvd'},
+                         args.runs, args.seed, args.horizon)
+        print(f'| {name} | {delay:.3f} | {duration:.3f} | {offset * 1e3:.2f} '
+              f'| {float(nominal.settling_time):.3f} | {float(nominal.eta_margin) * 1e3:.2f} '
+              f"| {mc['spills']}/{args.runs} | {mc['tank']} / {mc['torque']} "
+              f"| {mc['margin_min'] * 1e3:.2f} | {mc['settling_p50']:.2f} / "
+              f"{mc['settling_max']:.2f} | {time.perf_counter() - started:.1f} |")
+    return 0
+
+
 def _parse(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--runs', type=int, default=200, help='Monte Carlo runs per tilt')
@@ -138,6 +165,10 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument('--durations', type=float, nargs='+', help='grid of durations (s)')
     parser.add_argument('--offsets', type=float, nargs='+', help='grid of offsets (rad)')
     parser.add_argument('--skip', nargs='*', default=[], help='gain sets to leave out')
+    parser.add_argument('--evaluate', type=float, nargs=9, metavar='X',
+                        help='only the nominal tilts and the Monte Carlo of gains f1 f2 f3 '
+                             'with forward and backward (delay, duration, offset), e.g. a '
+                             "TunePID 'zvd' result")
     parser.add_argument('--shapers', nargs='+', default=['zvd', 'none'],
                         choices=['zvd', 'zv', 'none'])
     return parser.parse_args(argv)
@@ -147,6 +178,8 @@ def main(argv: list[str] | None = None) -> int:
     """Print the step figures, the search's best candidates and the trade-off table."""
     args = _parse(argv)
     config = load_config()
+    if args.evaluate:
+        return evaluate_point(config, args)
     step = 0.2 if args.quick else 0.1
     grid = {'delay': np.round(np.arange(0.0, 1.41, step), 3),
             'duration': np.round(np.arange(0.8, 2.41, 2 * step), 3),

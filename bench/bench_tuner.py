@@ -14,7 +14,8 @@ Prints
   in the same run; their ratio (goal >= 200) and whether both agree on feasibility; and, for
   reference, the naive loop at solve_ivp's default tolerances (rtol 1e-3);
 - the wall time of a default TunePID-equivalent design call (``tune(TuneRequest(seed=1))``:
-  search and nonlinear verification), split into its phases (goal <= 10 s).
+  search and nonlinear verification), split into its phases (goal <= 10 s), then the same
+  with ``tank_reference='zvd'`` (the joint search of gains and shaping, issue 14).
 
 The machine's load changes the absolute figures; the ratio is measured within one run.
 """
@@ -105,13 +106,13 @@ def bench_evaluations() -> None:
           f'{batched_rate * loose_time:.0f}x')
 
 
-def bench_default_call() -> None:
+def bench_default_call(tank_reference: str = '') -> None:
     start = time.perf_counter()
-    result = tune(TuneRequest(seed=1))
+    result = tune(TuneRequest(seed=1, tank_reference=tank_reference))
     wall = time.perf_counter() - start
     timings = ', '.join(f'{name} {seconds:.2f} s' for name, seconds in result.timings.items())
-    print(f'default design call (seed 1): {wall:.2f} s wall ({timings}; goal <= 10 s); '
-          f'success {result.success}')
+    print(f'default design call (seed 1, tank_reference {tank_reference!r}): {wall:.2f} s '
+          f'wall ({timings}; goal <= 10 s); success {result.success}')
     if result.f is not None:
         print(f'  gains f1 = p = {result.f[0]:.4f}, f2 = d = {result.f[1]:.4f}, '
               f'f3 = i = {result.f[2]:.4f}')
@@ -127,6 +128,7 @@ def main() -> None:
     print(f'load average: {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs')
     bench_evaluations()
     bench_default_call()
+    bench_default_call('zvd')
 
 
 if __name__ == '__main__':

@@ -56,6 +56,34 @@ def _vector(values: Sequence[float] | None, digits: int = 2) -> str:
     return ', '.join(_num(v, digits) for v in values)
 
 
+TANK_REFERENCE_COLUMNS = ('step', 'zvd')
+"""Tank references of the table's tuned columns (docs/CONVENTIONS.md, "Tank reference")."""
+
+
+def _columns(summary: dict[str, Any]) -> list[tuple[str, dict[str, Any]]]:
+    """Return the columns: the paper's gains with a step, then tuned with each reference.
+
+    The pour's own run fills the column of its reference when it tuned; otherwise it gets a
+    column of its own and the tuned columns come from the offline runs
+    (``paper_gains['tuned']``), as does every column the pour did not run.
+    """
+    paper = summary.get('paper_gains') or {}
+    reference = summary.get('tank_reference') or 'step'
+    offline = paper.get('tuned') or {}
+    columns = [("paper's gains, step (offline)", paper)]
+    pour = ('this pour', summary)
+    if summary.get('tuning'):
+        pour = (f'tuned, {reference} (this pour)', summary)
+    else:
+        columns.append((f'this pour (--gains, {reference})', summary))
+    for name in TANK_REFERENCE_COLUMNS:
+        if summary.get('tuning') and name == reference:
+            columns.append(pour)
+        elif name in offline:
+            columns.append((f'tuned, {name} (offline)', offline[name]))
+    return columns
+
+
 def format_table(summary: dict[str, Any]) -> str:
     """Return the human-readable table of a summary.
 
@@ -67,58 +95,58 @@ def format_table(summary: dict[str, Any]) -> str:
     Returns
     -------
     str
-        Rows: gains, tuning, then per phase max|eta| vs eta_c, min/max q_t, max|u_i| vs the
-        limits, settling time, tracking RMS and spill, each next to the paper gains' offline
-        figure; the verdict last.
+        Columns (:func:`_columns`): the paper's gains with a step, the pour, and the gains
+        tuned with each tank reference. Rows: gains, tuning, then per phase max|eta| vs
+        eta_c, min/max q_t, max|u_i| vs the limits, settling time, tracking RMS and spill;
+        the verdict last.
     """
     eta_c = summary.get('eta_c')
     limits = summary.get('torque_limits') or []
-    gains = summary.get('gains') or {}
-    paper = summary.get('paper_gains') or {}
     tuning = summary.get('tuning')
-    rows: list[tuple[str, str, str]] = []
+    columns = _columns(summary)
+    rows: list[tuple[str, ...]] = []
 
-    def row(label: str, value: str, reference: str = '') -> None:
-        rows.append((label, value, reference))
+    def row(label: str, cell: Any) -> None:
+        rows.append((label, *(cell(data) for _, data in columns)))
 
-    paper_gains = paper.get('gains') or {}
-    row('gains p, i, d', _vector([gains.get('p'), gains.get('i'), gains.get('d')], 4),
-        _vector([paper_gains.get('p'), paper_gains.get('i'), paper_gains.get('d')], 4)
-        if paper_gains else '')
+    def pour_only(text: str) -> Any:
+        return lambda data: text if data is summary else ''
+
+    row('gains p, i, d', lambda data: _vector([(data.get('gains') or {}).get(k)
+                                               for k in 'pid'], 4) if data.get('gains') else '')
     if tuning:
-        row('tuning', f"{_num(tuning.get('elapsed'), 1)} s, {tuning.get('evaluations')} "
-            'evaluations')
+        row('tuning', pour_only(f"{_num(tuning.get('elapsed'), 1)} s, "
+                                f"{tuning.get('evaluations')} evaluations"))
     else:
-        row('tuning', 'skipped (--gains)')
-    row('eta_c', f'{_num(eta_c)} rad')
-    row('torque limits u_p', f'{_vector(limits)} N m')
+        row('tuning', pour_only('skipped (--gains)'))
+    row('eta_c', pour_only(f'{_num(eta_c)} rad'))
+    row('torque limits u_p', pour_only(f'{_vector(limits)} N m'))
     for phase in ('forward', 'backward'):
-        data = summary.get(phase) or {}
-        ref = paper.get(phase) or {}
-        rms = data.get('tracking_rms') or {}
-        ref_rms = ref.get('tracking_rms') or {}
-        row(f'{phase}: max |eta|', f"{_num(data.get('max_abs_eta'))} rad (<= {_num(eta_c)})",
-            f"{_num(ref.get('max_abs_eta'))} rad")
-        row(f'{phase}: min q_t, max q_t',
-            f"{_num(data.get('min_tank_angle'))}, {_num(data.get('max_tank_angle'))} rad",
-            f"{_num(ref.get('min_tank_angle'))}, {_num(ref.get('max_tank_angle'))} rad")
-        row(f'{phase}: max |u_i|', f"{_vector(data.get('max_abs_generalized_force'))} N m",
-            f"{_vector(ref.get('max_abs_generalized_force'))} N m")
-        row(f'{phase}: settling time (eta)', _seconds(data.get('settling_time')),
-            _seconds(ref.get('settling_time')) if ref else '')
-        row(f'{phase}: tracking RMS arm, tank',
-            f"{_num(rms.get('arm'), 6)}, {_num(rms.get('tank'), 6)} rad",
-            f"{_num(ref_rms.get('arm'), 6)} rad (arm)" if ref_rms else '')
-        row(f'{phase}: spilled', _num(data.get('spilled')), _num(ref.get('spilled')))
-        row(f'{phase}: constraints held', _num(data.get('constraints_held')),
-            _num(ref.get('constraints_held')))
-    row('spilled', _num(summary.get('spilled')), _num(paper.get('spilled')))
-    row('constraints held', _num(summary.get('constraints_held')),
-        _num(paper.get('constraints_held')))
-    row('verdict', 'PASS' if summary.get('passed') else 'FAIL')
+        def of(data: dict[str, Any]) -> dict[str, Any]:
+            return data.get(phase) or {}
 
-    header = ('', 'this pour', "paper's gains (offline)")
-    widths = [max(len(r[i]) for r in [*rows, header]) for i in range(3)]
+        row(f'{phase}: max |eta|', lambda data: f"{_num(of(data).get('max_abs_eta'))} rad"
+            if of(data) else '')
+        row(f'{phase}: min q_t, max q_t', lambda data: (
+            f"{_num(of(data).get('min_tank_angle'))}, {_num(of(data).get('max_tank_angle'))} "
+            'rad') if of(data) else '')
+        row(f'{phase}: max |u_i|', lambda data: (
+            f"{_vector(of(data).get('max_abs_generalized_force'))} N m") if of(data) else '')
+        row(f'{phase}: settling time (eta)',
+            lambda data: _seconds(of(data).get('settling_time')) if of(data) else '')
+        row(f'{phase}: tracking RMS arm, tank', lambda data: (
+            f"{_num((of(data).get('tracking_rms') or {}).get('arm'), 6)}, "
+            f"{_num((of(data).get('tracking_rms') or {}).get('tank'), 6)} rad")
+            if of(data) else '')
+        row(f'{phase}: spilled', lambda data: _num(of(data).get('spilled')) if of(data) else '')
+        row(f'{phase}: constraints held',
+            lambda data: _num(of(data).get('constraints_held')) if of(data) else '')
+    row('spilled', lambda data: _num(data.get('spilled')) if data else '')
+    row('constraints held', lambda data: _num(data.get('constraints_held')) if data else '')
+    row('verdict', pour_only('PASS' if summary.get('passed') else 'FAIL'))
+
+    header = ('', *(name for name, _ in columns))
+    widths = [max(len(r[i]) for r in [*rows, header]) for i in range(len(header))]
     rule = '+'.join('-' * (w + 2) for w in widths)
     lines = [rule, ' | '.join(h.ljust(w) for h, w in zip(header, widths)), rule]
     lines += [' | '.join(c.ljust(w) for c, w in zip(r, widths)) for r in rows]

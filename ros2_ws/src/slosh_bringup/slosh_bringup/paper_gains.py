@@ -2,9 +2,12 @@
 
 Runs ``slosh_controller.closed_loop.simulate_tilt`` with ``PidGains.from_paper(1.8566,
 2.4191, 0.5634)`` on the forward and the backward scenarios (20 s each, several seconds of
-CPU) and writes the same figures as ``summary.json``'s ``forward``/``backward``. The pour runs
-it as a child process (``python -m slosh_bringup.paper_gains OUT.json``) while the pour goes
-on, so it costs no wall time and is stopped with the other children.
+CPU) and writes the same figures as ``summary.json``'s ``forward``/``backward``. With
+``--tuned REF ...`` it also tunes offline (``slosh_tuner.design.tune``, ``--seed``) for each
+tank reference REF and runs the result the same way (the columns of the summary table the
+pour did not run). The pour runs it as a child process (``python -m
+slosh_bringup.paper_gains OUT.json``) while the pour goes on, so it costs little wall time
+and is stopped with the other children.
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ import math
 import sys
 from typing import Any
 
-__all__ = ['PAPER_F', 'main', 'paper_gain_figures']
+__all__ = ['PAPER_F', 'main', 'paper_gain_figures', 'tuned_figures']
 
 PAPER_F = (1.8566, 2.4191, 0.5634)
 """The paper's (f1, f2, f3) = (p, d, i)."""
@@ -37,22 +40,28 @@ def _figures(result: Any) -> dict[str, Any]:
     }
 
 
-def paper_gain_figures() -> dict[str, Any]:
-    """Return the paper gains' forward and backward figures from the offline closed loop.
+def _tilts(f: tuple[float, float, float], shaping: Any = None) -> dict[str, Any]:
+    """Figures of gains ``f`` (the paper's f1, f2, f3) with the step or a shaped reference."""
+    import dataclasses
 
-    Returns
-    -------
-    dict
-        ``gains`` {p, i, d}, ``source``, ``forward`` and ``backward`` (the keys of a pour's
-        phases, plus ``constraints_held``, ``tracking_rms``, ``saturated_steps``,
-        ``horizon``), ``spilled`` and ``constraints_held``.
-    """
     from slosh_controller.closed_loop import backward_tilt, forward_tilt, simulate_tilt
     from slosh_controller.law import PidGains
+    from slosh_model.parameters import load_config
+    from slosh_model.tank_reference import TankLoop, design_tilt_reference
 
-    gains = PidGains.from_paper(*PAPER_F)
-    forward = _figures(simulate_tilt(gains, forward_tilt()))
-    backward = _figures(simulate_tilt(gains, backward_tilt()))
+    config = load_config()
+    gains = PidGains.from_paper(*f)
+    figures = {}
+    for index, scenario in enumerate((forward_tilt(config), backward_tilt(config))):
+        if shaping is not None:
+            loop = TankLoop(config.design.k1, config.design.k2, float(gains.p),
+                            float(gains.i), float(gains.d))
+            tank = design_tilt_reference(config.system, loop, float(scenario.q0[2]),
+                                         scenario.reference.tank.target, shaping[index])
+            scenario = dataclasses.replace(scenario, reference=dataclasses.replace(
+                scenario.reference, tank=tank))
+        figures[scenario.name] = _figures(simulate_tilt(gains, scenario, config=config))
+    forward, backward = figures['forward'], figures['backward']
     return {
         'gains': {'p': float(gains.p), 'i': float(gains.i), 'd': float(gains.d)},
         'source': 'offline closed loop (slosh_controller.closed_loop.simulate_tilt), 1 kHz',
@@ -63,13 +72,42 @@ def paper_gain_figures() -> dict[str, Any]:
     }
 
 
+def tuned_figures(reference: str, seed: int) -> dict[str, Any]:
+    """Tune offline for ``reference`` (TunePID's defaults, ``seed``) and run the result."""
+    from slosh_tuner.design import TuneRequest, tune
+
+    result = tune(TuneRequest(seed=seed, tank_reference=reference))
+    if result.f is None:
+        return {'tank_reference': reference, 'success': False, 'message': result.message}
+    return {**_tilts(result.f, result.shaping), 'tank_reference': reference,
+            'success': result.success, 'tuning_elapsed': result.elapsed}
+
+
+def paper_gain_figures() -> dict[str, Any]:
+    """Return the paper gains' forward and backward figures from the offline closed loop.
+
+    Returns
+    -------
+    dict
+        ``gains`` {p, i, d}, ``source``, ``forward`` and ``backward`` (the keys of a pour's
+        phases, plus ``constraints_held``, ``tracking_rms``, ``saturated_steps``,
+        ``horizon``), ``spilled`` and ``constraints_held``.
+    """
+    return _tilts(PAPER_F)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Write :func:`paper_gain_figures` as JSON to the file given on the command line."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('output', help='JSON file to write')
+    parser.add_argument('--seed', type=int, default=1, help='seed of the offline tunings')
+    parser.add_argument('--tuned', nargs='*', default=[], metavar='REF',
+                        help='also tune offline for these tank references and run them')
     args = parser.parse_args(argv)
+    figures = paper_gain_figures()
+    figures['tuned'] = {name: tuned_figures(name, args.seed) for name in args.tuned}
     with open(args.output, 'w') as stream:
-        json.dump(paper_gain_figures(), stream, indent=2)
+        json.dump(figures, stream, indent=2)
     return 0
 
 

@@ -28,6 +28,7 @@ from typing import Any
 
 from slosh_bringup.nodes import find_params_file, ros2cli_works, start_nodes
 from slosh_bringup.progress import step_line
+from slosh_model.tank_reference import TANK_REFERENCES
 from slosh_testing.processes import (
     ManagedProcess,
     ProcessGroup,
@@ -68,6 +69,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--seed', type=int, default=1, help='seed of the tuning')
     parser.add_argument('--gains', type=float, nargs=3, metavar=('P', 'I', 'D'),
                         help='skip the tuning and set these gains on the controller')
+    parser.add_argument('--tank-reference', choices=TANK_REFERENCES, default='zvd',
+                        help="tank reference of the tuning and the tilts: 'step' (the "
+                             "paper's) or 'zvd' (model-designed, docs/CONVENTIONS.md)")
     parser.add_argument('--hold-time', type=float, default=3.0,
                         help='s of plant time at -eta_c between the tilts')
     mode = parser.add_mutually_exclusive_group()
@@ -191,7 +195,9 @@ class Pour:
         self.group = ProcessGroup(env=env, log_dir=self.logs, stop_timeout=5.0)
         self.paper_process = self.group.start(
             [sys.executable, '-m', 'slosh_bringup.paper_gains',
-             str(self.out / 'paper_gains.json')], name='paper_gains')
+             str(self.out / 'paper_gains.json'), '--seed', str(max(args.seed, 0)),
+             '--tuned', *(name for name in TANK_REFERENCES if name != args.tank_reference
+                          or args.gains is not None)], name='paper_gains')
         self.processes = start_nodes(
             self.group, env, params_file,
             extra_args={'slosh_plant_sim': ['-p', f'clock_mode:={args.clock_mode}']},
@@ -263,7 +269,8 @@ class Pour:
             seed=args.seed, gains=tuple(args.gains) if args.gains else None,
             hold_time=args.hold_time, tune_max_evaluations=args.tune_max_evaluations,
             tune_time_budget=args.tune_time_budget, tune_timeout=args.tune_timeout,
-            tilt_timeout=args.tilt_timeout, stall_timeout=args.stall_timeout)
+            tilt_timeout=args.tilt_timeout, stall_timeout=args.stall_timeout,
+            tank_reference=args.tank_reference)
         self.records = run_scenario(self.clients, self.recorder, Watchdog(self.processes),
                                     options)
 
@@ -312,6 +319,7 @@ class Pour:
                  for k in 'pid'}
         summary = {
             'gains': gains,
+            'tank_reference': self.args.tank_reference,
             'tuning': tuning,
             'forward': phases['forward'],
             'backward': phases['backward'],

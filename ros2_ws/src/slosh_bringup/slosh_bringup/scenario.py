@@ -45,6 +45,8 @@ class ScenarioOptions:
     tilt_timeout: float = 900.0
     stall_timeout: float = 20.0
     """Wall seconds without plant-time progress before a step fails as stalled."""
+    tank_reference: str = 'zvd'
+    """Tank reference of the tuning and both tilts ('step': the paper's)."""
 
 
 @dataclass
@@ -116,9 +118,10 @@ def _tune(clients: PourClients, options: ScenarioOptions, watchdog: Watchdog,
           record: StepRecord) -> tuple[float, float, float]:
     request = TunePID.Request(seed=options.seed, apply_to=CONTROLLER,
                               max_evaluations=options.tune_max_evaluations,
-                              time_budget=options.tune_time_budget)
-    step_line(f'1/5 tuning the PID gains (TunePID, seed {options.seed}, apply_to '
-              f"'{CONTROLLER}')")
+                              time_budget=options.tune_time_budget,
+                              tank_reference=options.tank_reference)
+    step_line(f'1/5 tuning the PID gains (TunePID, seed {options.seed}, tank_reference '
+              f"'{options.tank_reference}', apply_to '{CONTROLLER}')")
     future = clients.tune.call_async(request)
     bar = ProgressBar('tuning', plain_interval=5.0)
     deadline = time.monotonic() + options.tune_timeout
@@ -185,6 +188,9 @@ def tune_details(response: TunePID.Response) -> dict[str, Any]:
         'elapsed': response.elapsed, 'evaluations': int(response.evaluations),
         'feasible_evaluations': int(response.feasible_evaluations),
         'applied': bool(response.applied), 'apply_message': response.apply_message,
+        'tank_reference': response.tank_reference,
+        'forward_shaping': [float(v) for v in response.forward_shaping],
+        'backward_shaping': [float(v) for v in response.backward_shaping],
         **{name: _report(getattr(response, name)) for name in reports},
     }
 
@@ -219,10 +225,11 @@ def _reset(clients: PourClients, options: ScenarioOptions, watchdog: Watchdog,
 def _tilt(clients: PourClients, direction: int, number: int, options: ScenarioOptions,
           recorder: Recorder, watchdog: Watchdog, record: StepRecord) -> None:
     name = DIRECTION_NAMES[direction]
-    step_line(f'{number}/5 tilting {name} (/slosh_controller/tilt, default goal)')
+    step_line(f'{number}/5 tilting {name} (/slosh_controller/tilt, default goal, tank_reference '
+              f"'{options.tank_reference}')")
     check = _plant_clock(recorder, watchdog, options.stall_timeout, f'tilt {name}')
     latest: dict[str, Any] = {}
-    goal = Tilt.Goal(direction=direction)
+    goal = Tilt.Goal(direction=direction, tank_reference=options.tank_reference)
     send = clients.tilt.send_goal_async(
         goal, feedback_callback=lambda message: latest.__setitem__('feedback', message.feedback))
     handle = clients.session.result(send, options.service_timeout,
@@ -341,7 +348,8 @@ def run_scenario(clients: PourClients, recorder: Recorder, watchdog: Watchdog,
         _set_gains(clients, options.gains, options, watchdog)
         gains = options.gains
     in_force = clients.get_controller_parameters(
-        ['gains.p', 'gains.i', 'gains.d', 'torque_limits'], options.service_timeout,
+        ['gains.p', 'gains.i', 'gains.d', 'torque_limits', 'zvd.forward', 'zvd.backward'],
+        options.service_timeout,
         watchdog.check)
     record.details['gains_requested'] = dict(zip('pid', map(float, gains)))
     record.details['controller_parameters'] = {
