@@ -1,0 +1,218 @@
+"""``figures/pour.gif``: the recorded pour as an animation, 25 frames per second of plant time.
+
+Left, the whole arm in the vertical plane to scale (links, grasp point, tank); right, a
+close-up of the tank to scale, in metres from the grasp point: its walls and rim, the liquid
+up to its free surface at angle ``q_p`` (blue, amber near the limit, red once
+``|eta| >= eta_c``), and under it a bar of ``|eta| / eta_c``. The title line gives the plant
+time and the phase. Matplotlib draws the axes once and, per frame, only what moves (blitting
+on the Agg canvas); its animation writers encode the frames: Pillow for the GIF, and ffmpeg
+for an MP4 beside it when ffmpeg is installed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use('Agg')
+
+import matplotlib.pyplot as plt  # noqa: E402 - after the backend choice
+import numpy as np  # noqa: E402
+from matplotlib import animation  # noqa: E402
+from PIL import Image  # noqa: E402
+
+from slosh_bringup.pour_geometry import margin_color, pose  # noqa: E402
+from slosh_bringup.track import Track  # noqa: E402
+from slosh_model.parameters import PouringSystem  # noqa: E402
+
+__all__ = ['DPI', 'FIGURE_SIZE', 'FRAME_RATE', 'PourFigure', 'write_animation']
+
+FRAME_RATE = 25.0
+"""Frames per second of plant time (and of the GIF's playback: it plays in plant time)."""
+FIGURE_SIZE = (6.4, 3.2)
+"""Inches; with :data:`DPI` a 512 x 256 px frame."""
+DPI = 80
+CLOSE_UP = ((-0.16, 0.10), (-0.21, 0.05))
+"""m from the grasp point: the close-up's x and y limits."""
+PHASE_NAMES = {0: 'idle / hold', 1: 'forward tilting (phase I)', 2: 'backward tilting (phase III)'}
+"""ControllerStatus phase to text."""
+
+
+class PourFigure:
+    """The figure of one frame, whose moving artists :meth:`show` puts at a new instant.
+
+    Parameters
+    ----------
+    system : PouringSystem
+        Geometry of the description (l1, l2, R, h_t, h_s, l_t).
+    critical_angle : float
+        eta_c, rad.
+    """
+
+    def __init__(self, system: PouringSystem, critical_angle: float) -> None:
+        self.system = system
+        self.critical_angle = float(critical_angle)
+        self.figure = plt.figure(figsize=FIGURE_SIZE, dpi=DPI)
+        grid = self.figure.add_gridspec(2, 2, height_ratios=(12, 1), width_ratios=(1, 1),
+                                        left=0.07, right=0.98, bottom=0.1, top=0.86,
+                                        hspace=0.45, wspace=0.18)
+        arm = self.figure.add_subplot(grid[:, 0])
+        tank = self.figure.add_subplot(grid[0, 1])
+        bar = self.figure.add_subplot(grid[1, 1])
+        self.tank_axes = tank
+        reach = system.l1 + system.l2
+        arm.set_xlim(-0.2, reach + 0.1)
+        arm.set_ylim(-0.3, reach)
+        arm.set_aspect('equal')
+        arm.set_title('arm in the vertical plane [m]', fontsize=8)
+        tank.set_xlim(*CLOSE_UP[0])
+        tank.set_ylim(*CLOSE_UP[1])
+        tank.set_aspect('equal')
+        tank.set_title('tank, from the grasp point (to scale) [m]', fontsize=8)
+        for axes in (arm, tank):
+            axes.tick_params(labelsize=7)
+            axes.grid(True, alpha=0.3)
+        bar.set_xlim(0.0, 1.25)
+        bar.set_ylim(0.0, 1.0)
+        bar.set_yticks([])
+        bar.tick_params(labelsize=7)
+        bar.axvline(1.0, color='red', linewidth=1.5)
+        bar.set_xlabel('|eta| / eta_c', fontsize=7, labelpad=1)
+        calm = margin_color(0.0)
+        (self.links,) = arm.plot([], [], '-o', color='0.25', linewidth=3, markersize=4)
+        (self.grasp,) = arm.plot([], [], 'o', color='black', markersize=5)
+        (self.arm_tank,) = arm.plot([], [], '-', color='0.1', linewidth=1.2)
+        self.liquid = tank.fill([0, 0, 0], [0, 0, 0], color=calm)[0]
+        (self.surface,) = tank.plot([], [], '-', color='navy', linewidth=1.0)
+        (self.walls,) = tank.plot([], [], '-', color='black', linewidth=2.5)
+        (self.rim,) = tank.plot([], [], 's', color='black', markersize=3)
+        (self.grasp_close,) = tank.plot([0.0], [0.0], '+', color='black', markersize=8)
+        self.bar = bar.barh([0.5], [0.0], height=0.8, color=calm)[0]
+        self.title = self.figure.text(0.5, 0.95, '', ha='center', va='center', fontsize=9)
+        self.moving = [self.links, self.grasp, self.arm_tank, self.liquid, self.surface,
+                       self.walls, self.rim, self.grasp_close, self.bar, self.title]
+        for artist in self.moving:
+            artist.set_animated(True)
+        self.figure.canvas.draw()
+        self._background = self.figure.canvas.copy_from_bbox(self.figure.bbox)
+        self._grasp_point = np.zeros(2)
+
+    def show(self, t: float, q: Sequence[float], eta: float, phase: int) -> None:
+        """Draw plant time ``t``, joints ``q = (q1, q2, q_t)`` and ``eta`` on the canvas."""
+        at = pose(q[0], q[1], q[2], eta, self.system)
+        self._grasp_point = at.grasp
+        self.links.set_data([at.base[0], at.elbow[0], at.grasp[0]],
+                            [at.base[1], at.elbow[1], at.grasp[1]])
+        self.grasp.set_data([at.grasp[0]], [at.grasp[1]])
+        self.arm_tank.set_data(at.tank[:, 0], at.tank[:, 1])
+        ratio = abs(eta) / self.critical_angle
+        color = margin_color(ratio)
+        tank, liquid = at.tank - at.grasp, at.liquid - at.grasp
+        self.liquid.set_xy(liquid)
+        self.liquid.set_color(color)
+        self.surface.set_data(liquid[2:, 0], liquid[2:, 1])
+        self.walls.set_data(tank[:, 0], tank[:, 1])
+        self.rim.set_data(tank[[0, 3], 0], tank[[0, 3], 1])
+        self.bar.set_width(min(ratio, 1.25))
+        self.bar.set_color(color)
+        state = 'SPILLING' if ratio >= 1.0 else f'eta {eta:+.3f} rad'
+        self.title.set_text(f'plant time {t:6.2f} s   {PHASE_NAMES.get(int(phase), "?")}   '
+                            f'{state}')
+        canvas = self.figure.canvas
+        canvas.restore_region(self._background)
+        for artist in self.moving:
+            self.figure.draw_artist(artist)
+
+    def pixel(self, point: Sequence[float]) -> tuple[int, int]:
+        """Return the (row, column) in :meth:`rgb` of a world point drawn in the close-up."""
+        x, y = self.tank_axes.transData.transform(np.asarray(point) - self._grasp_point)
+        height = self.figure.canvas.get_width_height()[1]
+        return int(round(height - y)), int(round(x))
+
+    def rgb(self) -> np.ndarray:
+        """Return the frame last shown as an (h, w, 3) uint8 array."""
+        return np.asarray(self.figure.canvas.buffer_rgba())[..., :3].copy()
+
+    def close(self) -> None:
+        """Release the figure."""
+        plt.close(self.figure)
+
+
+class _CanvasFrames:
+    """Grab the canvas as drawn by :meth:`PourFigure.show` instead of redrawing the figure.
+
+    (The writers' own ``grab_frame`` saves the whole figure again, which skips the animated
+    artists and costs a full draw per frame.)
+    """
+
+    def _canvas_rgba(self) -> memoryview:
+        return self.fig.canvas.buffer_rgba()
+
+
+class _GifWriter(_CanvasFrames, animation.PillowWriter):
+    """PillowWriter fed from the canvas; frames are kept as palette images (a third the size)."""
+
+    def grab_frame(self, **savefig_kwargs) -> None:
+        frame = Image.frombuffer('RGBA', self.fig.canvas.get_width_height(),
+                                 self._canvas_rgba(), 'raw', 'RGBA', 0, 1)
+        self._frames.append(frame.convert('RGB').quantize(colors=255,
+                                                          method=Image.Quantize.FASTOCTREE))
+
+
+class _Mp4Writer(_CanvasFrames, animation.FFMpegWriter):
+    """FFMpegWriter fed from the canvas (RGBA frames down its pipe)."""
+
+    def grab_frame(self, **savefig_kwargs) -> None:
+        self._proc.stdin.write(bytes(self._canvas_rgba()))
+
+
+def write_animation(track: Track, system: PouringSystem, critical_angle: float,
+                    path: str | Path) -> list[Path]:
+    """Write the animation of ``track`` to ``path`` (a GIF), and an MP4 beside it with ffmpeg.
+
+    Parameters
+    ----------
+    track : Track
+        The pour sampled at :data:`FRAME_RATE` (one frame per sample).
+    system : PouringSystem
+        The description the pour ran.
+    critical_angle : float
+        eta_c, rad.
+    path : path-like
+        The GIF's file name.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files written, the GIF first.
+
+    Raises
+    ------
+    ValueError
+        If the track is empty or not sampled at :data:`FRAME_RATE`.
+    """
+    if len(track) == 0:
+        raise ValueError('the track has no sample: nothing to animate')
+    if abs(track.rate - FRAME_RATE) > 1e-9:
+        raise ValueError(f'the track must be sampled at {FRAME_RATE:g} Hz, got {track.rate:g}')
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    writers: list[tuple[animation.AbstractMovieWriter, Path]] = [
+        (_GifWriter(fps=FRAME_RATE), path)]
+    if animation.writers.is_available('ffmpeg'):
+        writers.append((_Mp4Writer(fps=FRAME_RATE), path.with_suffix('.mp4')))
+    frame = PourFigure(system, critical_angle)
+    try:
+        for writer, target in writers:
+            writer.setup(frame.figure, str(target), dpi=DPI)
+        for k in range(len(track)):
+            frame.show(track.t[k], track.q[k], track.eta[k], track.phase[k])
+            for writer, _ in writers:
+                writer.grab_frame()
+        for writer, _ in writers:
+            writer.finish()
+    finally:
+        frame.close()
+    return [target for _, target in writers]

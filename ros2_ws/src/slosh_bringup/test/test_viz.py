@@ -1,0 +1,270 @@
+"""The pour's pictures without ROS: geometry, resampling, animation, 3D scene, live server."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+import socket
+import struct
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from slosh_bringup.animation import FRAME_RATE, PourFigure, write_animation
+from slosh_bringup.live import LiveView
+from slosh_bringup.pour_geometry import SPILL_RGB, margin_color, pose
+from slosh_bringup.scene import (
+    SCENE_RATE,
+    SCENE_TOPIC,
+    SIGNALS_TOPIC,
+    encoded_track,
+    scene_decoder,
+    scene_update,
+)
+from slosh_bringup.track import Sample, grid, resample
+from slosh_model.parameters import load_config
+
+CONFIG = load_config()
+SYSTEM = CONFIG.system
+ETA_C = float(CONFIG.design.critical_angle)
+LIMITS = tuple(CONFIG.design.torque_limits)
+START = (math.pi / 2, -math.pi / 2)
+"""Section IV's arm: the grasp point at (1, 1)."""
+
+
+def recorded_like(duration: float, spill: bool = False, rate: float = 1000.0):
+    """Arrays like a recording: a tilt to -eta_c, eta swinging (beyond eta_c if spill)."""
+    t = np.arange(0.0, duration + 0.5 / rate, 1.0 / rate)
+    q_t = -ETA_C * np.clip(t / max(duration, 1e-9), 0.0, 1.0)
+    swing = (1.3 if spill else 0.6) * ETA_C * np.sin(2 * math.pi * t / 1.5)
+    q = np.stack([np.full_like(t, START[0]), np.full_like(t, START[1]), q_t], axis=1)
+    eta = swing
+    return dict(t=t, q=q, liquid_t=t, liquid_angle=q_t + eta, eta=eta, status_t=t,
+                phase=np.ones_like(t, dtype=int), tank_reference=q_t,
+                generalized_force=np.tile([1.0, 2.0, 3.0], (len(t), 1)))
+
+
+# -- geometry ----------------------------------------------------------------------------------
+def test_geometry_grasp_point_and_tank_to_scale():
+    at = pose(START[0], START[1], 0.0, 0.0, SYSTEM)
+    np.testing.assert_allclose(at.grasp, [1.0, 1.0], atol=1e-12)
+    np.testing.assert_allclose(at.elbow, [0.0, 1.0], atol=1e-12)
+    width = np.linalg.norm(at.tank[3] - at.tank[0])
+    height = np.linalg.norm(at.tank[0] - at.tank[1])
+    assert width == pytest.approx(SYSTEM.R)
+    assert height == pytest.approx(SYSTEM.h_t)
+    # At rest the liquid is h_s deep and its surface l_t below the grasp point.
+    assert at.liquid[2, 1] == pytest.approx(1.0 - SYSTEM.l_t)
+    assert at.liquid[2, 1] - at.liquid[1, 1] == pytest.approx(SYSTEM.h_s)
+
+
+def test_geometry_surface_reaches_the_rim_at_eta_c():
+    tilted = -ETA_C / 2
+    for eta, reaches in ((0.98 * ETA_C, False), (ETA_C, True), (-ETA_C, True)):
+        at = pose(START[0], START[1], tilted, eta, SYSTEM)
+        rim_height = [np.dot(at.tank[k] - at.tank[1], at.up) for k in (0, 3)]
+        surface_height = [np.dot(at.liquid[k] - at.liquid[0], at.up) for k in (3, 2)]
+        touches = any(abs(s - r) < 1e-4 for s, r in zip(surface_height, rim_height))
+        assert touches == reaches, eta
+        # The surface is at eta to the bottom and q_p = q_t + eta to the horizontal.
+        direction = at.liquid[2] - at.liquid[3]
+        if not reaches:
+            assert math.atan2(direction[1], direction[0]) == pytest.approx(tilted + eta)
+
+
+def test_margin_color_turns_red_at_eta_c():
+    assert margin_color(0.0) != SPILL_RGB
+    assert margin_color(0.999) != SPILL_RGB
+    assert margin_color(1.0) == SPILL_RGB
+    assert margin_color(-1.5) == SPILL_RGB
+
+
+# -- resampling --------------------------------------------------------------------------------
+def test_grid_and_zero_order_hold():
+    assert len(grid(0.0, 2.0, 25.0)) == 51
+    assert len(grid(1.0, 0.5, 25.0)) == 0
+    with pytest.raises(ValueError, match='rate'):
+        grid(0.0, 1.0, 0.0)
+    arrays = recorded_like(1.0)
+    track = resample(50.0, **arrays)
+    assert len(track) == 51
+    k = 10
+    exact = int(round(track.t[k] * 1000.0))
+    assert track.eta[k] == arrays['eta'][exact]
+    np.testing.assert_array_equal(track.q[k], arrays['q'][exact])
+
+
+# -- animation ---------------------------------------------------------------------------------
+def _rim_pixel(figure: PourFigure, q_t: float, eta: float) -> np.ndarray:
+    """The frame's color just inside the right rim (the side eta > 0 lifts the liquid to)."""
+    figure.show(0.0, (START[0], START[1], q_t), eta, 1)
+    at = pose(START[0], START[1], q_t, eta, SYSTEM)
+    inside = at.tank[3] - 0.008 * at.across - 0.006 * at.up
+    row, column = figure.pixel(inside)
+    return figure.rgb()[row - 1:row + 2, column - 1:column + 2].reshape(-1, 3).mean(axis=0)
+
+
+def test_frame_rim_turns_red_when_the_liquid_spills():
+    figure = PourFigure(SYSTEM, ETA_C)
+    try:
+        calm = _rim_pixel(figure, -ETA_C / 2, 0.3 * ETA_C)
+        spilling = _rim_pixel(figure, -ETA_C / 2, 1.1 * ETA_C)
+    finally:
+        figure.close()
+    assert np.all(calm > 200), calm  # background: the liquid is below the rim
+    red = np.array(SPILL_RGB) * 255
+    assert np.abs(spilling - red).max() < 40, spilling
+
+
+def test_gif_has_25_fps_of_plant_time(tmp_path):
+    duration = 2.0
+    track = resample(FRAME_RATE, **recorded_like(duration, spill=True))
+    paths = write_animation(track, SYSTEM, ETA_C, tmp_path / 'pour.gif')
+    assert paths[0] == tmp_path / 'pour.gif'
+    with Image.open(paths[0]) as gif:
+        assert gif.n_frames == round(duration * FRAME_RATE) + 1
+        assert gif.info['duration'] == pytest.approx(1000.0 / FRAME_RATE, abs=1)
+        gif.seek(gif.n_frames - 1)
+        assert gif.size == (512, 256)
+    with pytest.raises(ValueError, match='Hz'):
+        write_animation(resample(10.0, **recorded_like(0.2)), SYSTEM, ETA_C,
+                        tmp_path / 'x.gif')
+
+
+# -- scene -------------------------------------------------------------------------------------
+def _decode():
+    from foxglove.messages import SceneUpdate
+    schema = SceneUpdate.get_schema()
+    assert (schema.name, schema.encoding) == ('foxglove.SceneUpdate', 'protobuf')
+    return scene_decoder(schema.data)
+
+
+def test_scene_update_decodes_with_the_foxglove_schema():
+    decode = _decode()
+    calm = decode(scene_update(1.25, (START[0], START[1], -0.2), 0.1, SYSTEM, ETA_C).encode())
+    entities = {e['id']: e for e in calm['entities']}
+    assert set(entities) == {'arm', 'tank', 'liquid'}
+    assert entities['arm']['timestamp'] == '1970-01-01T00:00:01.250Z'
+    assert all(e['frameId'] == 'world' for e in entities.values())
+    arm = entities['arm']['lines'][0]['points']
+    # Foxglove (x, z) is the model's vertical plane: the grasp point (1, 1).
+    assert arm[-1]['x'] == pytest.approx(1.0) and arm[-1]['z'] == pytest.approx(1.0)
+    cube = entities['tank']['cubes'][0]
+    assert cube['size']['z'] == pytest.approx(SYSTEM.h_t)
+    quaternion = cube['pose']['orientation']
+    assert -2 * math.asin(quaternion['y']) == pytest.approx(-0.2)
+    triangles = entities['liquid']['triangles'][0]
+    assert len(triangles['points']) % 3 == 0
+    spill = decode(scene_update(0.0, (START[0], START[1], -0.2), 1.2 * ETA_C, SYSTEM,
+                                ETA_C).encode())
+    color = {e['id']: e for e in spill['entities']}['liquid']['triangles'][0]['color']
+    assert (color.get('r', 0), color.get('g', 0)) == pytest.approx(SPILL_RGB[:2])
+    assert triangles['color'] != color
+
+
+def test_encoded_track_is_50_hz_and_skips_missing_data():
+    arrays = recorded_like(1.0)
+    track = resample(SCENE_RATE, **arrays)
+    samples = list(encoded_track(track, SYSTEM, ETA_C, LIMITS))
+    assert len(samples) == 51
+    assert np.diff([s.plant_time_ns for s in samples]) == pytest.approx(20e6)
+    signals = json.loads(samples[5].signals)
+    assert signals['eta_c'] == ETA_C and signals['minus_eta_c'] == -ETA_C
+    assert signals['u_limit'] == list(LIMITS) and signals['u'] == [1.0, 2.0, 3.0]
+    arrays['liquid_t'] = arrays['liquid_t'][:0]
+    arrays['eta'] = arrays['eta'][:0]
+    arrays['liquid_angle'] = arrays['liquid_angle'][:0]
+    assert list(encoded_track(resample(SCENE_RATE, **arrays), SYSTEM, ETA_C, LIMITS)) == []
+
+
+# -- live server -------------------------------------------------------------------------------
+def _non_loopback_address() -> str | None:
+    """An IPv4 address of this machine's that is not loopback (a UDP connect sends nothing)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        try:
+            probe.connect(('192.0.2.1', 9))
+            address = probe.getsockname()[0]
+        except OSError:
+            return None
+    return None if address.startswith('127.') or address == '0.0.0.0' else address
+
+
+SUBPROTOCOLS = ['foxglove.sdk.v1', 'foxglove.websocket.v1']
+"""The Foxglove WebSocket protocol: ``foxglove.sdk.v1`` is the name foxglove-sdk servers give
+the ``foxglove.websocket.v1`` protocol (same messages); a client offers both."""
+
+
+async def _subscribe_and_count(url: str, topic: str, wanted: int, feed, timeout: float) -> dict:
+    """Connect as a Foxglove WebSocket client, subscribe to ``topic``, count its messages."""
+    import websockets
+    async with websockets.connect(url, subprotocols=SUBPROTOCOLS,
+                                  open_timeout=timeout) as client:
+        assert client.subprotocol in SUBPROTOCOLS
+        channels: dict[str, dict] = {}
+        received = 0
+        subscribed = False
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + timeout
+        while received < wanted and loop.time() < deadline:
+            if subscribed and feed is not None:
+                feed()
+            try:
+                frame = await asyncio.wait_for(client.recv(), timeout=0.05)
+            except asyncio.TimeoutError:
+                continue
+            if isinstance(frame, str):
+                message = json.loads(frame)
+                if message.get('op') == 'advertise':
+                    channels.update({c['topic']: c for c in message['channels']})
+                    if topic in channels and not subscribed:
+                        await client.send(json.dumps({'op': 'subscribe', 'subscriptions': [
+                            {'id': 7, 'channelId': channels[topic]['id']}]}))
+                        subscribed = True
+            elif frame[0] == 0x01:  # Message Data: opcode, subscription id, timestamp, payload
+                subscription, _ = struct.unpack_from('<IQ', frame, 1)
+                assert subscription == 7
+                received += 1
+        return {'received': received, 'channels': channels}
+
+
+def test_live_view_streams_to_a_foxglove_client():
+    track = resample(SCENE_RATE, **recorded_like(2.0))
+    with LiveView(SYSTEM, ETA_C, LIMITS, port=0) as view:
+        assert view.url == f'ws://127.0.0.1:{view.port}'
+        position = iter(range(len(track)))
+
+        def feed():
+            k = next(position, None)
+            if k is not None:
+                view.submit(track.sample(k))
+
+        result = asyncio.run(_subscribe_and_count(view.url, SCENE_TOPIC, 20, feed, 20.0))
+    assert result['received'] >= 20
+    scene = result['channels'][SCENE_TOPIC]
+    assert (scene['encoding'], scene['schemaName']) == ('protobuf', 'foxglove.SceneUpdate')
+    assert result['channels'][SIGNALS_TOPIC]['encoding'] == 'json'
+
+
+def test_live_view_is_not_reachable_off_loopback_by_default():
+    address = _non_loopback_address()
+    if address is None:
+        pytest.skip('this machine has no non-loopback IPv4 address to try')
+    with LiveView(SYSTEM, ETA_C, LIMITS, port=0) as view:
+        with pytest.raises(OSError):
+            asyncio.run(_subscribe_and_count(f'ws://{address}:{view.port}', SCENE_TOPIC, 1,
+                                             None, 5.0))
+        # The same server answers on loopback: the refusal is the binding, not a dead server.
+        assert asyncio.run(_subscribe_and_count(view.url, SCENE_TOPIC, 0, None, 5.0))
+
+
+def test_live_view_submit_never_blocks_and_refuses_a_bad_port():
+    with pytest.raises(ValueError, match='port'):
+        LiveView(SYSTEM, ETA_C, LIMITS, port=70000)
+    sample = Sample(t=0.0, q=np.array([START[0], START[1], 0.0]), liquid_angle=0.0, eta=0.0,
+                    phase=0, tank_reference=0.0, generalized_force=np.zeros(3))
+    with LiveView(SYSTEM, ETA_C, LIMITS, port=0) as view:
+        for _ in range(2000):
+            view.submit(sample)
+    assert view.sent + view.dropped >= 2000 - 256
