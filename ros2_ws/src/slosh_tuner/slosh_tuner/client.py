@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from pathlib import Path
 
 EPILOG = '''\
 equivalent service call:
@@ -15,6 +16,7 @@ examples:
   slosh-tune --seed 1
   slosh-tune --seed 1 --apply /slosh_controller
   slosh-tune --seed 2 --lower -1 -0.5 -1 --upper 1 0.5 1 --max-evaluations 4000 --strict
+  slosh-tune --seed 1 --plot tuning.png
 '''
 
 REPORTS = (('linear', 'paper_linear', 'linear (Section III run)'),
@@ -53,6 +55,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help='reject gains whose slowest mode oscillates; always verify')
     parser.add_argument('--apply', default='', metavar='NODE',
                         help='node whose gains.p/i/d receive the result, e.g. /slosh_controller')
+    parser.add_argument('--plot', type=Path, metavar='FILE',
+                        help='write a PNG of the search: candidates in (f1, f2, f3) '
+                             'projections, best settling time against evaluations')
     parser.add_argument('--timeout', type=float, default=300.0,
                         help='s to wait for the service and its answer (default 300)')
     return parser
@@ -76,7 +81,26 @@ def make_request(args: argparse.Namespace):
     request.refine_evaluations = args.refine_evaluations
     request.skip_refinement = args.skip_refinement
     request.apply_to = args.apply
+    request.return_candidates = args.plot is not None
     return request
+
+
+def write_plot(path: Path, args: argparse.Namespace, response) -> Path:
+    """Write the search plot of ``response`` (:mod:`slosh_tuner.search_plot`)."""
+    from slosh_model.parameters import load_config
+    from slosh_tuner.design import initial_box
+    from slosh_tuner.search_plot import write_search_plot
+    config = load_config()
+    lower, upper = ((args.lower, args.upper) if args.lower is not None
+                    else initial_box(config))
+    chosen = (response.f1, response.f2, response.f3) if response.success else None
+    return write_search_plot(
+        path, response.candidates, response.candidates_feasible,
+        response.candidates_settling_time, response.history_evaluations,
+        response.history_best_settling_time, lower, upper, chosen,
+        config.design.paper_gains,
+        title=f'slosh-tune --seed {args.seed}: {response.evaluations} evaluations, '
+              f'{response.feasible_evaluations} feasible')
 
 
 def _number(value: float, digits: int = 4) -> str:
@@ -155,8 +179,11 @@ def main(argv: list[str] | None = None) -> int:
             if not future.done():
                 print(f'slosh-tune: no answer within {args.timeout:g} s', file=sys.stderr)
                 return 2
-            print(format_response(future.result()))
-            return 0 if future.result().success else 1
+            response = future.result()
+            print(format_response(response))
+            if args.plot is not None and not response.message.startswith('refused'):
+                print(f'plot: {write_plot(args.plot, args, response)}')
+            return 0 if response.success else 1
         finally:
             executor.shutdown(timeout_sec=1.0)
             node.destroy_node()

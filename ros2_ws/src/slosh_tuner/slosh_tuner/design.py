@@ -35,7 +35,7 @@ from slosh_controller.closed_loop.linear import LINEAR_MODELS
 from slosh_model.parameters import ModelConfig, load_config
 from slosh_tuner.evaluation import LinearEvaluation, evaluate_linear, make_problem
 from slosh_tuner.refinement import RefinementSettings, refine
-from slosh_tuner.search import HistoryEntry, SearchSettings, random_search
+from slosh_tuner.search import HistoryEntry, SearchResult, SearchSettings, random_search
 from slosh_tuner.verification import (
     ScenarioReport,
     VerificationSettings,
@@ -76,6 +76,8 @@ class TuneRequest:
     strict: bool = False
     refine_evaluations: int = 0
     skip_refinement: bool = False
+    return_candidates: bool = False
+    """Keep every linear candidate in :attr:`TuneResult.search` (for plots)."""
 
 
 def initial_box(config: ModelConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -203,6 +205,8 @@ class TuneResult:
     stop_reason: str
     verified_candidates: int = 0
     timings: dict[str, float] = field(default_factory=dict)
+    search: SearchResult | None = None
+    """The box search itself (every candidate with ``return_candidates``)."""
 
     @property
     def gains(self) -> dict[str, float] | None:
@@ -276,7 +280,8 @@ def tune(request: TuneRequest, config: ModelConfig | None = None, *,
     paper_linear = Report.from_linear(evaluate_linear(problem, paper[None]))
     settings = search_settings or SearchSettings(
         max_evaluations=request.max_evaluations or DEFAULT_MAX_EVALUATIONS,
-        time_budget=budget, slowest_of_interest=max(paper_linear.settling_time, 1.0))
+        time_budget=budget, slowest_of_interest=max(paper_linear.settling_time, 1.0),
+        record_candidates=request.return_candidates)
 
     search = random_search(problem, lower, upper, np.random.default_rng(request.seed),
                            settings, progress=progress, should_stop=should_stop)
@@ -286,7 +291,7 @@ def tune(request: TuneRequest, config: ModelConfig | None = None, *,
         f'{search.stop_reason} ({search.elapsed:.2f} s)')
     common = dict(evaluations=search.evaluations,
                   feasible_evaluations=search.feasible_evaluations, history=search.history,
-                  stop_reason=search.stop_reason, timings=timings)
+                  stop_reason=search.stop_reason, timings=timings, search=search)
     if search.best_f is None:
         return TuneResult(False, 'no feasible gains found on the linear model: widen the box '
                           'or raise the budget', None, Report.not_run('no_feasible_point'),

@@ -76,7 +76,8 @@ def request_from_msg(msg: TunePID.Request) -> tuple[TuneRequest | None, str]:
                           skip_nonlinear_verification=bool(msg.skip_nonlinear_verification),
                           strict=bool(msg.strict),
                           refine_evaluations=int(msg.refine_evaluations),
-                          skip_refinement=bool(msg.skip_refinement), **fields)
+                          skip_refinement=bool(msg.skip_refinement),
+                          return_candidates=bool(msg.return_candidates), **fields)
     reason = check_request(request)
     return (None, reason) if reason else (request, '')
 
@@ -165,6 +166,13 @@ class TunerNode(Node):
         response.evaluations = result.evaluations
         response.feasible_evaluations = result.feasible_evaluations
         response.elapsed = result.elapsed
+        if request.return_candidates and result.search is not None:
+            search = result.search
+            response.candidates = search.candidates_f.ravel().tolist()
+            response.candidates_feasible = search.candidates_feasible.tolist()
+            response.candidates_settling_time = search.candidates_settling_time.tolist()
+            response.history_evaluations = [h.evaluations for h in search.history]
+            response.history_best_settling_time = [h.best_settling_time for h in search.history]
         if result.f is not None:
             f1, f2, f3 = result.f
             response.f1, response.f2, response.f3 = f1, f2, f3

@@ -56,6 +56,8 @@ class SearchSettings:
     """s: constraint (e) is evaluated only for candidates at least this fast (the design uses
     the paper's linear settling time: slower gains are of no use), see
     :func:`slosh_tuner.evaluation.evaluate_linear`."""
+    record_candidates: bool = False
+    """Keep every candidate with its verdict (:attr:`SearchResult.candidates_f`), for plots."""
 
 
 @dataclass
@@ -85,6 +87,10 @@ class SearchResult:
     history: list[HistoryEntry] = field(default_factory=list)
     stop_reason: str = ''
     elapsed: float = 0.0
+    candidates_f: np.ndarray = field(default_factory=lambda: np.empty((0, 3)))
+    """(N, 3) every candidate in evaluation order, with ``record_candidates`` (else empty)."""
+    candidates_feasible: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=bool))
+    candidates_settling_time: np.ndarray = field(default_factory=lambda: np.empty(0))
 
 
 Evaluator = Callable[[np.ndarray, float], tuple[np.ndarray, np.ndarray]]
@@ -131,6 +137,7 @@ def random_search(problem: DesignProblem | Evaluator, lower: np.ndarray, upper: 
     archive_f = np.empty((0, 3))
     archive_t = np.empty(0)
     history: list[HistoryEntry] = []
+    recorded: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
     stop_reason = ''
     while True:
         if evaluations >= settings.max_evaluations:
@@ -152,6 +159,8 @@ def random_search(problem: DesignProblem | Evaluator, lower: np.ndarray, upper: 
         feasible, settling = evaluate(points, threshold)
         evaluations += count
         feasible_count += int(feasible.sum())
+        if settings.record_candidates:
+            recorded.append((points, feasible, settling))
         if np.any(feasible):
             archive_f = np.concatenate([archive_f, points[feasible]])
             archive_t = np.concatenate([archive_t, settling[feasible]])
@@ -180,7 +189,12 @@ def random_search(problem: DesignProblem | Evaluator, lower: np.ndarray, upper: 
         history.append(entry)
         if progress is not None:
             progress(entry)
+    candidates = ({'candidates_f': np.concatenate([r[0] for r in recorded]),
+                   'candidates_feasible': np.concatenate([r[1] for r in recorded]),
+                   'candidates_settling_time': np.concatenate([r[2] for r in recorded])}
+                  if recorded else {})
     return SearchResult(best_f=best_f, best_settling_time=best_time, evaluations=evaluations,
                         feasible_evaluations=feasible_count, archive_f=archive_f,
                         archive_settling_time=archive_t, history=history,
-                        stop_reason=stop_reason, elapsed=time.perf_counter() - start)
+                        stop_reason=stop_reason, elapsed=time.perf_counter() - start,
+                        **candidates)

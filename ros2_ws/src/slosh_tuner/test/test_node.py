@@ -149,12 +149,21 @@ def test_a_concurrent_request_is_refused(caller, wait_for):
     assert first.result().success, first.result().message
 
 
-def test_client_prints_the_table(caller, launch, wait_for):
+def test_client_prints_the_table(caller, launch, wait_for, tmp_path):
+    plot = tmp_path / 'tuning.png'
     process = launch('slosh-tune', '--seed', '1', '--max-evaluations', '400',
-                     '--skip-nonlinear', '--timeout', '60')
+                     '--skip-nonlinear', '--timeout', '60', '--plot', str(plot))
     wait_for(lambda: not process.running(), 90.0, 'slosh-tune to exit')
     text = process.log_text()
     assert process.returncode == 0, text
     for expected in ('p = f1', 'i = f3', 'd = f2', 'settling time', 'eta margin', 'paper',
                      'evaluations 400'):
         assert expected in text, text
+    # --plot: the search's PNG, at the size slosh_tuner.search_plot promises.
+    from PIL import Image
+
+    from slosh_tuner.search_plot import PLOT_DPI, PLOT_SIZE
+    assert f'plot: {plot}' in text
+    with Image.open(plot) as image:
+        assert image.format == 'PNG'
+        assert image.size == (round(PLOT_SIZE[0] * PLOT_DPI), round(PLOT_SIZE[1] * PLOT_DPI))
