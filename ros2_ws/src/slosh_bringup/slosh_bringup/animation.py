@@ -4,8 +4,9 @@ Left, the whole arm in the vertical plane to scale (links, grasp point, tank); r
 close-up of the tank to scale, in metres from the grasp point: its walls and rim, the liquid
 up to its free surface at angle ``q_p`` (blue, amber near the limit, red once
 ``|eta| >= eta_c``), and under it a bar of ``|eta| / eta_c``. The title line gives the plant
-time and the phase. Matplotlib draws the axes once and, per frame, only what moves (blitting
-on the Agg canvas); its animation writers encode the frames: Pillow for the GIF, and ffmpeg
+time, the phase and SPILLING while it spills. Matplotlib draws the still part once (again
+when the phase changes) and, per frame, only what moves (blitting on the Agg canvas); its
+animation writers encode the frames: Pillow for the GIF, and ffmpeg
 for an MP4 beside it when ffmpeg is installed.
 """
 
@@ -90,14 +91,24 @@ class PourFigure:
         (self.rim,) = tank.plot([], [], 's', color='black', markersize=3)
         (self.grasp_close,) = tank.plot([0.0], [0.0], '+', color='black', markersize=8)
         self.bar = bar.barh([0.5], [0.0], height=0.8, color=calm)[0]
-        self.title = self.figure.text(0.5, 0.95, '', ha='center', va='center', fontsize=9)
+        self.figure.text(0.03, 0.95, 'plant time', ha='left', va='center', fontsize=9)
+        self.clock = self.figure.text(0.20, 0.95, '', ha='right', va='center', fontsize=9)
+        self.state = self.figure.text(0.25, 0.95, '', ha='left', va='center', fontsize=9)
         self.moving = [self.links, self.grasp, self.arm_tank, self.liquid, self.surface,
-                       self.walls, self.rim, self.grasp_close, self.bar, self.title]
+                       self.walls, self.rim, self.grasp_close, self.bar, self.clock]
         for artist in self.moving:
             artist.set_animated(True)
+        self._background = None
+        self._grasp_point = np.zeros(2)
+
+    def _set_state(self, text: str) -> None:
+        """Redraw the still part of the frame when the phase or spill text changes (rare)."""
+        if self._background is not None and text == self.state.get_text():
+            return
+        self.state.set_text(text)
+        self.state.set_color('red' if 'SPILLING' in text else 'black')
         self.figure.canvas.draw()
         self._background = self.figure.canvas.copy_from_bbox(self.figure.bbox)
-        self._grasp_point = np.zeros(2)
 
     def show(self, t: float, q: Sequence[float], eta: float, phase: int) -> None:
         """Draw plant time ``t``, joints ``q = (q1, q2, q_t)`` and ``eta`` on the canvas."""
@@ -117,9 +128,9 @@ class PourFigure:
         self.rim.set_data(tank[[0, 3], 0], tank[[0, 3], 1])
         self.bar.set_width(min(ratio, 1.25))
         self.bar.set_color(color)
-        state = 'SPILLING' if ratio >= 1.0 else f'eta {eta:+.3f} rad'
-        self.title.set_text(f'plant time {t:6.2f} s   {PHASE_NAMES.get(int(phase), "?")}   '
-                            f'{state}')
+        self._set_state(f'{PHASE_NAMES.get(int(phase), "?")}'
+                        f'{"   SPILLING" if ratio >= 1.0 else ""}')
+        self.clock.set_text(f'{t:.2f} s')
         canvas = self.figure.canvas
         canvas.restore_region(self._background)
         for artist in self.moving:
@@ -152,13 +163,30 @@ class _CanvasFrames:
 
 
 class _GifWriter(_CanvasFrames, animation.PillowWriter):
-    """PillowWriter fed from the canvas; frames are kept as palette images (a third the size)."""
+    """PillowWriter fed from the canvas, every frame mapped onto one shared palette.
+
+    One palette for all frames keeps them a third of the RGB size in memory and lets Pillow
+    compare frames without converting them back (the GIF stores only what changed).
+    """
+
+    palette: Image.Image | None = None
+    """Set before the first frame (:func:`_palette`)."""
 
     def grab_frame(self, **savefig_kwargs) -> None:
         frame = Image.frombuffer('RGBA', self.fig.canvas.get_width_height(),
-                                 self._canvas_rgba(), 'raw', 'RGBA', 0, 1)
-        self._frames.append(frame.convert('RGB').quantize(colors=255,
-                                                          method=Image.Quantize.FASTOCTREE))
+                                 self._canvas_rgba(), 'raw', 'RGBA', 0, 1).convert('RGB')
+        self._frames.append(frame.quantize(palette=self.palette, dither=Image.Dither.NONE))
+
+
+def _palette(frame: PourFigure, t: float, q: Sequence[float]) -> Image.Image:
+    """Return a 255-colour palette covering the liquid from calm to spilling (five frames)."""
+    width, height = frame.figure.canvas.get_width_height()
+    ratios = (0.0, 0.5, 0.8, 0.95, 1.2)
+    strip = Image.new('RGB', (width, height * len(ratios)))
+    for k, ratio in enumerate(ratios):
+        frame.show(t, q, ratio * frame.critical_angle, 1)
+        strip.paste(Image.fromarray(frame.rgb()), (0, k * height))
+    return strip.quantize(colors=255, method=Image.Quantize.FASTOCTREE)
 
 
 class _Mp4Writer(_CanvasFrames, animation.FFMpegWriter):
@@ -205,6 +233,7 @@ def write_animation(track: Track, system: PouringSystem, critical_angle: float,
         writers.append((_Mp4Writer(fps=FRAME_RATE), path.with_suffix('.mp4')))
     frame = PourFigure(system, critical_angle)
     try:
+        writers[0][0].palette = _palette(frame, track.t[0], track.q[0])
         for writer, target in writers:
             writer.setup(frame.figure, str(target), dpi=DPI)
         for k in range(len(track)):

@@ -3,8 +3,9 @@
 :class:`LiveView` starts the SDK's server (protocol ``foxglove.websocket.v1``) on
 ``127.0.0.1`` unless another host is given explicitly, advertises ``/slosh/scene`` and
 ``/slosh/signals`` (:mod:`slosh_bringup.scene`), and takes samples through :meth:`submit`,
-which never blocks: a worker thread encodes and sends them, and when it falls behind the
-oldest waiting samples are dropped. So the caller's loop keeps its pace whatever the
+which never blocks: a worker thread decodes (a sample may come as a function that makes
+it), encodes and sends them, and when it falls behind the oldest waiting samples are
+dropped. So the caller's loop keeps its pace whatever the
 clients do. It runs in the pour's process, never in the plant or the controller.
 """
 
@@ -12,7 +13,7 @@ from __future__ import annotations
 
 import queue
 import threading
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import foxglove
 from foxglove.messages import SceneUpdate
@@ -75,7 +76,11 @@ class LiveView:
         """Samples sent so far."""
         self.dropped = 0
         """Samples dropped because the worker was behind."""
-        self._queue: queue.Queue[Sample | None] = queue.Queue(QUEUE_SIZE)
+        self.errors = 0
+        """Samples that failed to decode or encode (:attr:`last_error` says why)."""
+        self.last_error = ''
+        self._queue: queue.Queue[Sample | Callable[[], Sample | None] | None] = queue.Queue(
+            QUEUE_SIZE)
         self._worker = threading.Thread(target=self._run, name='slosh-live', daemon=True)
         self._worker.start()
 
@@ -90,8 +95,12 @@ class LiveView:
         host = f'[{self.host}]' if ':' in self.host else self.host
         return f'ws://{host}:{self.port}'
 
-    def submit(self, sample: Sample) -> None:
-        """Queue one instant for the clients; never blocks (drops the oldest when full)."""
+    def submit(self, sample: Sample | Callable[[], Sample | None]) -> None:
+        """Queue one instant for the clients; never blocks (drops the oldest when full).
+
+        ``sample`` may be a function returning the Sample (or None to skip it): it runs on
+        the worker's thread, so the caller does not pay for the decoding.
+        """
         while True:
             try:
                 self._queue.put_nowait(sample)
@@ -108,12 +117,23 @@ class LiveView:
             sample = self._queue.get()
             if sample is None:
                 return
-            encoded = encode(sample, self.system, self.critical_angle, self.torque_limits)
-            if encoded is None:
-                continue
-            self.scene.log(encoded.scene, log_time=encoded.plant_time_ns)
-            self.signals.log(encoded.signals, log_time=encoded.plant_time_ns)
-            self.sent += 1
+            try:
+                self._send(sample)
+            except Exception as error:  # noqa: BLE001 - one bad sample must not end the view
+                self.errors += 1
+                self.last_error = repr(error)
+
+    def _send(self, sample: Sample | Callable[[], Sample | None]) -> None:
+        if callable(sample):
+            sample = sample()
+            if sample is None:
+                return
+        encoded = encode(sample, self.system, self.critical_angle, self.torque_limits)
+        if encoded is None:
+            return
+        self.scene.log(encoded.scene, log_time=encoded.plant_time_ns)
+        self.signals.log(encoded.signals, log_time=encoded.plant_time_ns)
+        self.sent += 1
 
     def close(self) -> None:
         """Send what is queued, stop the worker and the server."""

@@ -94,6 +94,16 @@ def build_parser() -> argparse.ArgumentParser:
                                  f'SLOSH_{node.upper()}_EXECUTABLE)')
     parser.add_argument('--executor', choices=('events', 'single'), default='events',
                         help="rclpy executor of the orchestrator's node")
+    parser.add_argument('--no-animation', action='store_true',
+                        help='skip figures/pour.gif (the animation of the pour)')
+    parser.add_argument('--live', action='store_true',
+                        help='stream the 3D scene and signals to Foxglove while the pour runs '
+                             '(a WebSocket server in this process)')
+    parser.add_argument('--live-host', default='127.0.0.1', metavar='ADDRESS',
+                        help='address the live server binds; anything but loopback opens it '
+                             'to the network (explicit opt-in)')
+    parser.add_argument('--live-port', type=int, default=8765, metavar='PORT',
+                        help='TCP port of the live server (0: any free port)')
     return parser
 
 
@@ -162,6 +172,7 @@ class Pour:
         self.recorder: Any = None
         self.records: list[Any] = []
         self.mcap_written = False
+        self.live: Any = None
 
     # -- set-up ------------------------------------------------------------------------------
     def start(self) -> None:
@@ -241,6 +252,8 @@ class Pour:
 
         timeout = self.args.startup_timeout
         wait_until_ready(self.session, requirements, self.processes, timeout, ready)
+        if self.args.live:
+            self.start_live()
         self.recorder.subscribe()
         seen = self.recorder.seen
         first = [Requirement('slosh_plant_sim', f'first {t} message',
@@ -252,6 +265,21 @@ class Pour:
         step_line(f'every node is up after {time.monotonic() - self.wall_start:.1f} s; '
                   f'plant time {self.recorder.plant_time:.3f} s; recording with '
                   f'{self.recorder.reliability}')
+
+    def start_live(self) -> None:
+        """Start the Foxglove server and feed it from the recorder (``--live``)."""
+        from slosh_bringup.live import LiveView
+        from slosh_bringup.live_feed import LiveFeed
+        from slosh_model.parameters import load_config
+        config = load_config()
+        self.live = LiveView(config.system, config.design.critical_angle,
+                             config.design.torque_limits, host=self.args.live_host,
+                             port=self.args.live_port)
+        self.recorder.on_plant_time = LiveFeed(self.live).on_plant_time
+        exposed = '' if self.args.live_host in ('127.0.0.1', 'localhost', '::1') else (
+            ' (NOT loopback: reachable from the network)')
+        step_line(f'live view: {self.live.url}{exposed}; in Foxglove: Open connection, '
+                  'Foxglove WebSocket, this URL; layout docs/foxglove/slosh-layout.json')
 
     # -- the run -----------------------------------------------------------------------------
     def run_scenario(self) -> None:
@@ -267,21 +295,38 @@ class Pour:
         self.records = run_scenario(self.clients, self.recorder, Watchdog(self.processes),
                                     options)
 
-    def write_recording(self) -> dict[str, int]:
+    def write_recording(self, extra_channels: Any = ()) -> dict[str, int]:
         """Write ``recording.mcap`` (once) and return the messages per topic."""
-        counts = self.recorder.write_mcap(self.out / 'recording.mcap')
+        counts = self.recorder.write_mcap(self.out / 'recording.mcap', extra_channels)
         self.mcap_written = True
         return counts
+
+    def _write_animation(self, series: Any, config: Any) -> dict[str, Any] | None:
+        """Write ``figures/pour.gif`` (an MP4 too with ffmpeg); return what the summary says."""
+        from slosh_bringup.animation import FRAME_RATE, write_animation
+        from slosh_bringup.track import track_of_series
+        track = track_of_series(series, FRAME_RATE)
+        if len(track) == 0:
+            step_line('no joint state recorded: no animation')
+            return None
+        step_line(f'drawing the animation ({len(track)} frames)')
+        began = time.monotonic()
+        paths = write_animation(track, config.system, config.design.critical_angle,
+                                self.figures_dir / 'pour.gif')
+        return {'files': [p.name for p in paths], 'frames': len(track),
+                'frame_rate': FRAME_RATE, 'plant_start': float(track.t[0]),
+                'plant_end': float(track.t[-1]), 'seconds': time.monotonic() - began,
+                'bytes': {p.name: p.stat().st_size for p in paths}}
 
     def evaluate(self) -> int:
         """Write the recording, figures and summary; print the table; return the exit code."""
         from slosh_bringup.analysis import phase_metrics, phase_windows, series_from_recorder
         from slosh_bringup.figures import write_figures
+        from slosh_bringup.scene import SCENE_RATE, recorded_channels
         from slosh_bringup.summary import format_table, write_summary
+        from slosh_bringup.track import track_of_series
         from slosh_model.parameters import load_config
 
-        step_line('writing recording.mcap')
-        counts = self.write_recording()
         config = load_config()
         eta_c = float(config.design.critical_angle)
         by_name = {r.name: r for r in self.records}
@@ -290,6 +335,10 @@ class Pour:
         limits = [float(v) for v in in_force.get('torque_limits')
                   or config.design.torque_limits]
         series = series_from_recorder(self.recorder)
+        step_line('writing recording.mcap')
+        scene = recorded_channels(track_of_series(series, SCENE_RATE), config.system, eta_c,
+                                  limits, self.recorder.wall_time_ns)
+        counts = self.write_recording(scene)
         windows = phase_windows(series, self.records, eta_c)
         phases = {w.name: phase_metrics(series, w, eta_c, limits,
                                         by_name[w.name].details if w.name in by_name else None)
@@ -297,6 +346,7 @@ class Pour:
         step_line('drawing the figures')
         figures = write_figures(series, windows, self.figures_dir, eta_c, limits,
                                 (config.system.l1, config.system.l2))
+        animation = None if self.args.no_animation else self._write_animation(series, config)
         paper = self._paper_gains()
         spilled = any(p['spilled'] for p in phases.values())
         held = all(p['constraints_held'] for p in phases.values())
@@ -336,12 +386,16 @@ class Pour:
                           'reliability': self.recorder.reliability},
             'joint_names': series.joint_names,
             'figures': [p.name for p in figures],
+            'animation': animation,
+            'live': None if self.live is None else {
+                'url': self.live.url, 'sent': self.live.sent, 'dropped': self.live.dropped,
+                'errors': self.live.errors},
             'wall_time': time.monotonic() - self.wall_start,
         }
         path = write_summary(summary, self.out / 'summary.json')
         print(format_table(json.loads(path.read_text())))
-        print(f'outputs: {self.out} (summary.json, recording.mcap, {len(figures)} figures, '
-              'logs/)')
+        print(f'outputs: {self.out} (summary.json, recording.mcap, {len(figures)} figures'
+              f'{", pour.gif" if animation else ""}, logs/)')
         return EXIT_PASS if summary['passed'] else EXIT_CONSTRAINTS
 
     def _paper_gains(self) -> dict[str, Any] | None:
@@ -369,6 +423,12 @@ class Pour:
                     step_line('wrote the partial recording.mcap')
                 except Exception as error:  # noqa: BLE001 - best effort while failing
                     step_line(f'could not write the partial recording: {error!r}')
+        if self.live is not None:
+            try:
+                self.live.close()
+            except Exception as error:  # noqa: BLE001 - keep stopping the rest
+                step_line(f'stopping the live view failed: {error!r}')
+            self.live = None
         if self.session is not None:
             try:
                 self.session.close()
@@ -430,6 +490,8 @@ def main(argv: list[str] | None = None) -> int:
         build_parser().error('--seed must be >= 0')
     if args.hold_time < 0:
         build_parser().error('--hold-time must be >= 0')
+    if not 0 <= args.live_port <= 65535:
+        build_parser().error('--live-port must lie in [0, 65535]')
     return run(args)
 
 

@@ -19,11 +19,12 @@ import importlib
 import struct
 import threading
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from mcap.writer import CompressionType, Writer
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -115,6 +116,11 @@ class Recorder:
         """Messages received per topic, kept or not."""
         self.latest_plant_time_ns: int | None = None
         self.latest_plant_time_wall = time.monotonic()
+        self.latest: dict[str, bytes] = {}
+        """The last CDR message of each topic, kept or not."""
+        self.on_plant_time: Callable[[int, dict[str, bytes]], None] | None = None
+        """Called (on the executor's thread) with each new /joint_states stamp (ns) and
+        :attr:`latest`; it must return at once (the live view queues and leaves)."""
         self._recording = False
         self._lock = threading.Lock()
         self._subscriptions: list[Any] = []
@@ -134,8 +140,11 @@ class Recorder:
         store = self.messages[topic]
         seen = self.seen
 
+        latest = self.latest
+
         def on_message(data: bytes) -> None:
             seen[topic] += 1
+            latest[topic] = data
             if self._recording:
                 store.append((time.time_ns(), data))
         return on_message
@@ -144,9 +153,12 @@ class Recorder:
         received = time.time_ns()
         stamp = stamp_ns(data)
         self.seen['/joint_states'] += 1
+        self.latest['/joint_states'] = data
         if stamp != self.latest_plant_time_ns:
             self.latest_plant_time_ns = stamp
             self.latest_plant_time_wall = time.monotonic()
+            if self.on_plant_time is not None:
+                self.on_plant_time(stamp, self.latest)
         if self._recording:
             self.messages['/joint_states'].append((received, data))
 
@@ -168,21 +180,45 @@ class Recorder:
         """Return the number of messages kept per topic."""
         return {name: len(kept) for name, kept in self.messages.items()}
 
+    def wall_time_ns(self, plant_time_ns: np.ndarray) -> np.ndarray:
+        """Return when (receive time, ns) the kept /joint_states reached each plant time (ns).
+
+        Interpolated between the kept joint states, held at the ends: the log time of a
+        message derived from the plant state, so it plays in step with the recorded topics.
+        """
+        kept = list(self.messages['/joint_states'])
+        if not kept:
+            return np.asarray(plant_time_ns, dtype=np.int64)
+        stamps = np.array([stamp_ns(d) for _, d in kept], dtype=float)
+        received = np.array([t for t, _ in kept], dtype=float)
+        order = np.argsort(stamps, kind='stable')
+        return np.interp(np.asarray(plant_time_ns, dtype=float), stamps[order],
+                         received[order]).round().astype(np.int64)
+
     # -- output ------------------------------------------------------------------------------
-    def _ordered(self) -> Iterator[tuple[int, int, str, bytes]]:
-        """Yield (log time, sequence, topic, data) in log-time order over every topic."""
-        streams = [[(t, k, topic.name, d)
+    def _ordered(self, extra_channels: Sequence[Any] = ()
+                 ) -> Iterator[tuple[int, int, str, bytes, int | None]]:
+        """Yield (log time, sequence, topic, data, publish time or None) in log-time order."""
+        streams = [[(t, k, topic.name, d, None)
                     for k, (t, d) in enumerate(list(self.messages[topic.name]))]
                    for topic in self.topics]
-        return heapq.merge(*streams)
+        streams += [[(t, k, channel.topic, d, p) for k, (t, p, d) in enumerate(channel.messages)]
+                    for channel in extra_channels]
+        return heapq.merge(*streams, key=lambda m: m[:2])
 
-    def write_mcap(self, path: str | Path) -> dict[str, int]:
+    def write_mcap(self, path: str | Path, extra_channels: Sequence[Any] = ()
+                   ) -> dict[str, int]:
         """Write every kept message to an MCAP file (ROS 2 profile, ``ros2msg`` + ``cdr``).
 
         Parameters
         ----------
         path : path-like
             The output file.
+        extra_channels : sequence, optional
+            Channels made after the run (the 3D scene), each with ``topic``, ``schema_name``,
+            ``schema_encoding``, ``schema_data``, ``message_encoding`` and ``messages``, a
+            list of (log time, publish time, data) in log-time order
+            (:class:`slosh_bringup.scene.RecordedChannel`).
 
         Returns
         -------
@@ -190,7 +226,7 @@ class Recorder:
             Messages written per topic.
         """
         stamped = {t.name: t.stamped for t in self.topics}
-        written = {t.name: 0 for t in self.topics}
+        written = {t.name: 0 for t in self.topics} | {c.topic: 0 for c in extra_channels}
         with open(path, 'wb') as stream:
             writer = Writer(stream, compression=CompressionType.ZSTD)
             writer.start(profile='ros2', library='slosh_bringup recorder')
@@ -202,8 +238,16 @@ class Recorder:
                 channels[topic.name] = writer.register_channel(
                     topic=topic.name, message_encoding='cdr', schema_id=schema,
                     metadata={'offered_qos_reliability': self.reliability.get(topic.name, '')})
-            for log_time, sequence, name, data in self._ordered():
-                publish_time = stamp_ns(data) if stamped[name] else log_time
+            for channel in extra_channels:
+                schema = writer.register_schema(name=channel.schema_name,
+                                                encoding=channel.schema_encoding,
+                                                data=channel.schema_data)
+                channels[channel.topic] = writer.register_channel(
+                    topic=channel.topic, message_encoding=channel.message_encoding,
+                    schema_id=schema)
+            for log_time, sequence, name, data, publish_time in self._ordered(extra_channels):
+                if publish_time is None:
+                    publish_time = stamp_ns(data) if stamped[name] else log_time
                 writer.add_message(channel_id=channels[name], log_time=log_time, data=data,
                                    publish_time=publish_time, sequence=sequence)
                 written[name] += 1

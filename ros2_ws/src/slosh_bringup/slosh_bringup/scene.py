@@ -44,8 +44,8 @@ from slosh_bringup.track import Sample, Track
 from slosh_model.parameters import PouringSystem
 
 __all__ = ['FRAME_ID', 'SCENE_RATE', 'SCENE_TOPIC', 'SIGNALS_SCHEMA', 'SIGNALS_TOPIC',
-           'EncodedSample', 'encode', 'encoded_track', 'scene_decoder', 'scene_update',
-           'signals']
+           'EncodedSample', 'RecordedChannel', 'encode', 'encoded_track', 'recorded_channels',
+           'scene_decoder', 'scene_update', 'signals']
 
 SCENE_TOPIC = '/slosh/scene'
 SIGNALS_TOPIC = '/slosh/signals'
@@ -179,6 +179,54 @@ def encoded_track(track: Track, system: PouringSystem, critical_angle: float,
         encoded = encode(track.sample(k), system, critical_angle, torque_limits)
         if encoded is not None:
             yield encoded
+
+
+@dataclass(frozen=True)
+class RecordedChannel:
+    """An MCAP channel made after the run: schema, encoding and (log, publish time, data)."""
+
+    topic: str
+    schema_name: str
+    schema_encoding: str
+    schema_data: bytes
+    message_encoding: str
+    messages: list[tuple[int, int, bytes]]
+
+
+def recorded_channels(track: Track, system: PouringSystem, critical_angle: float,
+                      torque_limits: Sequence[float],
+                      wall_time_ns: Callable[[np.ndarray], np.ndarray]
+                      ) -> list[RecordedChannel]:
+    """Return ``/slosh/scene`` and ``/slosh/signals`` of a recorded pour, for its MCAP file.
+
+    Parameters
+    ----------
+    track : Track
+        The pour at :data:`SCENE_RATE`.
+    system, critical_angle, torque_limits
+        The description, eta_c (rad) and u_p,i (N m).
+    wall_time_ns : callable
+        Plant time (ns) to the recording's log time (ns), so the scene plays in step with the
+        recorded topics (``Recorder.wall_time_ns``).
+
+    Returns
+    -------
+    list of RecordedChannel
+        The scene (protobuf ``foxglove.SceneUpdate``) and the signals (JSON); publish time
+        is the plant time.
+    """
+    samples = list(encoded_track(track, system, critical_angle, torque_limits))
+    plant = np.array([s.plant_time_ns for s in samples], dtype=np.int64)
+    logged = ([int(t) for t in np.maximum.accumulate(wall_time_ns(plant))] if len(samples)
+              else [])
+    schema = SceneUpdate.get_schema()
+    return [
+        RecordedChannel(SCENE_TOPIC, schema.name, schema.encoding, schema.data, 'protobuf',
+                        [(t, s.plant_time_ns, s.scene) for t, s in zip(logged, samples)]),
+        RecordedChannel(SIGNALS_TOPIC, SIGNALS_SCHEMA['title'], 'jsonschema',
+                        json.dumps(SIGNALS_SCHEMA).encode(), 'json',
+                        [(t, s.plant_time_ns, s.signals) for t, s in zip(logged, samples)]),
+    ]
 
 
 def scene_decoder(schema_data: bytes, name: str = 'foxglove.SceneUpdate'

@@ -16,6 +16,7 @@ import signal
 import sys
 import time
 import uuid
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -110,7 +111,7 @@ def _check_recording(path: Path, summary: dict) -> None:
     with open(path, 'rb') as stream:
         reader = make_reader(stream, decoder_factories=[DecoderFactory()])
         assert reader.get_header().profile == 'ros2'
-        for schema, channel, message, msg in reader.iter_decoded_messages():
+        for schema, channel, message, msg in reader.iter_decoded_messages(topics=TOPICS):
             assert (schema.encoding, channel.message_encoding) == ('ros2msg', 'cdr')
             counts[channel.topic] += 1
             if channel.topic == '/joint_states':
@@ -119,7 +120,8 @@ def _check_recording(path: Path, summary: dict) -> None:
                 assert message.publish_time == stamp
                 stamps.append(stamp * 1e-9)
     assert names == {tuple(JOINT_NAMES)}, f'recorded joint names {names}'
-    assert counts == summary['recording']['messages'], (counts, summary['recording'])
+    assert counts == {t: summary['recording']['messages'][t] for t in TOPICS}, (
+        counts, summary['recording'])
     steps = round((max(stamps) - min(stamps)) / 1e-3) + 1
     unique = len(set(stamps))
     # Lockstep: one state per 1 ms step (a republished state while the plant waits repeats a
@@ -128,6 +130,48 @@ def _check_recording(path: Path, summary: dict) -> None:
     assert counts['/joint_states'] <= 1.02 * steps + 50
     for topic in TOPICS[1:]:
         assert counts[topic] >= 0.97 * counts['/joint_states'], (topic, counts)
+
+
+def _check_scene(path: Path, summary: dict) -> float:
+    """Check /slosh/scene (foxglove.SceneUpdate at 50 Hz of plant time); return the span, s."""
+    from mcap.reader import make_reader
+
+    from slosh_bringup.scene import SCENE_RATE, SCENE_TOPIC, scene_decoder
+    with open(path, 'rb') as stream:
+        reader = make_reader(stream)
+        info = reader.get_summary()
+        channel = next(c for c in info.channels.values() if c.topic == SCENE_TOPIC)
+        schema = info.schemas[channel.schema_id]
+        assert (schema.name, schema.encoding, channel.message_encoding) == (
+            'foxglove.SceneUpdate', 'protobuf', 'protobuf')
+        decode = scene_decoder(schema.data)
+        stamps = [m.publish_time for _, _, m in reader.iter_messages(topics=['/joint_states'])]
+        scenes = [(m.publish_time, decode(m.data))
+                  for _, _, m in reader.iter_messages(topics=[SCENE_TOPIC])]
+    span = (max(stamps) - min(stamps)) * 1e-9
+    assert abs(len(scenes) - (span * SCENE_RATE + 1)) <= 1, (len(scenes), span)
+    assert summary['recording']['messages'][SCENE_TOPIC] == len(scenes)
+    assert np.diff([t for t, _ in scenes]) == pytest.approx(1e9 / SCENE_RATE, abs=1)
+    for _, scene in scenes[::100]:
+        assert {e['id'] for e in scene['entities']} == {'arm', 'tank', 'liquid'}
+    return span
+
+
+def _check_animation(out: Path, summary: dict, span: float) -> None:
+    """Check figures/pour.gif: 25 fps of the recorded plant time, at most 8 MB."""
+    from PIL import Image
+
+    from slosh_bringup.animation import FRAME_RATE
+    gif = out / 'figures' / 'pour.gif'
+    with Image.open(gif) as image:
+        frames = image.n_frames
+        first = np.asarray(image.convert('RGB'))
+        image.seek(frames // 2)
+        middle = np.asarray(image.convert('RGB'))
+    assert abs(frames - (span * FRAME_RATE + 1)) <= 1, (frames, span)
+    assert summary['animation']['frames'] == frames
+    assert gif.stat().st_size <= 8_000_000
+    assert np.abs(first.astype(int) - middle).max() > 100, 'the animation does not move'
 
 
 def _check_summary(summary: dict, tuned: bool) -> None:
@@ -172,6 +216,11 @@ def _check_run(out: Path, code: int, log: str, tuned: bool) -> dict:
     for figure in figures:
         _check_png(figure)
     _check_recording(out / 'recording.mcap', summary)
+    span = _check_scene(out / 'recording.mcap', summary)
+    if summary['animation'] is None:
+        assert not (out / 'figures' / 'pour.gif').exists()
+    else:
+        _check_animation(out, summary, span)
     for node in ('slosh_plant_sim', 'slosh_controller', 'slosh_tuner'):
         assert (out / 'logs' / f'{node}.log').is_file(), node
     assert 'verdict' in log and 'PASS' in log
@@ -179,23 +228,44 @@ def _check_run(out: Path, code: int, log: str, tuned: bool) -> dict:
     return summary
 
 
+def _watch_live(process: ManagedProcess) -> Future:
+    """Connect a Foxglove WebSocket client to the pour's live view; ≥ 20 scene messages."""
+    from slosh_bringup.foxglove_client import receive
+
+    def watch():
+        pattern = re.compile(r'live view: (ws://127\.0\.0\.1:\d+)')
+        wait_until(lambda: pattern.search(process.log_text()) or not process.running(), 120.0,
+                   'the pour to print its live URL')
+        match = pattern.search(process.log_text())
+        assert match, process.log_text()[-3000:]
+        return receive(match.group(1), '/slosh/scene', 20, POUR_TIMEOUT)
+    return ThreadPoolExecutor(1).submit(watch)
+
+
 def test_pour_with_paper_gains(tmp_path: Path) -> None:
     token = uuid.uuid4().hex
     out = tmp_path / 'run'
     start = time.monotonic()
-    process = _start(_pour_argv(out, '--gains', *PAPER_PID), tmp_path, token)
+    process = _start(_pour_argv(out, '--gains', *PAPER_PID, '--live', '--live-port', '0'),
+                     tmp_path, token)
+    live = _watch_live(process)
     code = _finish(process, token, POUR_TIMEOUT)
-    _check_run(out, code, process.log_text(), tuned=False)
-    print(f'pour with --gains: {time.monotonic() - start:.1f} s wall')
+    summary = _check_run(out, code, process.log_text(), tuned=False)
+    assert live.result(timeout=30.0).received >= 20
+    assert summary['live']['sent'] >= 20 and summary['live']['errors'] == 0
+    print(f'pour with --gains: {time.monotonic() - start:.1f} s wall, of which '
+          f'{summary["animation"]["seconds"]:.1f} s for the {summary["animation"]["frames"]}'
+          f'-frame animation')
 
 
 def test_pour_with_tuning(tmp_path: Path) -> None:
     token = uuid.uuid4().hex
     out = tmp_path / 'run'
-    process = _start(_pour_argv(out, '--seed', '1'), tmp_path, token)
+    process = _start(_pour_argv(out, '--seed', '1', '--no-animation'), tmp_path, token)
     code = _finish(process, token, POUR_TIMEOUT)
     summary = _check_run(out, code, process.log_text(), tuned=True)
     assert summary['tuning']['applied'] is True
+    assert summary['animation'] is None
 
 
 def test_sigint_mid_run_stops_everything(tmp_path: Path) -> None:

@@ -2,17 +2,16 @@
 
 from __future__ import annotations
 
-import asyncio
 import json
 import math
 import socket
-import struct
 
 import numpy as np
 import pytest
 from PIL import Image
 
 from slosh_bringup.animation import FRAME_RATE, PourFigure, write_animation
+from slosh_bringup.foxglove_client import SUBPROTOCOLS, receive
 from slosh_bringup.live import LiveView
 from slosh_bringup.pour_geometry import SPILL_RGB, margin_color, pose
 from slosh_bringup.scene import (
@@ -191,44 +190,6 @@ def _non_loopback_address() -> str | None:
     return None if address.startswith('127.') or address == '0.0.0.0' else address
 
 
-SUBPROTOCOLS = ['foxglove.sdk.v1', 'foxglove.websocket.v1']
-"""The Foxglove WebSocket protocol: ``foxglove.sdk.v1`` is the name foxglove-sdk servers give
-the ``foxglove.websocket.v1`` protocol (same messages); a client offers both."""
-
-
-async def _subscribe_and_count(url: str, topic: str, wanted: int, feed, timeout: float) -> dict:
-    """Connect as a Foxglove WebSocket client, subscribe to ``topic``, count its messages."""
-    import websockets
-    async with websockets.connect(url, subprotocols=SUBPROTOCOLS,
-                                  open_timeout=timeout) as client:
-        assert client.subprotocol in SUBPROTOCOLS
-        channels: dict[str, dict] = {}
-        received = 0
-        subscribed = False
-        loop = asyncio.get_running_loop()
-        deadline = loop.time() + timeout
-        while received < wanted and loop.time() < deadline:
-            if subscribed and feed is not None:
-                feed()
-            try:
-                frame = await asyncio.wait_for(client.recv(), timeout=0.05)
-            except asyncio.TimeoutError:
-                continue
-            if isinstance(frame, str):
-                message = json.loads(frame)
-                if message.get('op') == 'advertise':
-                    channels.update({c['topic']: c for c in message['channels']})
-                    if topic in channels and not subscribed:
-                        await client.send(json.dumps({'op': 'subscribe', 'subscriptions': [
-                            {'id': 7, 'channelId': channels[topic]['id']}]}))
-                        subscribed = True
-            elif frame[0] == 0x01:  # Message Data: opcode, subscription id, timestamp, payload
-                subscription, _ = struct.unpack_from('<IQ', frame, 1)
-                assert subscription == 7
-                received += 1
-        return {'received': received, 'channels': channels}
-
-
 def test_live_view_streams_to_a_foxglove_client():
     track = resample(SCENE_RATE, **recorded_like(2.0))
     with LiveView(SYSTEM, ETA_C, LIMITS, port=0) as view:
@@ -240,11 +201,14 @@ def test_live_view_streams_to_a_foxglove_client():
             if k is not None:
                 view.submit(track.sample(k))
 
-        result = asyncio.run(_subscribe_and_count(view.url, SCENE_TOPIC, 20, feed, 20.0))
-    assert result['received'] >= 20
-    scene = result['channels'][SCENE_TOPIC]
+        seen = receive(view.url, SCENE_TOPIC, 20, 20.0, poll=feed)
+    assert seen.subprotocol in SUBPROTOCOLS
+    assert seen.received >= 20
+    scene = seen.channels[SCENE_TOPIC]
     assert (scene['encoding'], scene['schemaName']) == ('protobuf', 'foxglove.SceneUpdate')
-    assert result['channels'][SIGNALS_TOPIC]['encoding'] == 'json'
+    assert seen.channels[SIGNALS_TOPIC]['encoding'] == 'json'
+    entities = _decode()(seen.payloads[0])['entities']
+    assert {e['id'] for e in entities} == {'arm', 'tank', 'liquid'}
 
 
 def test_live_view_is_not_reachable_off_loopback_by_default():
@@ -253,10 +217,9 @@ def test_live_view_is_not_reachable_off_loopback_by_default():
         pytest.skip('this machine has no non-loopback IPv4 address to try')
     with LiveView(SYSTEM, ETA_C, LIMITS, port=0) as view:
         with pytest.raises(OSError):
-            asyncio.run(_subscribe_and_count(f'ws://{address}:{view.port}', SCENE_TOPIC, 1,
-                                             None, 5.0))
+            receive(f'ws://{address}:{view.port}', SCENE_TOPIC, 1, 5.0)
         # The same server answers on loopback: the refusal is the binding, not a dead server.
-        assert asyncio.run(_subscribe_and_count(view.url, SCENE_TOPIC, 0, None, 5.0))
+        assert receive(view.url, SCENE_TOPIC, 0, 5.0).subprotocol in SUBPROTOCOLS
 
 
 def test_live_view_submit_never_blocks_and_refuses_a_bad_port():
@@ -268,3 +231,21 @@ def test_live_view_submit_never_blocks_and_refuses_a_bad_port():
         for _ in range(2000):
             view.submit(sample)
     assert view.sent + view.dropped >= 2000 - 256
+
+
+# -- Foxglove layout ---------------------------------------------------------------------------
+def test_shipped_layout_is_the_generated_one_and_plots_existing_signals():
+    import re
+    from pathlib import Path
+
+    from slosh_bringup.foxglove_layout import layout_json
+    from slosh_bringup.scene import SIGNALS_SCHEMA
+    shipped = Path(__file__).resolve().parents[4] / 'docs' / 'foxglove' / 'slosh-layout.json'
+    assert shipped.read_text() == layout_json(), (
+        'docs/foxglove/slosh-layout.json is stale: python -m slosh_bringup.foxglove_layout '
+        'docs/foxglove/slosh-layout.json')
+    text = layout_json()
+    assert f'"{SCENE_TOPIC}"' in text
+    fields = set(re.findall(rf'"{SIGNALS_TOPIC}\.(\w+)', text))
+    assert {'eta', 'eta_c', 'minus_eta_c', 'q_t', 'q_t_reference', 'u', 'u_limit'} <= fields
+    assert fields <= set(SIGNALS_SCHEMA['properties'])
