@@ -82,20 +82,20 @@ class PourFigure:
         bar.axvline(1.0, color='red', linewidth=1.5)
         bar.set_xlabel('|eta| / eta_c', fontsize=7, labelpad=1)
         calm = margin_color(0.0)
-        (self.links,) = arm.plot([], [], '-o', color='0.25', linewidth=3, markersize=4)
-        (self.grasp,) = arm.plot([], [], 'o', color='black', markersize=5)
+        (self.links,) = arm.plot([], [], '-o', color='0.25', linewidth=3, markersize=4,
+                                 markerfacecolor='black')
         (self.arm_tank,) = arm.plot([], [], '-', color='0.1', linewidth=1.2)
         self.liquid = tank.fill([0, 0, 0], [0, 0, 0], color=calm)[0]
         (self.surface,) = tank.plot([], [], '-', color='navy', linewidth=1.0)
-        (self.walls,) = tank.plot([], [], '-', color='black', linewidth=2.5)
-        (self.rim,) = tank.plot([], [], 's', color='black', markersize=3)
-        (self.grasp_close,) = tank.plot([0.0], [0.0], '+', color='black', markersize=8)
+        (self.walls,) = tank.plot([], [], '-s', color='black', linewidth=2.5, markersize=3,
+                                  markevery=[0, 3])
+        tank.plot([0.0], [0.0], '+', color='black', markersize=8)
         self.bar = bar.barh([0.5], [0.0], height=0.8, color=calm)[0]
         self.figure.text(0.03, 0.95, 'plant time', ha='left', va='center', fontsize=9)
         self.clock = self.figure.text(0.20, 0.95, '', ha='right', va='center', fontsize=9)
         self.state = self.figure.text(0.25, 0.95, '', ha='left', va='center', fontsize=9)
-        self.moving = [self.links, self.grasp, self.arm_tank, self.liquid, self.surface,
-                       self.walls, self.rim, self.grasp_close, self.bar, self.clock]
+        self.moving = [self.links, self.arm_tank, self.liquid, self.surface, self.walls,
+                       self.bar, self.clock]
         for artist in self.moving:
             artist.set_animated(True)
         self._background = None
@@ -116,7 +116,6 @@ class PourFigure:
         self._grasp_point = at.grasp
         self.links.set_data([at.base[0], at.elbow[0], at.grasp[0]],
                             [at.base[1], at.elbow[1], at.grasp[1]])
-        self.grasp.set_data([at.grasp[0]], [at.grasp[1]])
         self.arm_tank.set_data(at.tank[:, 0], at.tank[:, 1])
         ratio = abs(eta) / self.critical_angle
         color = margin_color(ratio)
@@ -125,7 +124,6 @@ class PourFigure:
         self.liquid.set_color(color)
         self.surface.set_data(liquid[2:, 0], liquid[2:, 1])
         self.walls.set_data(tank[:, 0], tank[:, 1])
-        self.rim.set_data(tank[[0, 3], 0], tank[[0, 3], 1])
         self.bar.set_width(min(ratio, 1.25))
         self.bar.set_color(color)
         self._set_state(f'{PHASE_NAMES.get(int(phase), "?")}'
