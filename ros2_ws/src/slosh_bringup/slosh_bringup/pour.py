@@ -142,6 +142,15 @@ def _holders(paths: list[str]) -> dict[str, list[int]]:
     return holders
 
 
+def _close_quietly(thing: Any, what: str) -> None:
+    """Close ``thing`` (if any) and return None; a failure is reported, not raised."""
+    if thing is not None:
+        try:
+            thing.close()
+        except Exception as error:  # noqa: BLE001 - keep stopping the rest
+            step_line(f'{what} failed: {error!r}')
+
+
 def _raise_interrupted(signum: int, frame: FrameType | None) -> None:
     raise Interrupted(signum)
 
@@ -423,18 +432,8 @@ class Pour:
                     step_line('wrote the partial recording.mcap')
                 except Exception as error:  # noqa: BLE001 - best effort while failing
                     step_line(f'could not write the partial recording: {error!r}')
-        if self.live is not None:
-            try:
-                self.live.close()
-            except Exception as error:  # noqa: BLE001 - keep stopping the rest
-                step_line(f'stopping the live view failed: {error!r}')
-            self.live = None
-        if self.session is not None:
-            try:
-                self.session.close()
-            except Exception as error:  # noqa: BLE001 - keep stopping the processes
-                step_line(f'closing the ROS session failed: {error!r}')
-            self.session = None
+        self.live = _close_quietly(self.live, 'stopping the live view')
+        self.session = _close_quietly(self.session, 'closing the ROS session')
         if self.group is not None:
             self.group.stop_all()
             alive = self.group.alive()

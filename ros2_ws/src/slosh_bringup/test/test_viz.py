@@ -96,13 +96,23 @@ def test_grid_and_zero_order_hold():
 
 
 # -- animation ---------------------------------------------------------------------------------
-def _rim_pixel(figure: PourFigure, q_t: float, eta: float) -> np.ndarray:
-    """The frame's color just inside the right rim (the side eta > 0 lifts the liquid to)."""
-    figure.show(0.0, (START[0], START[1], q_t), eta, 1)
+def _rim_point(q_t: float, eta: float) -> np.ndarray:
+    """Just inside the right rim (the side eta > 0 lifts the liquid to), world (x, y)."""
     at = pose(START[0], START[1], q_t, eta, SYSTEM)
-    inside = at.tank[3] - 0.008 * at.across - 0.006 * at.up
-    row, column = figure.pixel(inside)
-    return figure.rgb()[row - 1:row + 2, column - 1:column + 2].reshape(-1, 3).mean(axis=0)
+    return at.tank[3] - 0.008 * at.across - 0.006 * at.up
+
+
+def _mean_rgb(rgb: np.ndarray, pixel: tuple[int, int]) -> np.ndarray:
+    row, column = pixel
+    return rgb[row - 1:row + 2, column - 1:column + 2].reshape(-1, 3).mean(axis=0)
+
+
+def _rim_pixel(figure: PourFigure, q_t: float, eta: float) -> np.ndarray:
+    figure.show(0.0, (START[0], START[1], q_t), eta, 1)
+    return _mean_rgb(figure.rgb(), figure.pixel(_rim_point(q_t, eta)))
+
+
+RED = np.array(SPILL_RGB) * 255
 
 
 def test_frame_rim_turns_red_when_the_liquid_spills():
@@ -113,8 +123,7 @@ def test_frame_rim_turns_red_when_the_liquid_spills():
     finally:
         figure.close()
     assert np.all(calm > 200), calm  # background: the liquid is below the rim
-    red = np.array(SPILL_RGB) * 255
-    assert np.abs(spilling - red).max() < 40, spilling
+    assert np.abs(spilling - RED).max() < 40, spilling
 
 
 def test_gif_has_25_fps_of_plant_time(tmp_path):
@@ -125,8 +134,21 @@ def test_gif_has_25_fps_of_plant_time(tmp_path):
     with Image.open(paths[0]) as gif:
         assert gif.n_frames == round(duration * FRAME_RATE) + 1
         assert gif.info['duration'] == pytest.approx(1000.0 / FRAME_RATE, abs=1)
-        gif.seek(gif.n_frames - 1)
         assert gif.size == (512, 256)
+        # Through the GIF's palette too: the rim is red where the liquid spills, not elsewhere.
+        figure = PourFigure(SYSTEM, ETA_C)
+        try:
+            for k, spills in ((int(np.argmax(track.eta)), True),
+                              (int(np.argmin(np.abs(track.eta))), False)):
+                q_t, eta = track.q[k, 2], track.eta[k]
+                assert (eta >= ETA_C) == spills
+                figure.show(track.t[k], track.q[k], eta, 1)
+                pixel = figure.pixel(_rim_point(q_t, eta))
+                gif.seek(k)
+                color = _mean_rgb(np.asarray(gif.convert('RGB')), pixel)
+                assert (np.abs(color - RED).max() < 40) == spills, (k, color)
+        finally:
+            figure.close()
     with pytest.raises(ValueError, match='Hz'):
         write_animation(resample(10.0, **recorded_like(0.2)), SYSTEM, ETA_C,
                         tmp_path / 'x.gif')
@@ -249,3 +271,9 @@ def test_shipped_layout_is_the_generated_one_and_plots_existing_signals():
     fields = set(re.findall(rf'"{SIGNALS_TOPIC}\.(\w+)', text))
     assert {'eta', 'eta_c', 'minus_eta_c', 'q_t', 'q_t_reference', 'u', 'u_limit'} <= fields
     assert fields <= set(SIGNALS_SCHEMA['properties'])
+
+
+def test_live_view_on_a_taken_port_is_a_clear_error():
+    with LiveView(SYSTEM, ETA_C, LIMITS, port=0) as view:
+        with pytest.raises(RuntimeError, match=f'127.0.0.1:{view.port}'):
+            LiveView(SYSTEM, ETA_C, LIMITS, port=view.port)
