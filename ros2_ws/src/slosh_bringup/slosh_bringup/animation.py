@@ -41,6 +41,45 @@ PHASE_NAMES = {0: 'idle / hold', 1: 'forward tilting (phase I)', 2: 'backward ti
 """ControllerStatus phase to text."""
 
 
+class _Clock:
+    """The plant-time readout, pasted from character sprites rendered once (monospace).
+
+    Laying out a new string with FreeType costs as much as the rest of a frame, and the clock
+    changes every frame: so each character is drawn once, and a frame copies its pixels.
+    """
+
+    CHARACTERS = '0123456789.- s'
+    FONT = dict(family='monospace', size=9)
+
+    def __init__(self, dpi: float) -> None:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+        from matplotlib.font_manager import FontProperties
+        probe = FigureCanvasAgg(Figure(dpi=dpi)).get_renderer()
+        width, height, descent = probe.get_text_width_height_descent(
+            '0' * 10, FontProperties(**self.FONT), ismath=False)
+        self.width = max(1, int(round(width / 10)))
+        self.height = int(np.ceil(height)) + 2
+        self.sprites = {}
+        for character in self.CHARACTERS:
+            figure = Figure(figsize=(self.width / dpi, self.height / dpi), dpi=dpi)
+            canvas = FigureCanvasAgg(figure)
+            figure.text(0.0, (descent + 1) / self.height, character, ha='left',
+                        va='baseline', fontproperties=FontProperties(**self.FONT))
+            canvas.draw()
+            self.sprites[character] = np.asarray(canvas.buffer_rgba()).copy()
+
+    def paste(self, canvas_rgba: np.ndarray, text: str, right: int, middle: int) -> None:
+        """Write ``text`` into the canvas, right-aligned at column ``right``, centred on a row."""
+        top = middle - self.height // 2
+        for k, character in enumerate(reversed(text)):
+            if character == ' ':
+                continue  # the background is blank there already
+            column = right - (k + 1) * self.width
+            canvas_rgba[top:top + self.height, column:column + self.width] = (
+                self.sprites[character])
+
+
 class PourFigure:
     """The figure of one frame, whose moving artists :meth:`show` puts at a new instant.
 
@@ -92,10 +131,12 @@ class PourFigure:
         tank.plot([0.0], [0.0], '+', color='black', markersize=8)
         self.bar = bar.barh([0.5], [0.0], height=0.8, color=calm)[0]
         self.figure.text(0.03, 0.95, 'plant time', ha='left', va='center', fontsize=9)
-        self.clock = self.figure.text(0.20, 0.95, '', ha='right', va='center', fontsize=9)
-        self.state = self.figure.text(0.25, 0.95, '', ha='left', va='center', fontsize=9)
+        self.state = self.figure.text(0.27, 0.95, '', ha='left', va='center', fontsize=9)
+        width, height = self.figure.canvas.get_width_height()
+        self.clock = _Clock(DPI)
+        self._clock_at = (int(0.25 * width), int(round(0.05 * height)))
         self.moving = [self.links, self.arm_tank, self.liquid, self.surface, self.walls,
-                       self.bar, self.clock]
+                       self.bar]
         for artist in self.moving:
             artist.set_animated(True)
         self._background = None
@@ -128,11 +169,11 @@ class PourFigure:
         self.bar.set_color(color)
         self._set_state(f'{PHASE_NAMES.get(int(phase), "?")}'
                         f'{"   SPILLING" if ratio >= 1.0 else ""}')
-        self.clock.set_text(f'{t:.2f} s')
         canvas = self.figure.canvas
         canvas.restore_region(self._background)
         for artist in self.moving:
             self.figure.draw_artist(artist)
+        self.clock.paste(np.asarray(canvas.buffer_rgba()), f'{t:.2f} s', *self._clock_at)
 
     def pixel(self, point: Sequence[float]) -> tuple[int, int]:
         """Return the (row, column) in :meth:`rgb` of a world point drawn in the close-up."""

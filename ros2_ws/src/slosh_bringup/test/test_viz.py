@@ -277,3 +277,18 @@ def test_live_view_on_a_taken_port_is_a_clear_error():
     with LiveView(SYSTEM, ETA_C, LIMITS, port=0) as view:
         with pytest.raises(RuntimeError, match=f'127.0.0.1:{view.port}'):
             LiveView(SYSTEM, ETA_C, LIMITS, port=view.port)
+
+
+def test_frame_clock_shows_the_plant_time():
+    figure = PourFigure(SYSTEM, ETA_C)
+    try:
+        frames = {}
+        for t in (1.25, 7.5, 1.25):
+            figure.show(t, (START[0], START[1], 0.0), 0.0, 0)
+            frames.setdefault(t, []).append(figure.rgb()[:30])
+    finally:
+        figure.close()
+    np.testing.assert_array_equal(*frames[1.25])
+    changed = np.any(frames[1.25][0] != frames[7.5][0], axis=-1)
+    assert changed.sum() > 20  # digits differ; the rest of the title line does not
+    assert not changed[:, :40].any()  # 'plant time' label untouched
