@@ -292,3 +292,27 @@ def test_frame_clock_shows_the_plant_time():
     changed = np.any(frames[1.25][0] != frames[7.5][0], axis=-1)
     assert changed.sum() > 20  # digits differ; the rest of the title line does not
     assert not changed[:, :40].any()  # 'plant time' label untouched
+
+
+FAKE_FFMPEG = '''#!{python}
+import sys
+data = sys.stdin.buffer.read()
+size = sys.argv[sys.argv.index('-s') + 1]
+open(sys.argv[-1], 'w').write(f'{{size}} {{len(data)}}')
+'''
+
+
+def test_mp4_goes_through_ffmpeg_when_it_exists(tmp_path, monkeypatch):
+    import sys
+
+    import matplotlib
+    fake = tmp_path / 'ffmpeg'
+    fake.write_text(FAKE_FFMPEG.format(python=sys.executable))
+    fake.chmod(0o755)
+    monkeypatch.setitem(matplotlib.rcParams, 'animation.ffmpeg_path', str(fake))
+    track = resample(FRAME_RATE, **recorded_like(0.4))
+    paths = write_animation(track, SYSTEM, ETA_C, tmp_path / 'pour.gif')
+    assert [p.name for p in paths] == ['pour.gif', 'pour.mp4']
+    size, received = (tmp_path / 'pour.mp4').read_text().split()
+    assert size == '512x256'
+    assert int(received) == len(track) * 512 * 256 * 4  # every frame, RGBA, down the pipe
