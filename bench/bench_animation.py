@@ -2,8 +2,8 @@
 
 Builds a pour-like record (a forward tilt to -eta_c, a hold and a tilt back, eta swinging)
 of ``--plant-time`` s at 1 kHz, then times, in this one process: the GIF at 25 frames per
-second of plant time (``slosh_bringup.animation``), the 50 Hz scene and signals
-(``slosh_bringup.scene``), and as the baseline a plain matplotlib figure saved as PNG (the
+second of plant time (``slosh_analysis.animation``), the 50 Hz scene and signals
+(``slosh_analysis.scene``), and as the baseline a plain matplotlib figure saved as PNG (the
 cost of one of the pour's 21 PNG figures). It prints seconds, ratios to the baseline and the
 GIF's size. Goals (issue 11): the GIF at most 8 MB and at most 15 s added to a pour here.
 This prints figures; it is not a test.
@@ -30,9 +30,9 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from slosh_bringup.animation import FRAME_RATE, write_animation  # noqa: E402
-from slosh_bringup.scene import SCENE_RATE, encoded_track  # noqa: E402
-from slosh_bringup.track import resample  # noqa: E402
+from slosh_analysis.animation import FRAME_RATE, write_animation  # noqa: E402
+from slosh_analysis.scene import SCENE_RATE, encoded_track  # noqa: E402
+from slosh_analysis.track import resample  # noqa: E402
 from slosh_model.parameters import load_config  # noqa: E402
 
 

@@ -15,9 +15,9 @@ import numpy as np
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
-from slosh_bringup.live import LiveView
-from slosh_bringup.scene import SCENE_RATE
-from slosh_bringup.track import Sample
+from slosh_analysis.live import LiveView
+from slosh_analysis.scene import SCENE_RATE
+from slosh_analysis.track import Sample
 from slosh_model.joint_space import generalized_arm_tank
 from slosh_msgs.msg import ControllerStatus, LiquidState
 

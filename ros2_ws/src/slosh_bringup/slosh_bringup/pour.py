@@ -27,7 +27,8 @@ from types import FrameType
 from typing import Any
 
 from slosh_bringup.nodes import find_params_file, ros2cli_works, start_nodes
-from slosh_bringup.processes import (
+from slosh_bringup.progress import step_line
+from slosh_testing.processes import (
     ManagedProcess,
     ProcessGroup,
     allocate_domain_id,
@@ -36,7 +37,6 @@ from slosh_bringup.processes import (
     release_domain_id,
     ros_environment,
 )
-from slosh_bringup.progress import step_line
 
 __all__ = ['Interrupted', 'build_parser', 'main']
 
@@ -224,10 +224,10 @@ class Pour:
 
     def connect(self) -> None:
         """Create the ROS session and wait until every node is reachable."""
-        from slosh_bringup.readiness import Requirement, wait_until_ready
-        from slosh_bringup.recorder import Recorder
-        from slosh_bringup.ros_session import RosSession
+        from slosh_analysis.recorder import Recorder
         from slosh_bringup.scenario import PourClients
+        from slosh_testing.readiness import Requirement, wait_until_ready
+        from slosh_testing.ros_session import RosSession
 
         self.session = RosSession(self.domain_id, executor=self.args.executor)
         node = self.session.node
@@ -277,7 +277,7 @@ class Pour:
 
     def start_live(self) -> None:
         """Start the Foxglove server and feed it from the recorder (``--live``)."""
-        from slosh_bringup.live import LiveView
+        from slosh_analysis.live import LiveView
         from slosh_bringup.live_feed import LiveFeed
         from slosh_model.parameters import load_config
         config = load_config()
@@ -293,8 +293,8 @@ class Pour:
     # -- the run -----------------------------------------------------------------------------
     def run_scenario(self) -> None:
         """Run the five steps (see :mod:`slosh_bringup.scenario`)."""
-        from slosh_bringup.ros_session import Watchdog
         from slosh_bringup.scenario import ScenarioOptions, run_scenario
+        from slosh_testing.ros_session import Watchdog
         args = self.args
         options = ScenarioOptions(
             seed=args.seed, gains=tuple(args.gains) if args.gains else None,
@@ -312,8 +312,8 @@ class Pour:
 
     def _write_animation(self, series: Any, config: Any) -> dict[str, Any] | None:
         """Write ``figures/pour.gif`` (an MP4 too with ffmpeg); return what the summary says."""
-        from slosh_bringup.animation import FRAME_RATE, write_animation
-        from slosh_bringup.track import track_of_series
+        from slosh_analysis.animation import FRAME_RATE, write_animation
+        from slosh_analysis.track import track_of_series
         track = track_of_series(series, FRAME_RATE)
         if len(track) == 0:
             step_line('no joint state recorded: no animation')
@@ -329,11 +329,11 @@ class Pour:
 
     def evaluate(self) -> int:
         """Write the recording, figures and summary; print the table; return the exit code."""
-        from slosh_bringup.analysis import phase_metrics, phase_windows, series_from_recorder
-        from slosh_bringup.figures import write_figures
-        from slosh_bringup.scene import SCENE_RATE, recorded_channels
-        from slosh_bringup.summary import format_table, write_summary
-        from slosh_bringup.track import track_of_series
+        from slosh_analysis.analysis import phase_metrics, phase_windows, series_from_recorder
+        from slosh_analysis.figures import write_figures
+        from slosh_analysis.scene import SCENE_RATE, recorded_channels
+        from slosh_analysis.summary import format_table, write_summary
+        from slosh_analysis.track import track_of_series
         from slosh_model.parameters import load_config
 
         config = load_config()

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from slosh_bringup.processes import (
+from slosh_testing.processes import (
     ManagedProcess,
     domain_of_port,
     find_processes_with_env,
@@ -136,7 +136,7 @@ def _check_scene(path: Path, summary: dict) -> float:
     """Check /slosh/scene (foxglove.SceneUpdate at 50 Hz of plant time); return the span, s."""
     from mcap.reader import make_reader
 
-    from slosh_bringup.scene import SCENE_RATE, SCENE_TOPIC, scene_decoder
+    from slosh_analysis.scene import SCENE_RATE, SCENE_TOPIC, scene_decoder
     with open(path, 'rb') as stream:
         reader = make_reader(stream)
         info = reader.get_summary()
@@ -161,7 +161,7 @@ def _check_animation(out: Path, summary: dict, span: float) -> None:
     """Check figures/pour.gif: 25 fps of the recorded plant time, at most 8 MB."""
     from PIL import Image
 
-    from slosh_bringup.animation import FRAME_RATE
+    from slosh_analysis.animation import FRAME_RATE
     gif = out / 'figures' / 'pour.gif'
     with Image.open(gif) as image:
         frames = image.n_frames
@@ -230,7 +230,7 @@ def _check_run(out: Path, code: int, log: str, tuned: bool) -> dict:
 
 def _watch_live(process: ManagedProcess) -> Future:
     """Connect a Foxglove WebSocket client to the pour's live view; ≥ 20 scene messages."""
-    from slosh_bringup.foxglove_client import receive
+    from slosh_testing.foxglove_client import receive
 
     def watch():
         pattern = re.compile(r'live view: (ws://127\.0\.0\.1:\d+)')

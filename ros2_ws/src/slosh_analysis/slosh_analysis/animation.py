@@ -24,8 +24,8 @@ import numpy as np  # noqa: E402
 from matplotlib import animation  # noqa: E402
 from PIL import Image  # noqa: E402
 
-from slosh_bringup.pour_geometry import margin_color, pose  # noqa: E402
-from slosh_bringup.track import Track  # noqa: E402
+from slosh_analysis.pour_geometry import margin_color, pose  # noqa: E402
+from slosh_analysis.track import Track  # noqa: E402
 from slosh_model.parameters import PouringSystem  # noqa: E402
 
 __all__ = ['DPI', 'FIGURE_SIZE', 'FRAME_RATE', 'PourFigure', 'write_animation']

@@ -3,7 +3,7 @@
 The recorder subscribes with ``raw=True`` (the callbacks get the CDR bytes, nothing is
 deserialized while the run goes on), keeps every message in memory with its receive time, and
 writes ``recording.mcap`` at the end in the ROS 2 profile: schema encoding ``ros2msg`` with
-the full concatenated definitions (:mod:`slosh_bringup.message_definitions`), message encoding
+the full concatenated definitions (:mod:`slosh_analysis.message_definitions`), message encoding
 ``cdr``, log time = receive time (wall clock, ns), publish time = the header stamp (plant time)
 where the message has one. Foxglove and PlotJuggler open the file directly, and
 ``mcap_ros2.reader.read_ros2_messages`` decodes it.
@@ -29,7 +29,7 @@ from mcap.writer import CompressionType, Writer
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from slosh_bringup.message_definitions import full_definition
+from slosh_analysis.message_definitions import full_definition
 
 __all__ = ['RECORDED_TOPICS', 'Recorder', 'TopicSpec', 'message_class', 'stamp_ns']
 
@@ -218,7 +218,7 @@ class Recorder:
             Channels made after the run (the 3D scene), each with ``topic``, ``schema_name``,
             ``schema_encoding``, ``schema_data``, ``message_encoding`` and ``messages``, a
             list of (log time, publish time, data) in log-time order
-            (:class:`slosh_bringup.scene.RecordedChannel`).
+            (:class:`slosh_analysis.scene.RecordedChannel`).
 
         Returns
         -------
@@ -229,7 +229,7 @@ class Recorder:
         written = {t.name: 0 for t in self.topics} | {c.topic: 0 for c in extra_channels}
         with open(path, 'wb') as stream:
             writer = Writer(stream, compression=CompressionType.ZSTD)
-            writer.start(profile='ros2', library='slosh_bringup recorder')
+            writer.start(profile='ros2', library='slosh_analysis recorder')
             channels = {}
             for topic in self.topics:
                 schema = writer.register_schema(

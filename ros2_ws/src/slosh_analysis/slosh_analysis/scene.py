@@ -8,7 +8,7 @@ Three entities, replaced by every update:
 - ``arm``: the two links as a line strip from the base through the elbow to the grasp point;
 - ``tank``: a translucent box ``R x R x h_t`` and the outline of its walls and rim;
 - ``liquid``: the liquid body up to its free surface (triangle list), coloured by the eta
-  margin (:func:`slosh_bringup.pour_geometry.margin_color`), and a label with ``|eta|/eta_c``.
+  margin (:func:`slosh_analysis.pour_geometry.margin_color`), and a label with ``|eta|/eta_c``.
 
 ``/slosh/signals`` is JSON (schema :data:`SIGNALS_SCHEMA`) on the same grid: eta and +-eta_c,
 q_t and its reference, u_i and +-u_p,i, so one Foxglove layout plots a recording and a live
@@ -39,8 +39,8 @@ from foxglove.messages import (
     Vector3,
 )
 
-from slosh_bringup.pour_geometry import margin_color, pose
-from slosh_bringup.track import Sample, Track
+from slosh_analysis.pour_geometry import margin_color, pose
+from slosh_analysis.track import Sample, Track
 from slosh_model.parameters import PouringSystem
 
 __all__ = ['FRAME_ID', 'SCENE_RATE', 'SCENE_TOPIC', 'SIGNALS_SCHEMA', 'SIGNALS_TOPIC',

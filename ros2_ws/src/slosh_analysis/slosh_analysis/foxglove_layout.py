@@ -3,7 +3,7 @@
 A 3D panel on ``/slosh/scene`` (the arm, the tank, the liquid) beside plots of
 ``/slosh/signals``: eta against +-eta_c, q_t against its reference, and u_i against +-u_p,i.
 The same layout opens a recording (``recording.mcap``) and a live pour (``slosh-pour --live``),
-which carry the same two topics. ``python -m slosh_bringup.foxglove_layout FILE`` writes it.
+which carry the same two topics. ``python -m slosh_analysis.foxglove_layout FILE`` writes it.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from pathlib import Path
 
 import foxglove.layouts as fl
 
-from slosh_bringup.scene import FRAME_ID, SCENE_TOPIC, SIGNALS_TOPIC
+from slosh_analysis.scene import FRAME_ID, SCENE_TOPIC, SIGNALS_TOPIC
 
 __all__ = ['layout', 'layout_json']
 
@@ -66,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
     """Write the layout to the file named by the only argument."""
     args = sys.argv[1:] if argv is None else argv
     if len(args) != 1:
-        print('usage: python -m slosh_bringup.foxglove_layout FILE', file=sys.stderr)
+        print('usage: python -m slosh_analysis.foxglove_layout FILE', file=sys.stderr)
         return 2
     Path(args[0]).write_text(layout_json())
     return 0

@@ -10,11 +10,10 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from slosh_bringup.animation import FRAME_RATE, PourFigure, write_animation
-from slosh_bringup.foxglove_client import SUBPROTOCOLS, receive
-from slosh_bringup.live import LiveView
-from slosh_bringup.pour_geometry import SPILL_RGB, margin_color, pose
-from slosh_bringup.scene import (
+from slosh_analysis.animation import FRAME_RATE, PourFigure, write_animation
+from slosh_analysis.live import LiveView
+from slosh_analysis.pour_geometry import SPILL_RGB, margin_color, pose
+from slosh_analysis.scene import (
     SCENE_RATE,
     SCENE_TOPIC,
     SIGNALS_TOPIC,
@@ -22,8 +21,9 @@ from slosh_bringup.scene import (
     scene_decoder,
     scene_update,
 )
-from slosh_bringup.track import Sample, grid, resample
+from slosh_analysis.track import Sample, grid, resample
 from slosh_model.parameters import load_config
+from slosh_testing.foxglove_client import SUBPROTOCOLS, receive
 
 CONFIG = load_config()
 SYSTEM = CONFIG.system
@@ -260,11 +260,11 @@ def test_shipped_layout_is_the_generated_one_and_plots_existing_signals():
     import re
     from pathlib import Path
 
-    from slosh_bringup.foxglove_layout import layout_json
-    from slosh_bringup.scene import SIGNALS_SCHEMA
+    from slosh_analysis.foxglove_layout import layout_json
+    from slosh_analysis.scene import SIGNALS_SCHEMA
     shipped = Path(__file__).resolve().parents[4] / 'docs' / 'foxglove' / 'slosh-layout.json'
     assert shipped.read_text() == layout_json(), (
-        'docs/foxglove/slosh-layout.json is stale: python -m slosh_bringup.foxglove_layout '
+        'docs/foxglove/slosh-layout.json is stale: python -m slosh_analysis.foxglove_layout '
         'docs/foxglove/slosh-layout.json')
     text = layout_json()
     assert f'"{SCENE_TOPIC}"' in text

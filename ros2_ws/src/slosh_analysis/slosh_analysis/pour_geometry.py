@@ -7,8 +7,8 @@ point, at the end of link 2); the free surface at rest lies ``l_t`` below it on 
 the bottom ``h_s`` below the surface, the rim ``h_t`` above the bottom; the walls stand
 ``R / 2`` either side of the axis. The drawn surface is the straight line through the surface
 centre at ``eta`` to the bottom, clipped at the rim: it reaches the rim exactly when
-``|eta| = eta_c`` (eq. (7)). The animation (:mod:`slosh_bringup.animation`) and the 3D scene
-(:mod:`slosh_bringup.scene`) both draw from here.
+``|eta| = eta_c`` (eq. (7)). The animation (:mod:`slosh_analysis.animation`) and the 3D scene
+(:mod:`slosh_analysis.scene`) both draw from here.
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 :class:`LiveView` starts the SDK's server (protocol ``foxglove.websocket.v1``) on
 ``127.0.0.1`` unless another host is given explicitly, advertises ``/slosh/scene`` and
-``/slosh/signals`` (:mod:`slosh_bringup.scene`), and takes samples through :meth:`submit`,
+``/slosh/signals`` (:mod:`slosh_analysis.scene`), and takes samples through :meth:`submit`,
 which never blocks: a worker thread decodes (a sample may come as a function that makes
 it), encodes and sends them, and when it falls behind the oldest waiting samples are
 dropped. So the caller's loop keeps its pace whatever the
@@ -18,8 +18,8 @@ from collections.abc import Callable, Sequence
 import foxglove
 from foxglove.messages import SceneUpdate
 
-from slosh_bringup.scene import SCENE_TOPIC, SIGNALS_SCHEMA, SIGNALS_TOPIC, encode
-from slosh_bringup.track import Sample
+from slosh_analysis.scene import SCENE_TOPIC, SIGNALS_SCHEMA, SIGNALS_TOPIC, encode
+from slosh_analysis.track import Sample
 from slosh_model.parameters import PouringSystem
 
 __all__ = ['DEFAULT_HOST', 'DEFAULT_PORT', 'LiveView']
