@@ -4,8 +4,11 @@ It starts ``slosh-plant-sim``, ``slosh-controller`` and ``slosh-tuner``, each in
 process group, with one parameter YAML, DDS on loopback only and a ROS domain ID unique to the
 run; waits until each is reachable; then tunes the gains (or sets ``--gains``), resets the
 plant to the Section IV initial values, tilts forward, holds at -eta_c for ``--hold-time`` s
-of plant time, and tilts back. Every topic goes to ``recording.mcap``; the paper's Figs. 3-14
-go to ``figures/``; ``summary.json`` and a table give the verdict.
+of plant time, and tilts back. Every topic goes to ``recording.mcap``, with the 3D scene
+(``/slosh/scene``) and signals drawn from it; the paper's Figs. 3-14 and the animation
+``pour.gif`` go to ``figures/``; ``summary.json`` and a table give the verdict. With
+``--live`` a Foxglove WebSocket server in this process streams the scene and signals while
+the pour runs (loopback unless ``--live-host`` says otherwise).
 
 Exit status: 0 when nothing spilled and every constraint held, 1 when a constraint failed or
 something spilled, 2 when the run failed (a node did not come up, a step failed or timed
