@@ -37,6 +37,8 @@ FIGURE_SIZE = (6.4, 3.2)
 DPI = 80
 CLOSE_UP = ((-0.16, 0.10), (-0.21, 0.05))
 """m from the grasp point: the close-up's x and y limits."""
+BAR_END = 1.25
+"""Right end of the |eta| / eta_c bar's axis."""
 PHASE_NAMES = {0: 'idle / hold', 1: 'forward tilting (phase I)', 2: 'backward tilting (phase III)'}
 """ControllerStatus phase to text."""
 
@@ -114,7 +116,7 @@ class PourFigure:
         for axes in (arm, tank):
             axes.tick_params(labelsize=7)
             axes.grid(True, alpha=0.3)
-        bar.set_xlim(0.0, 1.25)
+        bar.set_xlim(0.0, BAR_END)
         bar.set_ylim(0.0, 1.0)
         bar.set_yticks([])
         bar.tick_params(labelsize=7)
@@ -129,14 +131,17 @@ class PourFigure:
         (self.walls,) = tank.plot([], [], '-s', color='black', linewidth=2.5, markersize=3,
                                   markevery=[0, 3])
         tank.plot([0.0], [0.0], '+', color='black', markersize=8)
-        self.bar = bar.barh([0.5], [0.0], height=0.8, color=calm)[0]
+        (left, bottom), (right, top) = bar.transData.transform([(0.0, 0.1), (BAR_END, 0.9)])
+        height = self.figure.canvas.get_width_height()[1]
+        self._bar_rows = slice(int(round(height - top)), int(round(height - bottom)))
+        self._bar_left = int(round(left))
+        self._bar_pixels_per_unit = (right - left) / BAR_END
         self.figure.text(0.03, 0.95, 'plant time', ha='left', va='center', fontsize=9)
         self.state = self.figure.text(0.27, 0.95, '', ha='left', va='center', fontsize=9)
         width, height = self.figure.canvas.get_width_height()
         self.clock = _Clock(DPI)
         self._clock_at = (int(0.25 * width), int(round(0.05 * height)))
-        self.moving = [self.links, self.arm_tank, self.liquid, self.surface, self.walls,
-                       self.bar]
+        self.moving = [self.links, self.arm_tank, self.liquid, self.surface, self.walls]
         for artist in self.moving:
             artist.set_animated(True)
         self._background = None
@@ -165,15 +170,18 @@ class PourFigure:
         self.liquid.set_color(color)
         self.surface.set_data(liquid[2:, 0], liquid[2:, 1])
         self.walls.set_data(tank[:, 0], tank[:, 1])
-        self.bar.set_width(min(ratio, 1.25))
-        self.bar.set_color(color)
         self._set_state(f'{PHASE_NAMES.get(int(phase), "?")}'
                         f'{"   SPILLING" if ratio >= 1.0 else ""}')
         canvas = self.figure.canvas
         canvas.restore_region(self._background)
         for artist in self.moving:
             self.figure.draw_artist(artist)
-        self.clock.paste(np.asarray(canvas.buffer_rgba()), f'{t:.2f} s', *self._clock_at)
+        pixels = np.asarray(canvas.buffer_rgba())
+        self.clock.paste(pixels, f'{t:.2f} s', *self._clock_at)
+        # The |eta|/eta_c bar: a filled box, cheaper than drawing a patch every frame.
+        length = int(round(min(ratio, BAR_END) * self._bar_pixels_per_unit))
+        pixels[self._bar_rows, self._bar_left:self._bar_left + length, :3] = (
+            np.asarray(color) * 255).round().astype(np.uint8)
 
     def pixel(self, point: Sequence[float]) -> tuple[int, int]:
         """Return the (row, column) in :meth:`rgb` of a world point drawn in the close-up."""

@@ -316,3 +316,20 @@ def test_mp4_goes_through_ffmpeg_when_it_exists(tmp_path, monkeypatch):
     size, received = (tmp_path / 'pour.mp4').read_text().split()
     assert size == '512x256'
     assert int(received) == len(track) * 512 * 256 * 4  # every frame, RGBA, down the pipe
+
+
+def test_frame_bar_is_eta_over_eta_c():
+    figure = PourFigure(SYSTEM, ETA_C)
+    try:
+        lengths = []
+        for ratio in (0.0, 0.5, 1.0):
+            figure.show(0.0, (START[0], START[1], 0.0), ratio * ETA_C, 1)
+            row = figure.rgb()[(figure._bar_rows.start + figure._bar_rows.stop) // 2]
+            colored = np.flatnonzero(np.abs(row.astype(int) - np.array(margin_color(ratio))
+                                            * 255).max(axis=1) < 8)
+            lengths.append(len(colored))
+    finally:
+        figure.close()
+    assert lengths[0] == 0
+    assert lengths[2] == pytest.approx(2 * lengths[1], abs=2)
+    assert lengths[1] == pytest.approx(0.5 * figure._bar_pixels_per_unit, abs=2)
