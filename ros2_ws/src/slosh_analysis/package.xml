@@ -17,7 +17,7 @@
   <exec_depend>slosh_controller</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <!-- mcap and mcap-ros2-support come from pip (requirements/), not rosdep. -->
+  <!-- mcap, mcap-ros2-support and foxglove-sdk come from pip (requirements/), not rosdep. -->
 
   <test_depend>python3-pytest</test_depend>
 
