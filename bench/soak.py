@@ -21,6 +21,7 @@ This is a bench command, not a test. Usage::
     source env.sh
     python bench/soak.py                      # 600 s
     python bench/soak.py --duration 120 --json runs/soak.json
+    python bench/soak.py --duration 60 --plant-param realtime_priority:=10   # FIFO plant
 """
 
 from __future__ import annotations
@@ -194,8 +195,9 @@ def run(args: argparse.Namespace) -> dict:
     rclpy.init(domain_id=domain)
     observer = None
     try:
-        plant = group.start([shutil.which('slosh-plant-sim'), '--ros-args', '-p',
-                             'clock_mode:=realtime', '-p', f'rate:={args.rate}'], name='plant')
+        plant_params = ['clock_mode:=realtime', f'rate:={args.rate}', *args.plant_param]
+        plant = group.start([shutil.which('slosh-plant-sim'), '--ros-args',
+                             *[a for p in plant_params for a in ('-p', p)]], name='plant')
         controller = group.start([shutil.which('slosh-controller')], name='controller')
         processes = {'plant': plant, 'controller': controller}
         observer = Observer(args.duration, args.hold)
@@ -350,6 +352,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--hold', type=float, default=1.0,
                         help='s of hold between tilts (default 1)')
     parser.add_argument('--rate', type=float, default=1000.0, help='plant rate, Hz')
+    parser.add_argument('--plant-param', action='append', default=[], metavar='NAME:=VALUE',
+                        help='a parameter for the plant, e.g. realtime_priority:=10 '
+                             '(repeatable)')
     parser.add_argument('--json', type=Path, help='also write the figures to this file')
     args = parser.parse_args(argv)
     figures = run(args)

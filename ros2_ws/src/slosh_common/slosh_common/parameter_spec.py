@@ -2,15 +2,17 @@
 
 Each node package keeps a tuple of :class:`ParameterSpec`. The node declares every parameter
 from it in one loop (:func:`slosh_common.ros_parameters.declare_parameters`), checks proposed
-values with :meth:`ParameterSpec.check` in its on-set callback, and the docs render it with
-:func:`markdown_table`. This module does not import ROS.
+values with :meth:`ParameterSpec.check` in its on-set callback, holds the values in force in
+a frozen settings class made from the same table (:func:`settings_base`), and the docs render
+it with :func:`markdown_table`. Adding a parameter is one new row. This module does not
+import ROS.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, fields, make_dataclass
 from typing import Any
 
 SCALAR_TYPES = (bool, int, float, str)
@@ -121,3 +123,29 @@ def markdown_table(specs: Sequence[ParameterSpec]) -> str:
         lines.append(f'| `{spec.name}` | {kind} | `{spec.default!r}` | {spec.unit} | '
                      f'{allowed} | {"yes" if spec.read_only else "no"} | {spec.description} |')
     return '\n'.join(lines) + '\n'
+
+
+class _Settings:
+    """Methods of every :func:`settings_base` class."""
+
+    SPECS: dict[str, ParameterSpec] = {}
+
+    def merged(self, changes: Mapping[str, Any]) -> Any:
+        """Return a copy with ``changes`` applied (coerced by their specs; foreign names pass)."""
+        values = {f.name: getattr(self, f.name) for f in fields(self)}
+        for name, value in changes.items():
+            if name in self.SPECS:
+                values[name] = self.SPECS[name].coerce(value)
+        return type(self)(**values)
+
+
+def settings_base(name: str, specs: Sequence[ParameterSpec]) -> type:
+    """Make a frozen dataclass with one field per spec (its default), plus ``merged(changes)``.
+
+    Subclass it to add derived properties; the field list is the table itself, so a new
+    :class:`ParameterSpec` row is a new settings field.
+    """
+    by_name = {spec.name: spec for spec in specs}
+    return make_dataclass(
+        name, [(spec.name, spec.type, field(default=spec.default)) for spec in specs],
+        bases=(_Settings,), namespace={'SPECS': by_name}, frozen=True)

@@ -2,22 +2,26 @@
 
 ``rclpy.init``, build the nodes inside ``try``, spin with a timeout (rclpy 7.1's
 EventsExecutor hangs in a bare ``spin()``), shut the executor down and destroy the nodes in
-``finally``, ``rclpy.try_shutdown()`` last. A SIGINT or SIGTERM is a clean stop (exit 0):
-rclpy's signal handler shuts the context down, and rclpy 7.1's executor then reports either
-``KeyboardInterrupt`` or ``ExternalShutdownException``, depending on timing (both seen here),
-so both are handled alike.
+``finally``, ``rclpy.try_shutdown()`` last. A spin hook lets a node own its loop, and a
+:class:`~slosh_common.gc_policy.GcPolicy` decides when the garbage collector runs. A SIGINT
+or SIGTERM is a clean stop (exit 0): rclpy's signal handler shuts the context down, and rclpy
+7.1's executor then reports either ``KeyboardInterrupt`` or ``ExternalShutdownException``,
+depending on timing (both seen here), so both are handled alike.
 """
 
 from __future__ import annotations
 
-import gc
+import sys
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.node import Node
+
+from slosh_common.gc_policy import GcPolicy
 
 SPIN_TIMEOUT = 0.1
 """s: the longest a spin_once blocks, so shutdown is noticed promptly."""
@@ -29,29 +33,55 @@ def events_executor() -> Executor:
     return EventsExecutor()
 
 
+SpinHook = Callable[[Executor, Sequence[Node]], None]
+"""Runs the nodes on the executor until shutdown (a signal ends it with an exception)."""
+
+
+def spin_until_shutdown(executor: Executor, nodes: Sequence[Node] = ()) -> None:
+    """Spin ``executor`` with a timeout while the context is up (the default spin hook)."""
+    while rclpy.ok():
+        executor.spin_once(timeout_sec=SPIN_TIMEOUT)
+
+
 def run_nodes(make_nodes: Callable[[], Sequence[Node]], args: list[str] | None = None, *,
               make_executor: Callable[[], Executor] = events_executor,
-              freeze_gc: bool = True) -> int:
+              spin: SpinHook = spin_until_shutdown,
+              gc_policy: GcPolicy | None = None) -> int:
     """Create the nodes, spin them until shutdown, and clean up; returns an exit code.
 
-    With ``freeze_gc`` the objects that survive start-up are moved out of the cyclic
-    collector's reach (``gc.freeze()``), which removes its 15-40 ms stalls at 1 kHz.
+    Parameters
+    ----------
+    make_nodes : called after ``rclpy.init``; a ``ValueError`` or ``ParameterException`` from
+        it (invalid parameters) is printed and gives exit code 2.
+    make_executor : builds the executor the nodes are added to.
+    spin : the spin hook, ``spin(executor, nodes)``; it returns at shutdown or raises the
+        signal's exception. A node that owns its loop (the plant's realtime deadlines) passes
+        its own; the default is :func:`spin_until_shutdown`.
+    gc_policy : started after the nodes are built, stopped when they are destroyed
+        (default: :meth:`GcPolicy.automatic`, i.e. the start-up heap frozen).
+
+    Returns
+    -------
+    int — 0 after a signal or shutdown, 2 on invalid parameters.
     """
+    policy = GcPolicy.automatic() if gc_policy is None else gc_policy
     rclpy.init(args=args)
     try:
-        nodes = list(make_nodes())
+        try:
+            nodes = list(make_nodes())
+        except (ValueError, ParameterException) as error:
+            print(f'invalid parameters: {error}', file=sys.stderr)
+            return 2
         executor = make_executor()
         for node in nodes:
             executor.add_node(node)
-        if freeze_gc:
-            gc.collect()
-            gc.freeze()
+        policy.start()
         try:
-            while rclpy.ok():
-                executor.spin_once(timeout_sec=SPIN_TIMEOUT)
+            spin(executor, nodes)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass  # a signal: see the module docstring
         finally:
+            policy.stop()
             executor.shutdown(timeout_sec=SPIN_TIMEOUT)
             for node in nodes:
                 node.destroy_node()

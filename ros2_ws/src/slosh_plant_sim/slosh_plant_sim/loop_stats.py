@@ -92,8 +92,6 @@ class LoopStats:
         """Publications one period or more after their deadline, plus skipped periods."""
         self.resyncs = 0
         """Times the schedule was re-anchored after a backlog longer than ``max_catch_up``."""
-        self.gc_collections = 0
-        self.gc_max_ns = 0
         self._last_publish_ns: int | None = None
 
     def record_publication(self, now_ns: int, deadline_ns: int) -> None:
@@ -112,8 +110,3 @@ class LoopStats:
         """Record a re-anchoring that skipped ``periods`` periods."""
         self.resyncs += 1
         self.missed_periods += periods
-
-    def record_gc(self, duration_ns: int) -> None:
-        """Record one explicit garbage collection."""
-        self.gc_collections += 1
-        self.gc_max_ns = max(self.gc_max_ns, duration_ns)

@@ -12,10 +12,9 @@ the docs. This module does not import ROS.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
 from typing import Any
 
-from slosh_common.parameter_spec import ParameterSpec, check_all
+from slosh_common.parameter_spec import ParameterSpec, check_all, settings_base
 from slosh_common.parameter_spec import markdown_table as _markdown_table
 from slosh_model.parameters import INITIAL_STATE_PRESETS
 
@@ -66,6 +65,11 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         'the privilege (CAP_SYS_NICE / rtprio limit) the loop logs it and runs normally.',
         minimum=0, maximum=98, read_only=True),
     ParameterSpec(
+        'busy_wait', float, 0.0,
+        'Realtime: the last part of the sleep to each deadline spent spinning on the clock '
+        'instead (0 = sleep all the way; the core stays free for the controller).',
+        unit='s', minimum=0.0, maximum=0.001, read_only=True),
+    ParameterSpec(
         'initial_preset', str, 'section_iv',
         'Named initial state of slosh_model used at start-up and by a reset with empty '
         "arrays: 'section_iv' (Section IV's values) or 'rest'.",
@@ -81,33 +85,16 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
 SPECS: dict[str, ParameterSpec] = {spec.name: spec for spec in PARAMETERS}
 
 
-@dataclass(frozen=True)
-class PlantSimSettings:
-    """One consistent set of parameter values, swapped in atomically by the post-set callback."""
+class PlantSimSettings(settings_base('PlantSimSettingsFields', PARAMETERS)):
+    """One consistent set of parameter values, one field per row of :data:`PARAMETERS`.
 
-    clock_mode: str = SPECS['clock_mode'].default
-    rate: float = SPECS['rate'].default
-    command_timeout: float = SPECS['command_timeout'].default
-    substeps: int = SPECS['substeps'].default
-    lockstep_timeout: float = SPECS['lockstep_timeout'].default
-    liquid_state_decimation: int = SPECS['liquid_state_decimation'].default
-    max_catch_up: float = SPECS['max_catch_up'].default
-    realtime_priority: int = SPECS['realtime_priority'].default
-    initial_preset: str = SPECS['initial_preset'].default
-    model_file: str = SPECS['model_file'].default
+    Swapped in atomically by the post-set callback; ``merged(changes)`` gives a new one.
+    """
 
     @property
     def dt(self) -> float:
         """The fixed period 1 / rate, s."""
         return 1.0 / self.rate
-
-    def merged(self, changes: Mapping[str, Any]) -> PlantSimSettings:
-        """Return a copy with ``changes`` applied (ints promoted for float parameters)."""
-        values = {f.name: getattr(self, f.name) for f in fields(self)}
-        for name, value in changes.items():
-            if name in SPECS:
-                values[name] = SPECS[name].coerce(value)
-        return PlantSimSettings(**values)
 
 
 def validate(changes: Mapping[str, Any], current: PlantSimSettings) -> str:

@@ -393,3 +393,13 @@ class PlantSimulator:
             spill_episodes=self._spill_episodes,
             spill_duration=self._spill_steps * self._dt,
         )
+
+
+def warm_up(config: ModelConfig, dt: float, q0: np.ndarray, q_dot0: np.ndarray) -> None:
+    """Step a throwaway plant (free and braked) so JIT compilation happens before a loop."""
+    plant = PlantSimulator(config, dt, q0, q_dot0, command_timeout=dt)
+    plant.set_command(np.zeros(3))
+    for _ in range(3):
+        plant.step()
+        plant.joint_sample()
+        plant.liquid_sample()

@@ -169,25 +169,33 @@ def test_joint_states_carry_the_three_joints_and_never_the_liquid(launch, harnes
     assert topics['/joint_states'] == ['sensor_msgs/msg/JointState']
     assert topics['/slosh_plant_sim/liquid_state'] == ['slosh_msgs/msg/LiquidState']
     assert '/clock' not in topics or not harness.node.count_publishers('/clock')
-    # The first state is Section IV's: theta = (q1, q2, q_t - q1 - q2).
-    q0, _ = initial_state('section_iv')
-    first = harness.joint_states[0]
-    if stamp(first) == 0:
-        np.testing.assert_allclose(first.position, joint_space.joint_positions(q0))
 
 
 def test_bad_commands_are_rejected_and_the_node_keeps_the_last_valid_one(launch, harness):
     plant = launch('slosh-plant-sim', ros_args=[*LOCKSTEP, '-p', 'lockstep_timeout:=0.05'])
     harness.wait_ready(plant)
+    # Before its first command a lockstep plant only republishes state 0: Section IV's,
+    # theta = (q1, q2, q_t - q1 - q2), with zero effort.
+    q0, _ = initial_state('section_iv')
+    first = harness.joint_states[0]
+    assert stamp(first) == 0
+    np.testing.assert_allclose(first.position, joint_space.joint_positions(q0), atol=1e-15)
+    assert list(first.effort) == [0.0, 0.0, 0.0]
     good = gravity_command(harness.joint_states[-1].position)
     harness.send(good)
     harness.spin_until(lambda: list(harness.joint_states[-1].effort) == good, 10.0,
                        'a state with the valid command as effort')
-    for bad in ([1.0, 2.0], [1.0, 2.0, 3.0, 4.0], [math.nan, 0.0, 0.0], [0.0, math.inf, 0.0],
-                []):
-        harness.send(bad)
-    harness.wait_diagnostics('rejected_commands', lambda v: v == '5', 10.0,
-                             'rejected_commands == 5 in /diagnostics')
+    bad_commands = ([1.0, 2.0], [1.0, 2.0, 3.0, 4.0], [math.nan, 0.0, 0.0],
+                    [0.0, math.inf, 0.0], [], [1e9, 0.0, 0.0])
+
+    def all_rejected() -> bool:
+        # The plant reads commands best effort: resend until every one was counted.
+        for bad in bad_commands:
+            harness.send(bad)
+        harness.spin_for(0.6)  # /diagnostics comes at 2 Hz
+        return int(harness.diagnostics.get('rejected_commands', '0')) >= len(bad_commands)
+
+    harness.spin_until(all_rejected, 30.0, f'{len(bad_commands)} rejections in /diagnostics')
     seen = len(harness.joint_states)
     harness.spin_until(lambda: len(harness.joint_states) > seen + 3, 10.0,
                        'lockstep-timeout steps after the bad commands')
@@ -201,19 +209,24 @@ def test_bad_commands_are_rejected_and_the_node_keeps_the_last_valid_one(launch,
 def test_command_timeout_engages_the_brakes_and_commands_release_them(launch, harness):
     # 50 periods of command timeout; unanswered states step after 20 ms of wall time.
     plant = launch('slosh-plant-sim', ros_args=[
-        *LOCKSTEP, '-p', 'command_timeout:=0.05', '-p', 'lockstep_timeout:=0.02'])
+        *LOCKSTEP, '-p', 'command_timeout:=0.05', '-p', 'lockstep_timeout:=0.02',
+        '-p', 'liquid_state_decimation:=1'])
     harness.wait_ready(plant)
     run_answering(harness, 30, lambda m: gravity_command(m.position))
     moving = harness.joint_states[-1]
     assert any(abs(v) > 1e-6 for v in moving.velocity)
-    # No more commands: the plant steps on lockstep_timeout and brakes 50 periods after the
-    # last command (a period or two later if that command answered a timeout step).
+    # No more commands: the plant steps on lockstep_timeout and brakes 50 periods of plant
+    # time after the last command took effect.
     braked_from = harness.spin_until(
         lambda: next((i for i, m in enumerate(harness.joint_states)
                       if stamp(m) > stamp(moving) and not any(m.velocity)), None),
         20.0, 'a state with the brakes engaged (all joint velocities 0)')
     braked_stamp = stamp(harness.joint_states[braked_from])
-    assert 50e6 <= braked_stamp - stamp(moving) <= 55e6
+    states = harness.joint_states
+    # The state after the step that first held the last command carries it as effort.
+    last_command_at = max(stamp(states[i]) for i in range(1, braked_from)
+                          if list(states[i].effort) != list(states[i - 1].effort))
+    assert braked_stamp - last_command_at == 50_000_000
     harness.spin_until(lambda: len(harness.joint_states) > braked_from + 25, 20.0,
                        '25 braked states')
     braked = harness.joint_states[braked_from:]

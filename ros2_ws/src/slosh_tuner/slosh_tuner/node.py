@@ -25,6 +25,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
+from slosh_common.gc_policy import GcPolicy
 from slosh_common.parameter_spec import ParameterSpec
 from slosh_common.ros_parameters import declare_parameters
 from slosh_common.spin import run_nodes
@@ -238,9 +239,14 @@ def _blank(response: TunePID.Response) -> None:
 
 
 def main(args: list[str] | None = None) -> int:
-    """Run ``/slosh_tuner`` on a multi-threaded executor (composed.py's main loop)."""
+    """Run ``/slosh_tuner`` on a multi-threaded executor (composed.py's main loop).
+
+    Automatic garbage collection (after the start-up heap is frozen): the tuner has no
+    deadline, and its searches allocate in bursts.
+    """
     return run_nodes(lambda: [TunerNode()], args,
-                     make_executor=lambda: MultiThreadedExecutor(num_threads=4))
+                     make_executor=lambda: MultiThreadedExecutor(num_threads=4),
+                     gc_policy=GcPolicy.automatic())
 
 
 if __name__ == '__main__':

@@ -1,0 +1,117 @@
+"""Packing the plant's samples into its messages, in place (message types only, no rclpy node).
+
+The node preallocates one message per topic and refills it at every publication, so the hot
+path allocates no message objects. :func:`diagnostic_values` gathers the /diagnostics
+key-values from the plant's counters and the loop statistics, :func:`plant_condition` decides
+their level and :func:`diagnostic_array` wraps them.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from slosh_msgs.msg import LiquidState
+from slosh_plant_sim.loop_stats import LoopStats
+from slosh_plant_sim.plant import JOINT_NAMES, JointSample, LiquidSample, PlantSimulator
+
+
+def split_time(seconds: float) -> tuple[int, int]:
+    """(sec, nanosec) of a non-negative time in seconds, rounded to the nanosecond."""
+    total = round(seconds * 1e9)
+    return total // 1_000_000_000, total % 1_000_000_000
+
+
+def joint_state_message() -> JointState:
+    """Make a JointState with the plant's joint names, to be filled by :func:`fill_joint_state`."""
+    msg = JointState()
+    msg.name = list(JOINT_NAMES)
+    return msg
+
+
+def fill_joint_state(msg: JointState, sample: JointSample) -> JointState:
+    """Write ``sample`` into ``msg``: stamp = plant time, position/velocity/effort."""
+    msg.header.stamp.sec, msg.header.stamp.nanosec = split_time(sample.time)
+    msg.position = sample.position.tolist()
+    msg.velocity = sample.velocity.tolist()
+    msg.effort = sample.effort.tolist()
+    return msg
+
+
+def fill_liquid_state(msg: LiquidState, liquid: LiquidSample) -> LiquidState:
+    """Write ``liquid`` into ``msg`` (field for field; stamp = plant time)."""
+    msg.header.stamp.sec, msg.header.stamp.nanosec = split_time(liquid.time)
+    msg.liquid_angle = liquid.liquid_angle
+    msg.liquid_rate = liquid.liquid_rate
+    msg.eta = liquid.eta
+    msg.eta_margin = liquid.eta_margin
+    msg.tank_margin = liquid.tank_margin
+    msg.spilling = liquid.spilling
+    msg.spill_episodes = liquid.spill_episodes
+    msg.spill_duration = liquid.spill_duration
+    return msg
+
+
+def fill_clock(msg: Clock, seconds: float) -> Clock:
+    """Write plant time ``seconds`` into a /clock message."""
+    msg.clock.sec, msg.clock.nanosec = split_time(seconds)
+    return msg
+
+
+def diagnostic_values(plant: PlantSimulator, stats: LoopStats,
+                      extra: dict[str, Any]) -> dict[str, str]:
+    """Gather the /diagnostics key-values, as strings.
+
+    ``extra`` first, then the plant's counters and the loop's histograms (``<label>_count``,
+    ``_p50_us``, ``_p99_us``, ``_max_us``).
+    """
+    counters = plant.counters
+    liquid = plant.liquid_sample()
+    values: dict[str, Any] = {
+        **extra,
+        'plant_time': f'{plant.time:.6f}',
+        'steps': counters.steps,
+        'brake_engaged': plant.brake_engaged,
+        'brake_engagements': counters.brake_engagements,
+        'diverged_steps': plant.diverged_steps,
+        'accepted_commands': counters.accepted_commands,
+        'rejected_commands': counters.rejected_commands,
+        'last_rejection': plant.last_rejection,
+        'resets': counters.resets,
+        'spill_episodes': liquid.spill_episodes,
+        'spill_duration': f'{liquid.spill_duration:.6f}',
+        'late_periods': stats.late_periods,
+        'missed_periods': stats.missed_periods,
+        'resyncs': stats.resyncs,
+    }
+    for label, histogram in (('period', stats.period), ('lateness', stats.lateness),
+                             ('step_cost', stats.step_cost)):
+        summary = histogram.summary()
+        values[f'{label}_count'] = summary.count
+        for key in ('p50', 'p99', 'max'):
+            values[f'{label}_{key}_us'] = f'{getattr(summary, key):.1f}'
+    return {key: str(value) for key, value in values.items()}
+
+
+def diagnostic_array(hardware_id: str, values: dict[str, str], level: int, message: str,
+                     stamp: Time) -> DiagnosticArray:
+    """Wrap the key-values in one DiagnosticStatus named ``<hardware_id>: plant``."""
+    status = DiagnosticStatus(level=level, name=f'{hardware_id}: plant', message=message,
+                              hardware_id=hardware_id,
+                              values=[KeyValue(key=k, value=v) for k, v in values.items()])
+    array = DiagnosticArray(status=[status])
+    array.header.stamp = stamp
+    return array
+
+
+def plant_condition(plant: PlantSimulator, stats: LoopStats) -> tuple[int, str]:
+    """(DiagnosticStatus level, message): WARN while braked or once periods were missed."""
+    if plant.brake_engaged:
+        return DiagnosticStatus.WARN, 'brakes engaged: no valid command'
+    if stats.missed_periods:
+        return DiagnosticStatus.WARN, 'missed periods'
+    return DiagnosticStatus.OK, 'running'

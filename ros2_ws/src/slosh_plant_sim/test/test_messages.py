@@ -1,0 +1,88 @@
+"""Unit tests of the message packing and the diagnostics decisions (message types, no DDS)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticStatus
+from rosgraph_msgs.msg import Clock
+
+from slosh_model.parameters import initial_state, load_config
+from slosh_msgs.msg import LiquidState
+from slosh_plant_sim.loop_stats import LoopStats
+from slosh_plant_sim.messages import (
+    diagnostic_values,
+    fill_clock,
+    fill_joint_state,
+    fill_liquid_state,
+    joint_state_message,
+    plant_condition,
+    split_time,
+)
+from slosh_plant_sim.plant import JOINT_NAMES, PlantSimulator
+
+MS = 1_000_000
+
+
+@pytest.fixture
+def plant() -> PlantSimulator:
+    config = load_config()
+    q0, q_dot0 = initial_state('section_iv', config)
+    return PlantSimulator(config, 1e-3, q0, q_dot0)
+
+
+@pytest.mark.parametrize('seconds, expected', [
+    (0.0, (0, 0)), (1.5, (1, 500_000_000)), (0.001, (0, 1_000_000)),
+    (123456 * 1e-3, (123, 456_000_000)), (2.9999999999, (3, 0))])
+def test_split_time_rounds_to_the_nanosecond(seconds, expected):
+    assert split_time(seconds) == expected
+
+
+def test_joint_state_carries_names_stamp_and_the_sample(plant):
+    plant.set_command([1.0, 2.0, 0.5])
+    for _ in range(7):
+        plant.step()
+    sample = plant.joint_sample()
+    msg = joint_state_message()
+    assert fill_joint_state(msg, sample) is msg
+    assert list(msg.name) == list(JOINT_NAMES)
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (0, 7 * MS)
+    np.testing.assert_array_equal(msg.position, sample.position)
+    np.testing.assert_array_equal(msg.velocity, sample.velocity)
+    assert list(msg.effort) == [1.0, 2.0, 0.5]
+
+
+def test_liquid_state_copies_every_field(plant):
+    liquid = plant.liquid_sample()
+    msg = fill_liquid_state(LiquidState(), liquid)
+    for name in ('liquid_angle', 'liquid_rate', 'eta', 'eta_margin', 'tank_margin',
+                 'spilling', 'spill_episodes', 'spill_duration'):
+        assert getattr(msg, name) == getattr(liquid, name), name
+
+
+def test_clock_is_plant_time():
+    msg = fill_clock(Clock(), 2.003)
+    assert (msg.clock.sec, msg.clock.nanosec) == (2, 3 * MS)
+
+
+def test_diagnostics_carry_counters_and_percentiles_as_strings(plant):
+    stats = LoopStats(MS)
+    for k in range(1, 11):
+        stats.record_publication(k * MS + 10_000, k * MS)
+    plant.set_command([float('nan'), 0.0, 0.0])
+    values = diagnostic_values(plant, stats, {'clock_mode': 'realtime'})
+    assert next(iter(values)) == 'clock_mode'
+    assert all(isinstance(v, str) for v in values.values())
+    assert values['rejected_commands'] == '1' and 'non-finite' in values['last_rejection']
+    assert values['period_count'] == '9' and values['period_p50_us'] == '1000.0'
+    assert values['lateness_max_us'] == '10.0'
+    assert plant_condition(plant, stats) == (DiagnosticStatus.OK, 'running')
+    stats.record_skip(3)
+    assert plant_condition(plant, stats) == (DiagnosticStatus.WARN, 'missed periods')
+
+
+def test_brakes_are_a_warning(plant):
+    for _ in range(60):  # 50 ms without a command
+        plant.step()
+    assert plant.brake_engaged
+    assert plant_condition(plant, LoopStats(MS))[0] == DiagnosticStatus.WARN
