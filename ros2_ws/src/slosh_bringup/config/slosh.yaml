@@ -10,6 +10,7 @@ slosh_plant_sim:
     lockstep_timeout: 2.0       # wall s to wait for the controller's answer (lockstep); more
                                 # than the default 0.5 so a loaded machine keeps it exact
     initial_preset: section_iv  # start and reset (empty arrays) at Section IV's values
+    liquid_state_decimation: 1  # ~/liquid_state every step (default 10): the recording needs it
 
 slosh_controller:
   ros__parameters:

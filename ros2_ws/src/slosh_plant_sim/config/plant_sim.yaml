@@ -8,7 +8,7 @@ slosh_plant_sim:
     command_timeout: 0.05         # s of plant time without a valid command -> brakes
     substeps: 1                   # RK4 substeps per period
     lockstep_timeout: 0.5         # wall s to wait for the answering command (lockstep)
-    liquid_state_decimation: 1    # publish ~/liquid_state every N steps (1 = every step)
+    liquid_state_decimation: 10   # publish ~/liquid_state every N steps (1 = every step)
     max_catch_up: 0.1             # s of backlog worked off before re-anchoring (realtime)
     realtime_priority: 10         # SCHED_FIFO priority of the loop thread, 0 = off (read-only)
     busy_wait: 0.0                # s of the sleep to each deadline spent spinning (read-only)

@@ -3,9 +3,9 @@
 The loop records, for every published period, the wall-clock interval since the previous
 publication started (the *period*), how far after its deadline the publication started (the
 *lateness*: wake-up latency plus any backlog) and the wall time the step took (the *step
-cost*). Histograms with 1 µs bins up to
-:data:`HISTOGRAM_LIMIT_US` cost O(1) per sample, never allocate, and give exact percentiles at
-1 µs resolution over the whole run; the largest value is tracked exactly.
+cost*); in both modes, what publishing /joint_states and /clock costs. Histograms with 1 µs
+bins up to :data:`HISTOGRAM_LIMIT_US` cost O(1) per sample, never allocate, and give exact
+percentiles at 1 µs resolution over the whole run; the largest value is tracked exactly.
 """
 
 from __future__ import annotations
@@ -86,6 +86,10 @@ class LoopStats:
         self.period = Histogram()
         self.lateness = Histogram()
         self.step_cost = Histogram()
+        self.joint_publish = Histogram()
+        """Wall time of publishing /joint_states (both modes)."""
+        self.clock_publish = Histogram()
+        """Wall time of publishing /clock (lockstep)."""
         self.late_periods = 0
         """Publications later than the threshold but within one period of their deadline."""
         self.missed_periods = 0

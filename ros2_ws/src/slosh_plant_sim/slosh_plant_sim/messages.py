@@ -89,7 +89,9 @@ def diagnostic_values(plant: PlantSimulator, stats: LoopStats,
         'resyncs': stats.resyncs,
     }
     for label, histogram in (('period', stats.period), ('lateness', stats.lateness),
-                             ('step_cost', stats.step_cost)):
+                             ('step_cost', stats.step_cost),
+                             ('joint_publish', stats.joint_publish),
+                             ('clock_publish', stats.clock_publish)):
         summary = histogram.summary()
         values[f'{label}_count'] = summary.count
         for key in ('p50', 'p99', 'max'):

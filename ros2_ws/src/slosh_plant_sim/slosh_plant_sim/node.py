@@ -15,8 +15,8 @@ the last µs, off by default), so it never holds a core it does not use. At the 
 publishes ``/joint_states`` first, then the due ``~/liquid_state``, integrates the next
 period with the command held at that moment (a command acts from the next period on, as with
 a real drive), and only then, in the slack, collects garbage and publishes a due
-``/diagnostics``. SCHED_FIFO (``realtime_priority``) is off by default, as measured on 2 cores
-(docs/BENCHMARKS.md).
+``/diagnostics``. The loop thread asks for SCHED_FIFO (``realtime_priority``, chosen by
+measurement on 2 cores: docs/BENCHMARKS.md).
 
 ``lockstep``: no loop. State k is published (``/joint_states``, then ``/clock`` = t_k); the
 first valid command received after that *answers* k and triggers the step k -> k+1 inside its
@@ -243,17 +243,20 @@ class PlantSimNode(Node):
                 f'engaged at t = {plant.time:.3f} s')
 
     def _publish_state(self) -> None:
-        """/joint_states of the pending sample first, then its ~/liquid_state if due."""
+        """/joint_states of the pending sample first; lockstep: /clock; a due ~/liquid_state."""
+        begin = time.monotonic_ns()
         self._joint_pub.publish(fill_joint_state(self._joint_msg, self._pending))
+        end = time.monotonic_ns()
+        self._stats.joint_publish.add(end - begin)
+        if self._clock_pub is not None:
+            self._clock_pub.publish(fill_clock(self._clock_msg, self._pending.time))
+            self._stats.clock_publish.add(time.monotonic_ns() - end)
         if self._pending_liquid is not None:
             self._liquid_pub.publish(fill_liquid_state(self._liquid_msg, self._pending_liquid))
 
     def _publish_current(self) -> None:
-        """Lockstep: publish the current state: /joint_states, /clock, ~/liquid_state."""
-        self._joint_pub.publish(fill_joint_state(self._joint_msg, self._pending))
-        self._clock_pub.publish(fill_clock(self._clock_msg, self._pending.time))
-        if self._pending_liquid is not None:
-            self._liquid_pub.publish(fill_liquid_state(self._liquid_msg, self._pending_liquid))
+        """Lockstep: publish the current state and note when (for ``lockstep_timeout``)."""
+        self._publish_state()
         self._last_publish_wall = time.monotonic()
 
     def _spin_realtime(self, executor: Executor) -> None:

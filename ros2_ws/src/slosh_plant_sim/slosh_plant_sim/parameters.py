@@ -50,9 +50,10 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         'start-up or a reset, the state is republished instead.',
         unit='s', minimum=1e-4, maximum=3600.0),
     ParameterSpec(
-        'liquid_state_decimation', int, 1,
-        'Publish ~/liquid_state every this many steps (1 = every step). The spill statistics '
-        'are kept at every step regardless.',
+        'liquid_state_decimation', int, 10,
+        'Publish ~/liquid_state every this many steps (default 10: 100 Hz at 1 kHz, for '
+        'monitoring; 1 = every step, for a recording). The spill statistics are kept at '
+        'every step regardless.',
         minimum=1, maximum=100000),
     ParameterSpec(
         'max_catch_up', float, 0.1,
@@ -61,8 +62,11 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         unit='s', minimum=0.0, maximum=60.0),
     ParameterSpec(
         'realtime_priority', int, 10,
-        'Realtime: SCHED_FIFO priority of the loop thread (0 = normal scheduling). Without '
-        'the privilege (CAP_SYS_NICE / rtprio limit) the loop logs it and runs normally.',
+        'Realtime: SCHED_FIFO priority of the loop thread (0 = normal scheduling). The loop '
+        'sleeps between deadlines, so FIFO only makes it wake on time; measured on a loaded '
+        '2-core machine it loses fewer periods and the controller answers more states than '
+        'with 0 (docs/BENCHMARKS.md). Without the privilege (CAP_SYS_NICE / rtprio limit) '
+        'the loop logs it and runs normally.',
         minimum=0, maximum=98, read_only=True),
     ParameterSpec(
         'busy_wait', float, 0.0,

@@ -8,8 +8,8 @@ sleep to the deadline, optionally spin the last ``busy_wait`` ns, and tick. When
 ``max_catch_up`` behind it re-anchors and counts the skipped periods.
 
 The thread settings are :func:`set_timer_slack` (1 µs, so a sleep ends on time instead of up
-to 50 µs late) and :func:`set_fifo_priority` (SCHED_FIFO, off by default: on 2 cores a FIFO
-plant preempts the controller that answers it; see docs/BENCHMARKS.md for the measurement).
+to 50 µs late) and :func:`set_fifo_priority` (SCHED_FIFO: a sleeping loop that wakes first,
+not one that holds the core; docs/BENCHMARKS.md has the measurement with and without).
 """
 
 from __future__ import annotations
