@@ -1,8 +1,8 @@
 """``/slosh_plant_sim``: the pouring system as a 1 kHz node that stands in for a robot driver.
 
-A thin adapter around :class:`slosh_plant_sim.plant.PlantSimulator` (the physics is
-``slosh_model``'s); its decisions live in plain modules (``realtime``, ``supervision``,
-``messages``, ``loop_stats``). Topics, service and QoS are in docs/INTERFACES.md: it publishes
+A thin adapter around :class:`slosh_plant_sim.plant.PlantSimulator`; its decisions live in
+plain modules (``realtime``, ``supervision``, ``messages``, ``loop_stats``). Topics, service
+and QoS are in docs/INTERFACES.md: it publishes
 ``/joint_states`` (stamp = plant time; the liquid is never a joint), ``~/liquid_state`` every
 ``liquid_state_decimation`` steps, ``/clock`` in lockstep and ``/diagnostics`` at 2 Hz, holds
 the latest valid ``/effort_controller/commands``, and serves ``~/reset``. State writers are
@@ -81,9 +81,9 @@ from slosh_plant_sim.supervision import (
 
 NODE_NAME = 'slosh_plant_sim'
 STATE_QOS = STREAM_WRITER
-"""QoS of /joint_states, ~/liquid_state and /clock: RELIABLE, KEEP_LAST 1000, VOLATILE."""
+"""/joint_states, ~/liquid_state and /clock: RELIABLE, KEEP_LAST 1000, VOLATILE."""
 COMMAND_QOS = STREAM_READER
-"""QoS of /effort_controller/commands: BEST_EFFORT, KEEP_LAST 10, VOLATILE."""
+"""/effort_controller/commands: BEST_EFFORT, KEEP_LAST 10, VOLATILE."""
 DIAGNOSTICS_PERIOD = 0.5
 """s: /diagnostics at 2 Hz."""
 GC_PERIOD = 1.0
@@ -141,7 +141,6 @@ class PlantSimNode(Node):
             f'{settings.command_timeout:g} s, substeps {settings.substeps}, initial preset '
             f"'{settings.initial_preset}', model '{settings.model_file or 'packaged'}'")
 
-    # -- life cycle --------------------------------------------------------------------------
     def spin(self, executor: Executor) -> None:
         """Run until shutdown: step on deadlines (realtime) or serve callbacks (lockstep).
 
@@ -153,7 +152,6 @@ class PlantSimNode(Node):
         self._publish_current()
         spin_until_shutdown(executor)
 
-    # -- parameters --------------------------------------------------------------------------
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         """Validate only; the post-set callback applies."""
         reason = validate(parameter_changes(parameters), self._settings)
@@ -177,7 +175,6 @@ class PlantSimNode(Node):
         return self.create_timer(lockstep_check_period(self._settings.lockstep_timeout),
                                  self._on_lockstep_timer, clock=self._steady)
 
-    # -- callbacks ---------------------------------------------------------------------------
     def _on_command(self, msg: Float64MultiArray) -> None:
         if not self._plant.set_command(msg.data):
             self.get_logger().warn(
@@ -229,7 +226,6 @@ class PlantSimNode(Node):
         else:
             self._diagnostics_due = True  # published by the loop, in the slack after a step
 
-    # -- stepping and publishing -------------------------------------------------------------
     def _step(self) -> None:
         """One period under the held command; sample the new state, log a brake engagement."""
         plant = self._plant
@@ -291,7 +287,6 @@ class PlantSimNode(Node):
             self._diagnostics_due = False
             self._publish_diagnostics()
 
-    # -- diagnostics -------------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:
         values = diagnostic_values(self._plant, self._stats, {
             'clock_mode': self._settings.clock_mode, 'scheduling': self._scheduling,
