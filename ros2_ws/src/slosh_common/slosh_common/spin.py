@@ -6,7 +6,8 @@ EventsExecutor hangs in a bare ``spin()``), shut the executor down and destroy t
 :class:`~slosh_common.gc_policy.GcPolicy` decides when the garbage collector runs. A SIGINT
 or SIGTERM is a clean stop (exit 0): rclpy's signal handler shuts the context down, and rclpy
 7.1's executor then reports either ``KeyboardInterrupt`` or ``ExternalShutdownException``,
-depending on timing (both seen here), so both are handled alike.
+depending on timing (both seen here), so both are handled alike; so is an ``RCLError`` from
+a publish that raced the shutdown.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from typing import Any
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import Executor, ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 
 from slosh_common.gc_policy import GcPolicy
@@ -80,6 +82,10 @@ def run_nodes(make_nodes: Callable[[], Sequence[Node]], args: list[str] | None =
             spin(executor, nodes)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass  # a signal: see the module docstring
+        except _rclpy.RCLError:
+            if rclpy.ok():
+                raise
+            # A signal shut the context down while a callback was publishing: a clean stop.
         finally:
             policy.stop()
             executor.shutdown(timeout_sec=SPIN_TIMEOUT)

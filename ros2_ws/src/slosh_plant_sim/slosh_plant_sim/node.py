@@ -93,7 +93,11 @@ SPIN_MARGIN_NS = 150_000
 
 
 class PlantSimNode(Node):
-    """The plant simulator node; see the module docstring for its interfaces and modes."""
+    """The plant simulator node; see the module docstring for its interfaces and modes.
+
+    ``gc_policy`` is the process's :class:`GcPolicy` (``run_nodes`` starts it); the node calls
+    its ``after_cycle`` after each step. None: the garbage collector is not the node's business.
+    """
 
     def __init__(self, gc_policy: GcPolicy | None = None, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
@@ -108,7 +112,7 @@ class PlantSimNode(Node):
                                      substeps=settings.substeps,
                                      command_timeout=settings.command_timeout)
         warm_up(config, settings.dt, q0, q_dot0)
-        self._gc = GcPolicy.manual(GC_PERIOD) if gc_policy is None else gc_policy
+        self._gc = GcPolicy.automatic() if gc_policy is None else gc_policy
         self._lockstep = settings.clock_mode == 'lockstep'
         self._stats = LoopStats(round(1e9 / settings.rate))
         self._brakes = BrakeWatch()
