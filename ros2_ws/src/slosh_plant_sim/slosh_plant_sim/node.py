@@ -21,8 +21,8 @@ measurement on 2 cores: docs/BENCHMARKS.md).
 ``lockstep``: no loop. State k is published (``/joint_states``, then ``/clock`` = t_k); the
 first valid command received after that *answers* k and triggers the step k -> k+1 inside its
 callback. Without an answer for ``lockstep_timeout`` (wall s) the plant steps with the held
-command, or, before any command since start-up or a reset, republishes the state. Two runs
-with the same command sequence are identical.
+command; before any command since start-up or a reset it republishes the state instead (every
+0.5 s at most). Two runs with the same command sequence are identical.
 
 Garbage collection: ``slosh_common.gc_policy.GcPolicy.manual`` (young generations collected
 after a step once a second); numba compiles on a throwaway plant before the loop starts.

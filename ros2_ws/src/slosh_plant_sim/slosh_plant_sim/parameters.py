@@ -47,7 +47,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         'lockstep_timeout', float, 0.5,
         'Lockstep: wall time to wait for the command that answers the last published state '
         'before stepping anyway with the held command. Before the first command after '
-        'start-up or a reset, the state is republished instead.',
+        'start-up or a reset, the state is republished instead (every 0.5 s at most).',
         unit='s', minimum=1e-4, maximum=3600.0),
     ParameterSpec(
         'liquid_state_decimation', int, 10,

@@ -1,9 +1,10 @@
 """The node's decisions that need no ROS: lockstep timeouts, brake events, decimation.
 
 - :func:`lockstep_action`: when no command answered the last published state within
-  ``lockstep_timeout`` of wall time, the plant steps anyway with the held command, or, before
-  the first command after start-up or a reset, republishes the state (a plant waits for its
-  controller).
+  ``lockstep_timeout`` of wall time, the plant steps anyway with the held command. Before the
+  first command after start-up or a reset it republishes the state instead, every
+  ``REPUBLISH_PERIOD`` at most (a plant waits for its controller, and one that starts later,
+  or whose first state went out before discovery, still gets it soon).
 - :class:`BrakeWatch`: turns the plant's brake flag into the two events worth one log line
   each (engaged, released).
 - :func:`is_due`: decimated publication, every ``every`` steps of plant time.
@@ -12,6 +13,9 @@
 from __future__ import annotations
 
 from enum import Enum
+
+REPUBLISH_PERIOD = 0.5
+"""s (wall): the longest a lockstep plant without any command waits before republishing."""
 
 
 class LockstepAction(Enum):
@@ -27,9 +31,10 @@ class LockstepAction(Enum):
 
 def lockstep_action(idle_s: float, lockstep_timeout: float, has_command: bool) -> LockstepAction:
     """Decide, ``idle_s`` wall seconds after the last publication, what the plant does."""
-    if idle_s < lockstep_timeout:
-        return LockstepAction.WAIT
-    return LockstepAction.STEP if has_command else LockstepAction.REPUBLISH
+    if not has_command:
+        due = idle_s >= min(lockstep_timeout, REPUBLISH_PERIOD)
+        return LockstepAction.REPUBLISH if due else LockstepAction.WAIT
+    return LockstepAction.STEP if idle_s >= lockstep_timeout else LockstepAction.WAIT
 
 
 def lockstep_check_period(lockstep_timeout: float) -> float:

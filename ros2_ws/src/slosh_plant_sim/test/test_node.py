@@ -274,8 +274,10 @@ def test_brakes_hold_in_realtime_until_a_controller_streams_commands(launch, har
 
 def test_lockstep_runs_with_the_same_commands_are_identical(launch, harness, ros_node):
     def one_run(h: Harness, name: str) -> tuple[list, list]:
+        # No wall-clock bound: the plant never steps without this test's answer, however
+        # slow a loaded machine makes the answer.
         plant = launch('slosh-plant-sim', name=name,
-                       ros_args=[*LOCKSTEP, '-p', 'lockstep_timeout:=1.0'])
+                       ros_args=[*LOCKSTEP, '-p', 'lockstep_timeout:=30.0'])
         h.wait_ready(plant)
         states = run_answering(h, 400, lambda m: gravity_command(m.position))
         h.spin_until(lambda: h.liquid and stamp(h.liquid[-1]) >= stamp(states[-1]), 10.0,
@@ -291,9 +293,7 @@ def test_lockstep_runs_with_the_same_commands_are_identical(launch, harness, ros
     first = one_run(harness, 'plant_run_1')
     second = one_run(Harness(ros_node('plant_sim_test_2')), 'plant_run_2')
     assert len(first[0]) == 400
-    assert first[0] == second[0], (
-        'joint trajectories differ between identical lockstep runs (a step that was not '
-        'answered within lockstep_timeout would do that)')
+    assert first[0] == second[0], 'joint trajectories differ between identical lockstep runs'
     assert first[1] == second[1], 'liquid trajectories differ between identical lockstep runs'
     assert first[0][-1][0] == 400 * 1_000_000
     assert max(abs(v) for row in first[0] for v in row[2]) > 1e-3, 'the run should move'

@@ -61,8 +61,9 @@ def test_priority_zero_leaves_the_scheduling_alone():
 
 def test_the_loop_runs_callbacks_between_deadlines_and_ticks_each_one_in_order():
     period = 2 * MS
+    # A catch-up far beyond any stall of a loaded machine: every deadline is served in turn.
     s = DeadlineSchedule(period, time.monotonic_ns() + period, spin_margin_ns=500_000,
-                         max_catch_up_ns=100 * MS)
+                         max_catch_up_ns=3_600_000 * MS)
     ticks: list[tuple[int, int, int]] = []
     spins: list[float] = []
 

@@ -18,10 +18,18 @@ from slosh_plant_sim.supervision import (
     (0.1, False, LockstepAction.WAIT),
     (0.5, True, LockstepAction.STEP),
     (0.6, False, LockstepAction.REPUBLISH),
+    (0.3, False, LockstepAction.WAIT),
 ])
 def test_lockstep_steps_with_the_held_command_or_republishes_before_the_first(
         idle, has_command, action):
     assert lockstep_action(idle, 0.5, has_command) is action
+
+
+def test_without_a_command_the_state_is_republished_soon_whatever_the_timeout():
+    assert lockstep_action(0.6, 30.0, False) is LockstepAction.REPUBLISH
+    assert lockstep_action(0.4, 30.0, False) is LockstepAction.WAIT
+    assert lockstep_action(0.6, 30.0, True) is LockstepAction.WAIT, 'no step before 30 s'
+    assert lockstep_action(0.05, 0.02, False) is LockstepAction.REPUBLISH
 
 
 def test_lockstep_check_period_is_a_fifth_of_the_timeout_within_bounds():
