@@ -3,9 +3,9 @@
 The loop records, for every published period, the wall-clock interval since the previous
 publication started (the *period*), how far after its deadline the publication started (the
 *lateness*: wake-up latency plus any backlog) and the wall time the step took (the *step
-cost*). Histograms with 1 µs bins up to
-:data:`HISTOGRAM_LIMIT_US` cost O(1) per sample, never allocate, and give exact percentiles at
-1 µs resolution over the whole run; the largest value is tracked exactly.
+cost*); in both modes, what publishing /joint_states and /clock costs. Histograms with 1 µs
+bins up to :data:`HISTOGRAM_LIMIT_US` cost O(1) per sample, never allocate, and give exact
+percentiles at 1 µs resolution over the whole run; the largest value is tracked exactly.
 """
 
 from __future__ import annotations
@@ -86,14 +86,16 @@ class LoopStats:
         self.period = Histogram()
         self.lateness = Histogram()
         self.step_cost = Histogram()
+        self.joint_publish = Histogram()
+        """Wall time of publishing /joint_states (both modes)."""
+        self.clock_publish = Histogram()
+        """Wall time of publishing /clock (lockstep)."""
         self.late_periods = 0
         """Publications later than the threshold but within one period of their deadline."""
         self.missed_periods = 0
         """Publications one period or more after their deadline, plus skipped periods."""
         self.resyncs = 0
         """Times the schedule was re-anchored after a backlog longer than ``max_catch_up``."""
-        self.gc_collections = 0
-        self.gc_max_ns = 0
         self._last_publish_ns: int | None = None
 
     def record_publication(self, now_ns: int, deadline_ns: int) -> None:
@@ -112,8 +114,3 @@ class LoopStats:
         """Record a re-anchoring that skipped ``periods`` periods."""
         self.resyncs += 1
         self.missed_periods += periods
-
-    def record_gc(self, duration_ns: int) -> None:
-        """Record one explicit garbage collection."""
-        self.gc_collections += 1
-        self.gc_max_ns = max(self.gc_max_ns, duration_ns)
