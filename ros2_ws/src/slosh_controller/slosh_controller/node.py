@@ -27,7 +27,6 @@ law the offline closed loop runs). Interfaces (docs/INTERFACES.md):
 
 from __future__ import annotations
 
-import gc
 import sys
 import time
 from typing import Any
@@ -37,15 +36,14 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import ParameterException
 from rclpy.executors import Executor, MultiThreadedExecutor
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from slosh_common.gc_policy import GcPolicy
 from slosh_common.qos import STREAM_READER, STREAM_WRITER
 from slosh_common.ros_parameters import declare_parameters, parameter_changes
 from slosh_common.spin import events_executor, run_nodes
@@ -64,14 +62,16 @@ DIAGNOSTICS_EVERY = 50
 """Watchdog ticks between /diagnostics messages (1 Hz)."""
 CYCLE_WINDOW = 4096
 """Control cycles kept for the cost percentiles of /diagnostics."""
-RCLError = _rclpy.RCLError
+GC_PERIOD = 1.0
+"""s (wall): the shortest time between two young-generation collections (manual GC)."""
 
 
 class ControllerNode(Node):
     """The controller node; see the module docstring for interfaces and behaviour."""
 
-    def __init__(self, **kwargs: Any) -> None:
+    def __init__(self, gc_policy: GcPolicy | None = None, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
+        self._gc_policy = GcPolicy.manual(GC_PERIOD) if gc_policy is None else gc_policy
         values = declare_parameters(self, PARAMETERS)
         reason = validate(values, ControllerSettings.from_values({}))
         if reason:
@@ -170,6 +170,7 @@ class ControllerNode(Node):
         if resumed or self._cycles % self._settings.status_decimation == 0:
             self._publish_status(stamp, phase_time)
         self._cycle_ns[self._cycles % CYCLE_WINDOW] = cost
+        self._gc_policy.after_cycle()
 
     def _publish_status(self, stamp: Any, phase_time: float) -> None:
         out, status = self._law.output, self._status
@@ -196,7 +197,7 @@ class ControllerNode(Node):
 
     # -- watchdog ----------------------------------------------------------------------------
     def _on_watchdog(self) -> None:
-        """Detect stale state (no commands computed here); 1 Hz diagnostics and GC."""
+        """Detect stale state (no commands computed here); 1 Hz diagnostics."""
         self._watchdog_ticks += 1
         age = time.monotonic() - self._last_valid_wall
         if not self._stale and age > self._settings.state_timeout:
@@ -210,9 +211,10 @@ class ControllerNode(Node):
             status = ControllerStatus(state_stale=True)
             status.header.stamp = self.get_clock().now().to_msg()
             self._publish_counts(status)
+        if self._stale:
+            self._gc_policy.after_cycle()  # no cycles run while stale: collect from here
         if self._watchdog_ticks % DIAGNOSTICS_EVERY == 0:
             self._publish_diagnostics()
-            gc.collect(1)
 
     def _publish_diagnostics(self) -> None:
         count = min(self._cycles, CYCLE_WINDOW)
@@ -226,7 +228,9 @@ class ControllerNode(Node):
                   'unsafe_outputs': self._unsafe_outputs, 'state_stale': self._stale,
                   'phase': job.request.name if job is not None else 'hold',
                   'cycle_p50_us': f'{p50 / 1e3:.1f}', 'cycle_p99_us': f'{p99 / 1e3:.1f}',
-                  'cycle_max_us': f'{peak / 1e3:.1f}'}
+                  'cycle_max_us': f'{peak / 1e3:.1f}',
+                  'gc_collections': self._gc_policy.collections,
+                  'gc_max_us': f'{self._gc_policy.max_ns / 1e3:.1f}'}
         level = DiagnosticStatus.WARN if self._stale else DiagnosticStatus.OK
         status = DiagnosticStatus(level=level, name=f'{NODE_NAME}: control loop',
                                   message='state stale' if self._stale else 'running',
@@ -237,34 +241,24 @@ class ControllerNode(Node):
         array.header.stamp = self.get_clock().now().to_msg()
         self._diagnostics_pub.publish(array)
 
+
 def main(args: list[str] | None = None) -> None:
     """Run the node (entry points ``controller`` and ``slosh-controller``)."""
+    # Automatic GC is off while the node spins; each cycle collects the young generations at
+    # most once per GC_PERIOD, after its command is out (slosh_common.gc_policy).
+    policy = GcPolicy.manual(GC_PERIOD)
     nodes: list[ControllerNode] = []
 
     def make_nodes() -> list[ControllerNode]:
-        try:
-            nodes.append(ControllerNode())
-        except (ValueError, ParameterException) as error:
-            print(f'{NODE_NAME}: invalid parameters: {error}', file=sys.stderr)
-            raise SystemExit(2) from None
+        nodes.append(ControllerNode(gc_policy=policy))
         return nodes
 
     def make_executor() -> Executor:
-        # Automatic GC off before run_nodes freezes the start-up heap; the watchdog collects
-        # the young generations once a second, between cycles.
-        gc.disable()
         if nodes and nodes[0].get_parameter('executor').value == 'multi_threaded':
             return MultiThreadedExecutor(num_threads=2)
         return events_executor()
 
-    try:
-        code = run_nodes(make_nodes, args, make_executor=make_executor)
-    except RCLError as error:
-        # A signal shut the context down while a callback was publishing: a normal stop.
-        if 'context is invalid' not in str(error):
-            raise
-        code = 0
-    sys.exit(code)
+    sys.exit(run_nodes(make_nodes, args, make_executor=make_executor, gc_policy=policy))
 
 
 if __name__ == '__main__':

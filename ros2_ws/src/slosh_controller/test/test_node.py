@@ -34,7 +34,7 @@ pytestmark = pytest.mark.ros
 CONFIG = load_config()
 PAPER = PidGains.from_paper(*CONFIG.design.paper_gains)
 JOINTS = ['arm_joint_1', 'arm_joint_2', 'tank_joint']
-LOCKSTEP = ['-p', 'clock_mode:=lockstep']
+LOCKSTEP = ['-p', 'clock_mode:=lockstep', '-p', 'liquid_state_decimation:=1']
 # Fast settle for the suite: |e_t| <= 0.05 rad for 0.1 s ends the forward tilt at ~3.7 s.
 SETTLE_DWELL = 0.1
 FAST_SETTLE = ['-p', 'settle_tolerance:=0.05', '-p', f'settle_dwell:={SETTLE_DWELL}',
