@@ -1,7 +1,8 @@
 # slosh: sloshing control in the tilting phases of pouring, on ROS 2 Jazzy.
 #   make demo   set up, then run the full simulated pour (with tuning)
-#   make test   set up, then lint and run every test (this is what CI runs)
-#   make setup  venv, pinned wheels, CMake fix, colcon build (idempotent, quick when unchanged)
+#   make test   set up, then lint and run every test (.ci/run: this on 3.12, a smoke set on others)
+#   make setup  venv (Python 3.12 preferred; SLOSH_PYTHON=3.11|3.12|3.13 chooses), pinned wheels,
+#               CMake fix, colcon build (idempotent, quick when unchanged)
 
 SHELL := /bin/bash
 .SHELLFLAGS := -eo pipefail -c
