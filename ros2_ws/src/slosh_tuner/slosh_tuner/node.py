@@ -1,15 +1,18 @@
 """The ``/slosh_tuner`` node: the ``TunePID`` service in front of :mod:`slosh_tuner.design`.
 
 - srv ``/slosh_tuner/tune_pid`` (``slosh_msgs/srv/TunePID``): validates the request at once
-  (a bad one is refused with a reason and changes nothing), runs :func:`~slosh_tuner.design.
-  tune` in the service's own reentrant callback group on a multi-threaded executor, so the
-  node keeps serving parameters and progress while it tunes; a request that arrives while
-  one runs is refused at once.
+  (a bad one is refused with a reason and changes nothing), then runs :func:`~slosh_tuner.
+  design.tune` in a child process (:class:`~slosh_tuner.worker.TuneWorker`: its compiled
+  kernels hold the GIL for seconds) while the service's reentrant callback group waits on a
+  multi-threaded executor, so the node keeps serving parameters and progress while it tunes;
+  a request that arrives while one runs is refused at once.
 - pub ``/slosh_tuner/progress`` (``slosh_msgs/msg/TuneProgress``): one message per search
   iteration, plus the log lines.
 - parameters ``gains.p``, ``gains.i``, ``gains.d``: the last result (the paper's gains until
   then). With ``apply_to`` the gains are set on that node with ``set_parameters_atomically``
-  and its verdict (``successful``, ``reason``) is returned.
+  and its verdict (``successful``, ``reason``) is returned. The node named by ``apply_to``
+  may take up to ``DISCOVERY_TIMEOUT`` s to appear in the graph (discovery takes seconds on
+  a loaded machine) before the request is refused.
 """
 
 from __future__ import annotations
@@ -31,13 +34,16 @@ from slosh_common.spin import run_nodes
 from slosh_model.parameters import load_config
 from slosh_msgs.msg import ConstraintReport, TuneProgress
 from slosh_msgs.srv import TunePID
-from slosh_tuner.design import Report, TuneRequest, check_request, tune
+from slosh_tuner.design import Report, TuneRequest, check_request
+from slosh_tuner.worker import TuneWorker
 
 NODE_NAME = 'slosh_tuner'
-DISCOVERY_GRACE = 1.0
+DISCOVERY_TIMEOUT = 5.0
 """s: how long an apply_to node may take to show up in the graph before a refusal."""
 APPLY_TIMEOUT = 5.0
-"""s: the longest to wait for apply_to's parameter services and their answer."""
+"""s: the longest to wait for apply_to's parameter services, and then for their answer."""
+ANSWER_WAIT = 1.0
+"""s: how long one set_parameters_atomically waits for its answer before it is sent again."""
 
 _PAPER = load_config().design.paper_gains  # (f1, f2, f3) = (p, d, i)
 
@@ -103,7 +109,7 @@ class TunerNode(Node):
         super().__init__(NODE_NAME)
         declare_parameters(self, PARAMETERS)
         self._busy = threading.Lock()
-        self._stopping = threading.Event()
+        self._worker = TuneWorker()
         self._progress = self.create_publisher(TuneProgress, '~/progress', 10)
         self._tune_group = ReentrantCallbackGroup()
         self._client_group = MutuallyExclusiveCallbackGroup()
@@ -112,8 +118,8 @@ class TunerNode(Node):
         self.get_logger().info('ready: /slosh_tuner/tune_pid')
 
     def destroy_node(self) -> None:
-        """Stop a running search at its next iteration, then destroy the node."""
-        self._stopping.set()
+        """Stop a running search and its process, then destroy the node."""
+        self._worker.close()
         super().destroy_node()
 
     # -- service ---------------------------------------------------------------------------
@@ -123,27 +129,33 @@ class TunerNode(Node):
             request, reason = request_from_msg(msg)
         except Exception as error:  # a malformed request must not kill the node
             request, reason = None, f'malformed request: {error!r}'
-        if not reason and msg.apply_to:
-            reason = self._check_apply_to(msg.apply_to)
         if reason:
-            response.message = f'refused: {reason}'
-            self.get_logger().warning(response.message)
-            return response
+            return self._refuse(response, reason)
         if not self._busy.acquire(blocking=False):
-            response.message = 'refused: a tuning is already running; retry when it ends'
-            self.get_logger().warning(response.message)
-            return response
+            return self._refuse(response, 'a tuning is already running; retry when it ends')
+        target = None
         try:
-            return self._run(request, msg.apply_to, response)
+            if msg.apply_to:
+                target, reason = self._find_apply_to(msg.apply_to)
+                if reason:
+                    return self._refuse(response, reason)
+            return self._run(request, target, response)
         except Exception as error:  # a bug must not kill the node: report it
             self.get_logger().error(f'tuning failed: {error!r}')
             response.success = False
             response.message = f'tuning failed: {error!r}'
             return response
         finally:
+            if target is not None:
+                _destroy_parameter_client(self, target)
             self._busy.release()
 
-    def _run(self, request: TuneRequest, apply_to: str,
+    def _refuse(self, response: TunePID.Response, reason: str) -> TunePID.Response:
+        response.message = f'refused: {reason}'
+        self.get_logger().warning(response.message)
+        return response
+
+    def _run(self, request: TuneRequest, target: AsyncParameterClient | None,
              response: TunePID.Response) -> TunePID.Response:
         logger = self.get_logger()
         logger.info(f'tuning: {request}')
@@ -155,8 +167,7 @@ class TunerNode(Node):
                 box_lower=list(entry.box_lower), box_upper=list(entry.box_upper),
                 elapsed=entry.elapsed))
 
-        result = tune(request, progress=progress, log=logger.info,
-                      should_stop=self._stopping.is_set)
+        result = self._worker.run(request, progress=progress, log=logger.info)
         response.success = result.success
         response.message = result.message
         for name in ('linear', 'nonlinear_forward', 'nonlinear_backward', 'paper_linear',
@@ -171,10 +182,10 @@ class TunerNode(Node):
             response.p, response.i, response.d = f1, f3, f2
         if result.success:
             self.set_parameters(_gain_parameters(response.p, response.i, response.d))
-            if apply_to:
-                response.applied, response.apply_message = self._apply(
-                    apply_to, response.p, response.i, response.d)
-        elif apply_to:
+            if target is not None:
+                response.applied, response.apply_message = _apply(
+                    target, response.p, response.i, response.d)
+        elif target is not None:
             response.apply_message = 'not applied: the tuning did not succeed'
         logger.info(f'{"success" if result.success else "failure"}: {result.message} '
                     f'(p={response.p:.4f}, i={response.i:.4f}, d={response.d:.4f}, '
@@ -182,43 +193,58 @@ class TunerNode(Node):
         return response
 
     # -- apply_to --------------------------------------------------------------------------
-    def _check_apply_to(self, name: str) -> str:
-        """Check the graph for ``name``, allowing ``DISCOVERY_GRACE`` s for a new node."""
+    def _find_apply_to(self, name: str) -> tuple[AsyncParameterClient | None, str]:
+        """Wait up to ``DISCOVERY_TIMEOUT`` s for node ``name`` in the graph.
+
+        Returns a parameter client of it (made now, so that its services are discovered
+        while the tuning runs) and '', or None and the reason for a refusal.
+        """
         full = name if name.startswith('/') else '/' + name
-        deadline = time.monotonic() + DISCOVERY_GRACE
+        deadline = time.monotonic() + DISCOVERY_TIMEOUT
         while True:
             known = {(ns.rstrip('/') + '/' + node) for node, ns in
                      self.get_node_names_and_namespaces()}
             if full in known:
-                return ''
+                return AsyncParameterClient(self, full, callback_group=self._client_group), ''
             if time.monotonic() >= deadline:
-                return f'apply_to node {full!r} does not exist (known: {sorted(known)})'
+                return None, (f'apply_to node {full!r} does not exist (not discovered within '
+                              f'{DISCOVERY_TIMEOUT:g} s; known: {sorted(known)})')
             time.sleep(0.05)
 
-    def _apply(self, name: str, p: float, i: float, d: float) -> tuple[bool, str]:
-        full = name if name.startswith('/') else '/' + name
-        client = AsyncParameterClient(self, full, callback_group=self._client_group)
-        try:
-            if not client.wait_for_services(timeout_sec=APPLY_TIMEOUT):
-                return False, f'{full}: parameter services not available'
-            done = threading.Event()
-            future = client.set_parameters_atomically(
-                _gain_parameters(p, i, d), callback=lambda _: done.set())
-            if not done.wait(APPLY_TIMEOUT):
-                future.cancel()
-                return False, f'{full}: no answer to set_parameters_atomically in ' \
-                              f'{APPLY_TIMEOUT:g} s'
-            verdict = future.result().result
-            if verdict.successful:
-                return True, f'{full} accepted gains.p/i/d'
-            return False, f'{full} rejected the gains: {verdict.reason}'
-        finally:
-            for service_client in (client._get_parameter_client, client._list_parameter_client,
-                                   client._set_parameter_client,
-                                   client._get_parameter_types_client,
-                                   client._describe_parameters_client,
-                                   client._set_parameters_atomically_client):
-                self.destroy_client(service_client)
+
+def _apply(client: AsyncParameterClient, p: float, i: float, d: float) -> tuple[bool, str]:
+    """Set gains.p/i/d on ``client``'s node atomically; return (applied, its verdict).
+
+    The set is idempotent, so a request that got no answer within ``ANSWER_WAIT`` s is sent
+    again until ``APPLY_TIMEOUT`` s: a server that has not yet matched a new client's reader
+    drops its answer (rmw_fastrtps waits 100 ms for the match).
+    """
+    full = client.remote_node_name
+    if not client.wait_for_services(timeout_sec=APPLY_TIMEOUT):
+        return False, f'{full}: parameter services not available'
+    deadline = time.monotonic() + APPLY_TIMEOUT
+    while True:
+        done = threading.Event()
+        future = client.set_parameters_atomically(_gain_parameters(p, i, d),
+                                                  callback=lambda _: done.set())
+        if done.wait(min(ANSWER_WAIT, max(deadline - time.monotonic(), 0.0))):
+            break
+        future.cancel()
+        if time.monotonic() >= deadline:
+            return False, (f'{full}: no answer to set_parameters_atomically in '
+                           f'{APPLY_TIMEOUT:g} s')
+    verdict = future.result().result
+    if verdict.successful:
+        return True, f'{full} accepted gains.p/i/d'
+    return False, f'{full} rejected the gains: {verdict.reason}'
+
+
+def _destroy_parameter_client(node: Node, client: AsyncParameterClient) -> None:
+    for service_client in (client._get_parameter_client, client._list_parameter_client,
+                           client._set_parameter_client, client._get_parameter_types_client,
+                           client._describe_parameters_client,
+                           client._set_parameters_atomically_client):
+        node.destroy_client(service_client)
 
 
 def _gain_parameters(p: float, i: float, d: float) -> list[Parameter]:
