@@ -133,7 +133,11 @@ def assert_torques_safe(tau: list[float], what: str) -> None:
 # --------------------------------------------------------------------------------------------
 # JointState to a controller without a plant
 # --------------------------------------------------------------------------------------------
-STALE = 0.05  # s: state_timeout, so every example starts stale (a fresh hold is captured)
+# s (wall): state_timeout while a batch is worked off, never reached however loaded the
+# machine: a stale controller forgets its last stamp, so a pause between two states of a
+# batch would change which ones the stamp rule skips.
+STATE_TIMEOUT = 30.0
+FORCE_STALE = 0.001  # s: state_timeout set between examples to make the controller stale
 STAMP_KINDS = ('next', 'next', 'next', 'same', 'any')
 
 
@@ -192,18 +196,26 @@ class StateOracle:
         return True
 
 
-def test_joint_states_of_any_shape_never_give_an_unsafe_torque(launch, probe):
+def test_joint_states_of_any_shape_never_give_an_unsafe_torque(launch, probe, first_answer):
     controller = launch('slosh-controller', name='controller',
-                        ros_args=['-p', f'state_timeout:={STALE}', '-p',
+                        ros_args=['-p', f'state_timeout:={STATE_TIMEOUT}', '-p',
                                   'state_queue_depth:=100'])
     publisher = probe.node.create_publisher(JointState, '/joint_states', probe.reliable)
     probe.spin_until(lambda: probe.status and publisher.get_subscription_count() > 0, STARTUP,
                      'the controller to come up and subscribe to /joint_states')
+    parameters = AsyncParameterClient(probe.node, 'slosh_controller')
+    probe.spin_until(lambda: parameters.wait_for_services(timeout_sec=0.0), STARTUP,
+                     'the controller parameter services')
+
+    def set_state_timeout(value: float) -> None:
+        result = first_answer(probe.executor, lambda: parameters.set_parameters(
+            [Parameter('state_timeout', value=value)]), 'setting state_timeout').results[0]
+        assert result.successful, result.reason
     oracle = StateOracle()
     q0, q_dot0 = initial_state('section_iv')
     sentinel_position = joint_space.joint_positions(q0).tolist()
     sentinel_velocity = joint_space.joint_positions(q_dot0).tolist()
-    counts = {'examples': 0, 'states': 0, 'sentinels': 0}
+    counts = {'examples': 0, 'states': 0, 'sentinels': 0, 'batch_checks': 0}
 
     def publish(names: list[str], position: list[float], velocity: list[float],
                 effort: list[float], stamp: int) -> bool:
@@ -225,7 +237,7 @@ def test_joint_states_of_any_shape_never_give_an_unsafe_torque(launch, probe):
         counts['examples'] += 1
         rejected_before = oracle.rejected
         skipped_before = probe.status[-1].rejected_states
-        first = len(probe.status)  # statuses of this example only (stamps repeat across them)
+        first = len(probe.status)  # statuses of this example only
         for spec in batch:
             if spec['stamp'] == 'next':
                 stamp = next_stamp()
@@ -259,13 +271,20 @@ def test_joint_states_of_any_shape_never_give_an_unsafe_torque(launch, probe):
             assert skipped == oracle.rejected - rejected_before, (
                 f'the controller skipped {skipped} states of the batch, the rules '
                 f'{oracle.rejected - rejected_before}')
-        # Wait for the stale period: the next example starts from a fresh hold and time base.
+            counts['batch_checks'] += 1
+        # The next example starts from a fresh hold and stamp base: the controller is made
+        # stale by parameter (not by a pause, which a loaded machine makes anywhere).
         seen = len(probe.status)
+        set_state_timeout(FORCE_STALE)
         probe.spin_until(lambda: any(s.state_stale for s in probe.status[seen:]), 10.0,
                          'the controller to go stale')
+        set_state_timeout(STATE_TIMEOUT)
         oracle.last_stamp = None
 
     check()
+    # The per-batch skip count is checked when the sentinel's status is the batch's last (a
+    # law output the controller withholds as unsafe publishes none): it must have been, often.
+    assert counts['batch_checks'] >= counts['examples'] // 2, counts
     probe.spin_until(lambda: processed() == oracle.valid + oracle.rejected, 10.0,
                      'the controller diagnostics to account for every state')
     diagnostics = probe.diagnostics['slosh_controller']
@@ -277,6 +296,7 @@ def test_joint_states_of_any_shape_never_give_an_unsafe_torque(launch, probe):
     print(f"\nbad input: JointState -> controller: {counts['states']} generated states in "
           f"{counts['examples']} examples (+{counts['sentinels']} valid sentinels); "
           f'{oracle.valid} valid, {oracle.rejected} skipped {oracle.reasons}; '
+          f"skip counts checked in {counts['batch_checks']} batches; "
           f"{diagnostics['cycles']} commands published, {diagnostics['unsafe_outputs']} "
           f'unsafe law outputs withheld; {len(probe.commands)} commands checked')
 
@@ -335,14 +355,15 @@ def test_effort_arrays_of_any_shape_to_a_lockstep_plant(launch, probe):
         probe.spin_until(lambda: end in probe.joint_states or not plant.running(), 10.0,
                          f'{len(held)} steps (one per accepted command)')
         assert plant.running(), plant.log_text()
-        # The plant stepped once per accepted command, with exactly that command held.
+        # The plant stepped once per accepted command, with exactly that command held. The
+        # reader is reliable and deeper than a batch, so every step's state is here.
         for k, tau in enumerate(held, start=1):
             state = probe.joint_states.get(start + k * DT_NS)
-            if state is not None:  # the test node may miss a sample
-                assert list(state.effort) == tau, (k, state.effort, tau)
-                assert all(math.isfinite(v) for v in state.effort)
-                if not all(math.isfinite(v) for v in (*state.position, *state.velocity)):
-                    counts['non_finite_states'] += 1
+            assert state is not None, f'no state of step {k} of {len(held)} (reliable reader)'
+            assert list(state.effort) == tau, (k, state.effort, tau)
+            assert all(math.isfinite(v) for v in state.effort)
+            if not all(math.isfinite(v) for v in (*state.position, *state.velocity)):
+                counts['non_finite_states'] += 1
         assert max(probe.joint_states) == end, 'the plant stepped without an accepted command'
 
     check()
@@ -425,7 +446,8 @@ def acceptable(name: str, value: Any, current: dict[str, Any]) -> bool:
     return True
 
 
-def test_parameter_updates_are_refused_with_a_reason_and_change_nothing(launch, probe):
+def test_parameter_updates_are_refused_with_a_reason_and_change_nothing(launch, probe,
+                                                                         first_answer):
     controller = launch('slosh-controller', name='controller')
     client = AsyncParameterClient(probe.node, 'slosh_controller')
     probe.spin_until(lambda: client.wait_for_services(timeout_sec=0.0), STARTUP,
@@ -438,7 +460,11 @@ def test_parameter_updates_are_refused_with_a_reason_and_change_nothing(launch, 
     def as_python(value: Any) -> Any:
         return list(value) if isinstance(value, (list, tuple, np.ndarray)) else value
 
-    original = {k: as_python(v) for k, v in get(PARAMETER_NAMES).items()}
+    first = first_answer(probe.executor, lambda: client.get_parameters(PARAMETER_NAMES),
+                         'get_parameters')
+    original = {n: as_python(parameter_value_to_python(v))
+                for n, v in zip(PARAMETER_NAMES, first.values)}
+    assert original == {k: as_python(v) for k, v in get(PARAMETER_NAMES).items()}
     counts = {'single': 0, 'atomic': 0, 'accepted': 0, 'refused': 0}
 
     def restore(names: list[str]) -> None:
@@ -536,8 +562,13 @@ def tune_requests(draw: Any) -> TunePID.Request:
 
 
 def verifying_request() -> TunePID.Request:
-    """A strict request (the nonlinear verification runs) that finishes in a few seconds."""
-    return TunePID.Request(seed=1, max_evaluations=300, time_budget=2.0, strict=True)
+    """A strict request: the nonlinear verification runs although it asks to skip it.
+
+    Bounded by its evaluation count, not by wall time, so its answer is the seed's under any
+    load (it succeeds, verified on both tilts).
+    """
+    return TunePID.Request(seed=1, max_evaluations=300, strict=True,
+                           skip_nonlinear_verification=True)
 
 
 def test_tune_requests_over_the_field_space(launch, probe):
@@ -578,6 +609,9 @@ def test_tune_requests_over_the_field_space(launch, probe):
     # The nonlinear verification path (strict), and a plain valid request at the end: the node
     # still serves.
     strict = call(verifying_request())
+    assert strict.success, strict.message
+    for report in (strict.nonlinear_forward, strict.nonlinear_backward):
+        assert report.feasible and math.isfinite(report.settling_time), report
     final = call(TunePID.Request(seed=1, max_evaluations=300, skip_nonlinear_verification=True))
     assert final.success, final.message
     assert tuner.running(), tuner.log_text()

@@ -74,16 +74,15 @@ def braked(state: JointState) -> bool:
 class Rig:
     """A test node recording the topics of the plant, the controller and the tuner."""
 
-    def __init__(self, node: Any) -> None:
+    def __init__(self, node: Any, first_answer: Callable[..., Any]) -> None:
         self.node = node
+        self.first_answer = first_answer  # see tests/conftest.py
         self.executor = EventsExecutor(context=node.context)
         self.executor.add_node(node)
         reliable = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
-        best_effort = QoSProfile(depth=5000, reliability=ReliabilityPolicy.BEST_EFFORT)
         self.joint_states: dict[int, JointState] = {}
         self.liquid: dict[int, LiquidState] = {}
         self.status: list[ControllerStatus] = []
-        self.commands: list[tuple[float, list[float]]] = []  # (receipt monotonic s, tau)
         self.diagnostics: dict[str, dict[str, str]] = {}
         self.progress: list[TuneProgress] = []
         node.create_subscription(JointState, '/joint_states', self._on_state, reliable)
@@ -91,9 +90,6 @@ class Rig:
                                  lambda m: self.liquid.__setitem__(stamp_ns(m), m), reliable)
         node.create_subscription(ControllerStatus, '/slosh_controller/status',
                                  self.status.append, reliable)
-        node.create_subscription(
-            Float64MultiArray, '/effort_controller/commands',
-            lambda m: self.commands.append((time.monotonic(), list(m.data))), best_effort)
         node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 50)
         node.create_subscription(TuneProgress, '/slosh_tuner/progress', self.progress.append,
                                  100)
@@ -121,6 +117,13 @@ class Rig:
     def plant_diagnostics(self) -> dict[str, str]:
         """Return the latest /diagnostics values of the plant ({} before the first)."""
         return self.diagnostics.get('slosh_plant_sim', {})
+
+    def controller_diagnostics(self, after_ns: int) -> dict[str, str]:
+        """Wait for a /diagnostics report of the controller stamped after ``after_ns``."""
+        def newer() -> dict[str, str] | None:
+            values = self.diagnostics.get('slosh_controller', {})
+            return values if int(values.get('_stamp_ns', 0)) > after_ns else None
+        return self.spin_until(newer, 10.0, 'a /diagnostics report of the controller')
 
     # -- waiting -----------------------------------------------------------------------------
     def spin_until(self, predicate: Callable[[], Any], timeout: float, what: str) -> Any:
@@ -151,16 +154,18 @@ class Rig:
         client = self.parameters(node_name)
         self.spin_until(lambda: client.wait_for_services(timeout_sec=0.0), STARTUP,
                         f'the parameter services of {node_name}')
-        values = self.call(client.get_parameters(names), 10.0, f'{node_name} get_parameters')
+        values = self.first_answer(self.executor, lambda: client.get_parameters(names),
+                                   f'{node_name} get_parameters')
         return [parameter_value_to_python(value) for value in values.values]
 
     def set(self, node_name: str, name: str, value: Any) -> Any:
-        """Set one parameter of ``node_name``; return its SetParametersResult."""
+        """Set one parameter of ``node_name`` (idempotent); return its SetParametersResult."""
         client = self.parameters(node_name)
         self.spin_until(lambda: client.wait_for_services(timeout_sec=0.0), STARTUP,
                         f'the parameter services of {node_name}')
-        response = self.call(client.set_parameters([Parameter(name, value=value)]), 10.0,
-                             f'setting {node_name} {name}')
+        response = self.first_answer(
+            self.executor, lambda: client.set_parameters([Parameter(name, value=value)]),
+            f'setting {node_name} {name}')
         return response.results[0]
 
     def send_goal(self, goal: Tilt.Goal, feedback: list | None = None) -> Any:
@@ -213,8 +218,10 @@ def fresh_domain(ros_env: dict[str, str]) -> Iterator[dict[str, str]]:
 
 
 @pytest.fixture
-def rig(ros_node: Callable[..., Any], fresh_domain: dict[str, str]) -> Rig:
-    return Rig(ros_node('fault_test', domain_id=int(fresh_domain['ROS_DOMAIN_ID'])))
+def rig(ros_node: Callable[..., Any], fresh_domain: dict[str, str],
+        first_answer: Callable[..., Any]) -> Rig:
+    return Rig(ros_node('fault_test', domain_id=int(fresh_domain['ROS_DOMAIN_ID'])),
+               first_answer)
 
 
 @pytest.fixture
@@ -391,7 +398,9 @@ def test_controller_killed_mid_tilt_brakes_then_restart_holds_without_jump(start
 # --------------------------------------------------------------------------------------------
 # the plant dies in the middle of the forward tilt
 # --------------------------------------------------------------------------------------------
-STALE_TIMEOUT = 0.5  # s (wall): the controller's state_timeout in this test
+# s (wall): the controller's state_timeout in this test: the kill is detected after it, and
+# no pause between two lockstep steps of a loaded machine comes near it.
+STALE_TIMEOUT = 2.0
 
 
 def test_plant_killed_mid_tilt_controller_stops_then_resumes(start, rig):
@@ -404,32 +413,33 @@ def test_plant_killed_mid_tilt_controller_stops_then_resumes(start, rig):
     killed_at = time.monotonic()
 
     # Stale: the goal is aborted with the reason, the status says so, commands stop.
-    result = rig.call(result_future, 10.0, 'the Tilt result after the plant died')
+    result = rig.call(result_future, STARTUP, 'the Tilt result after the plant died')
     assert result.status == 6, result  # GoalStatus.STATUS_ABORTED
     assert not result.result.success and 'stale' in result.result.message, result.result
     stale = rig.spin_until(lambda: next((s for s in rig.status if s.state_stale), None), 10.0,
                            'a status with state_stale')
     detected = time.monotonic() - killed_at
     assert stale.rejected_states == 0
-    commands = len(rig.commands)
-    last_command = rig.commands[-1][0] - killed_at
+    # No command without joint states: the controller's own cycle count (reliable
+    # /diagnostics) stands still over the watch, read from a report made after it.
+    cycles = int(rig.controller_diagnostics(time.time_ns())['cycles'])
     rig.spin_for(2 * STALE_TIMEOUT)
-    assert len(rig.commands) == commands, 'the controller commanded without joint states'
-    print(f'\nplant killed: last command {last_command * 1e3:.0f} ms after the kill, '
-          f'stale reported {detected:.2f} s after it (state_timeout {STALE_TIMEOUT} s), '
-          f'goal aborted: {result.result.message!r}')
+    after = rig.controller_diagnostics(time.time_ns())
+    assert int(after['cycles']) == cycles, 'the controller commanded without joint states'
+    print(f'\nplant killed: stale reported {detected:.2f} s after the kill (state_timeout '
+          f'{STALE_TIMEOUT} s), goal aborted: {result.result.message!r}; {cycles} cycles, '
+          f'none over {2 * STALE_TIMEOUT:g} s without states')
     assert controller.running(), controller.log_text()
 
     # Restart: a new plant (its time starts at 0 again); the controller resumes commanding.
+    # A lockstep plant steps once per accepted command: 0.1 s of its time is 100 of them.
     seen = len(rig.status)
+    rig.joint_states.clear()
     plant = start('slosh-plant-sim', name='plant', ros_args=LOCKSTEP)
     rig.spin_until(lambda: rig.commanding(seen), STARTUP,
                    'the controller to command the restarted plant')
-    resumed = len(rig.commands)
-    rig.spin_until(lambda: len(rig.commands) >= resumed + 100, STARTUP,
-                   'commands to flow again')
-    rig.spin_until(lambda: int(rig.plant_diagnostics().get('accepted_commands', 0)) > 0,
-                   10.0, 'the restarted plant to accept commands')
+    rig.spin_until(lambda: rig.joint_states and max(rig.joint_states) >= round(0.1 * NS),
+                   STARTUP, '0.1 s of plant time (100 accepted commands) after the restart')
     back = rig.status.index(rig.commanding(seen))
     assert not any(s.state_stale for s in rig.status[back:]), 'stale again after resuming'
     assert plant.running() and controller.running(), controller.log_text()
@@ -439,6 +449,7 @@ def test_plant_killed_mid_tilt_controller_stops_then_resumes(start, rig):
 # the tuner dies in the middle of a TunePID request
 # --------------------------------------------------------------------------------------------
 CLI_TIMEOUT = 8.0  # s: slosh-tune --timeout
+WARM_UP_EVALUATIONS = 100
 
 
 def test_tuner_killed_mid_request_client_fails_clearly_and_gains_unchanged(start, rig):
@@ -449,13 +460,20 @@ def test_tuner_killed_mid_request_client_fails_clearly_and_gains_unchanged(start
     before = rig.get('slosh_controller', names)
     assert before == list(PAPER_GAINS.values())
     rig.spin_until(rig.tune.service_is_ready, STARTUP, '/slosh_tuner/tune_pid')
-    # A default request (2000 evaluations and the nonlinear verification: ~10 s), applied to
-    # the controller when it ends, which it never does.
-    cli = start('slosh-tune', '--seed', '3', '--apply', '/slosh_controller', '--timeout',
-                 str(CLI_TIMEOUT), name='slosh-tune')
-    rig.spin_until(lambda: rig.progress or not cli.running(), STARTUP,
-                   'progress of the running request')
-    assert cli.running(), f'the request ended before the kill:\n{cli.log_text()}'
+    # A quick request first: the tuner answers, and its tuning process is up and warm.
+    warm = rig.first_answer(rig.executor, lambda: rig.tune.call_async(TunePID.Request(
+        seed=1, max_evaluations=WARM_UP_EVALUATIONS, skip_nonlinear_verification=True)),
+        'a quick tuning')
+    assert warm.success, warm.message
+    # A request that cannot end before the kill (an hour's budget, no evaluation bound),
+    # applied to the controller when it ends, which it never does.
+    cli = start('slosh-tune', '--seed', '3', '--apply', '/slosh_controller', '--budget',
+                '3600', '--max-evaluations', str(2 ** 32 - 1), '--timeout', str(CLI_TIMEOUT),
+                name='slosh-tune')
+    rig.spin_until(lambda: any(entry.evaluations > WARM_UP_EVALUATIONS
+                               for entry in rig.progress) or not cli.running(), STARTUP,
+                   'progress of the running request (beyond the quick one\'s)')
+    assert cli.running(), f'slosh-tune exited before the kill:\n{cli.log_text()}'
     kill(tuner, rig)
     killed_at = time.monotonic()
 

@@ -23,10 +23,13 @@ import time
 from typing import Any
 
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.exceptions import InvalidNamespaceException, InvalidNodeNameException
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
+from rclpy.validate_namespace import validate_namespace
+from rclpy.validate_node_name import validate_node_name
 
 from slosh_common.parameter_spec import ParameterSpec
 from slosh_common.ros_parameters import declare_parameters
@@ -196,10 +199,17 @@ class TunerNode(Node):
     def _find_apply_to(self, name: str) -> tuple[AsyncParameterClient | None, str]:
         """Wait up to ``DISCOVERY_TIMEOUT`` s for node ``name`` in the graph.
 
-        Returns a parameter client of it (made now, so that its services are discovered
-        while the tuning runs) and '', or None and the reason for a refusal.
+        A name that no node can have is refused at once. Returns a parameter client of the
+        node (made now, so that its services are discovered while the tuning runs) and '',
+        or None and the reason for a refusal.
         """
         full = name if name.startswith('/') else '/' + name
+        namespace, _, base = full.rpartition('/')
+        try:
+            validate_namespace(namespace or '/')
+            validate_node_name(base)
+        except (InvalidNamespaceException, InvalidNodeNameException) as error:
+            return None, f'apply_to {full!r} is not a node name: {str(error).splitlines()[0]}'
         deadline = time.monotonic() + DISCOVERY_TIMEOUT
         while True:
             known = {(ns.rstrip('/') + '/' + node) for node, ns in

@@ -15,7 +15,7 @@ import pytest
 from slosh_msgs.srv import TunePID
 from slosh_tuner.client import build_parser, format_response, make_request
 from slosh_tuner.design import Report, TuneRequest, tune
-from slosh_tuner.node import _blank, report_msg, request_from_msg
+from slosh_tuner.node import TunerNode, _blank, report_msg, request_from_msg
 from slosh_tuner.worker import TuneWorker
 
 QUICK = TuneRequest(seed=1, max_evaluations=600, skip_nonlinear_verification=True)
@@ -160,3 +160,10 @@ def test_stop_ends_a_running_tuning(worker):
     assert outcome['result'].stop_reason != 'evaluation budget', outcome['result'].stop_reason
     print(f'stopped after {len(entries)} progress entries, ended '
           f'{time.monotonic() - began:.2f} s after stop()')
+
+
+@pytest.mark.parametrize('name', ['~', '//', '/1abc', '/a/', 'bad name'])
+def test_an_apply_to_that_no_node_can_have_is_refused_at_once(name):
+    node = object.__new__(TunerNode)  # _find_apply_to checks the name before the graph
+    client, reason = node._find_apply_to(name)
+    assert client is None and 'is not a node name' in reason, reason
