@@ -431,17 +431,17 @@ def test_plant_killed_mid_tilt_controller_stops_then_resumes(start, rig):
           f'none over {2 * STALE_TIMEOUT:g} s without states')
     assert controller.running(), controller.log_text()
 
-    # Restart: a new plant (its time starts at 0 again); the controller resumes commanding.
-    # A lockstep plant steps once per accepted command: 0.1 s of its time is 100 of them.
+    # Restart: a new plant (its time starts at 0 again); the controller resumes commanding:
+    # the new plant accepts 100 commands (its own count, on reliable /diagnostics), each
+    # answering one of its states.
     seen = len(rig.status)
-    rig.joint_states.clear()
+    rig.diagnostics.pop('slosh_plant_sim', None)
     plant = start('slosh-plant-sim', name='plant', ros_args=LOCKSTEP)
     rig.spin_until(lambda: rig.commanding(seen), STARTUP,
                    'the controller to command the restarted plant')
-    rig.spin_until(lambda: rig.joint_states and max(rig.joint_states) >= round(0.1 * NS),
-                   STARTUP, '0.1 s of plant time (100 accepted commands) after the restart')
-    back = rig.status.index(rig.commanding(seen))
-    assert not any(s.state_stale for s in rig.status[back:]), 'stale again after resuming'
+    rig.spin_until(lambda: int(rig.plant_diagnostics().get('accepted_commands', 0)) >= 100,
+                   STARTUP, 'the restarted plant to accept 100 commands')
+    assert int(rig.controller_diagnostics(time.time_ns())['cycles']) >= cycles + 100
     assert plant.running() and controller.running(), controller.log_text()
 
 
@@ -460,10 +460,14 @@ def test_tuner_killed_mid_request_client_fails_clearly_and_gains_unchanged(start
     before = rig.get('slosh_controller', names)
     assert before == list(PAPER_GAINS.values())
     rig.spin_until(rig.tune.service_is_ready, STARTUP, '/slosh_tuner/tune_pid')
-    # A quick request first: the tuner answers, and its tuning process is up and warm.
-    warm = rig.first_answer(rig.executor, lambda: rig.tune.call_async(TunePID.Request(
+    # The tuner answers (a refused request is idempotent, so it may be sent again), then a
+    # quick request (sent once) warms its tuning process.
+    refused = rig.first_answer(rig.executor, lambda: rig.tune.call_async(
+        TunePID.Request(time_budget=-1.0)), 'a refused request')
+    assert refused.message.startswith('refused'), refused.message
+    warm = rig.call(rig.tune.call_async(TunePID.Request(
         seed=1, max_evaluations=WARM_UP_EVALUATIONS, skip_nonlinear_verification=True)),
-        'a quick tuning')
+        STARTUP, 'a quick tuning')
     assert warm.success, warm.message
     # A request that cannot end before the kill (an hour's budget, no evaluation bound),
     # applied to the controller when it ends, which it never does.
