@@ -20,11 +20,11 @@ from typing import Any
 import numpy as np
 
 from slosh_analysis.recorder import Recorder
+from slosh_controller.closed_loop.nonlinear import SETTLING_BAND_FRACTION
+from slosh_model.constraints import settling_time
 
 __all__ = ['PhaseWindow', 'RunSeries', 'phase_metrics', 'phase_windows', 'series_from_recorder']
 
-SETTLING_BAND_FRACTION = 0.02
-"""Settling band of eta, as a fraction of eta_c (docs/CONVENTIONS.md)."""
 
 FORWARD, BACKWARD = 1, 2
 
@@ -142,8 +142,8 @@ class PhaseWindow:
     start: float
     end: float
     final_eta: float
-    """eta at rest at the phase's target: +eta_c forward, 0 backward (used when the window
-    has no joint state; otherwise eta(inf) = -q_t at the window's end)."""
+    """eta(inf) of the settling time, eta at rest at the phase's target: +eta_c forward,
+    0 backward (docs/CONVENTIONS.md)."""
 
 
 def phase_windows(series: RunSeries, records: Sequence[Any], critical_angle: float
@@ -182,18 +182,6 @@ def phase_windows(series: RunSeries, records: Sequence[Any], critical_angle: flo
     backward_start = first(BACKWARD, 'backward')
     return [PhaseWindow('forward', forward_start, backward_start, critical_angle),
             PhaseWindow('backward', backward_start, math.nextafter(end, math.inf), 0.0)]
-
-
-def _settling_time(t: np.ndarray, eta: np.ndarray, final: float, band: float,
-                   start: float) -> float:
-    if len(t) == 0:
-        return math.inf
-    outside = np.abs(eta - final) > band
-    if outside[-1]:
-        return math.inf
-    if not outside.any():
-        return 0.0
-    return float(t[np.flatnonzero(outside)[-1]] - start)
 
 
 def _rms(values: np.ndarray) -> float:
@@ -257,11 +245,11 @@ def phase_metrics(series: RunSeries, window: PhaseWindow, critical_angle: float,
                    and (action_result is None
                         or bool(action_result.get('torque_limits_held', True))))
     band = SETTLING_BAND_FRACTION * critical_angle
-    # eta(inf): the liquid level at rest against the tank angle the phase ended at (the
-    # controller holds the pose it settled in, which may differ from the target by up to its
-    # settle_tolerance); the offline closed loop uses -target instead.
-    final_eta = -float(q_t[-1]) if len(q_t) else window.final_eta
-    settling = _settling_time(series.liquid_t[liquid], eta, final_eta, band, window.start)
+    # The conventions, as the offline closed loop: eta(inf) = -(the tilt's target), from the
+    # goal's start; inf (reported None) if still outside the band at the window's end.
+    final_eta = window.final_eta
+    settling = (float(settling_time(series.liquid_t[liquid] - window.start, eta, final_eta,
+                                    band)) if len(eta) else math.inf)
     constraints = {
         'eta': bool(max_abs_eta <= critical_angle),
         'tank': bool(max_abs_tank <= critical_angle),

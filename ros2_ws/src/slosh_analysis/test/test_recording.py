@@ -70,7 +70,7 @@ def test_phase_metrics_of_a_clean_phase() -> None:
     assert metrics['max_abs_generalized_force'] == [1.0, 1.0, 1.0]
     assert metrics['tracking_rms']['arm'] == pytest.approx(1e-3)
     assert metrics['constraints_held'] and not metrics['spilled']
-    # eta(inf) = -q_t(end) ~ 0.4: eta ends at 0 there, so it never settled.
+    # eta(inf) = eta_c forward: eta ends at 0, so it never settled.
     assert metrics['settling_time'] is None
 
 
@@ -99,3 +99,36 @@ def test_summary_json_is_strict_and_table_readable(tmp_path) -> None:
     assert 'not settled' in table and '2.500 s' in table and 'PASS' in table
     assert 'skipped (--gains)' in table
     assert json_ready((np.arange(2),)) == [[0, 1]]
+
+
+def _series_of(result, start: float) -> RunSeries:
+    """One offline closed-loop run as a recorded series, its goal starting at ``start``."""
+    t = result.t + start
+    n = len(t)
+    return RunSeries(
+        joint_names=['arm_joint_1', 'arm_joint_2', 'tank_joint'], t=t, q=result.q[:, :3],
+        effort=result.effort, status_t=t, phase=np.ones(n, int), phase_time=result.t,
+        tank_reference=np.full(n, -0.404), tracking_error=np.zeros((n, 3)),
+        generalized_force=result.generalized_force, saturated=np.zeros((n, 3), bool),
+        liquid_t=t, liquid_angle=result.q[:, 3], eta=result.eta, spilling=np.zeros(n, bool),
+        spill_episodes=np.zeros(n, int), joint_state_messages=n)
+
+
+def test_the_pour_settling_time_is_the_offline_closed_loops() -> None:
+    """Same run, same figure: eta(inf) = eta_c forward, measured from the goal's start."""
+    from slosh_controller.closed_loop import forward_tilt, simulate_tilt
+    from slosh_controller.law import PidGains
+    from slosh_model.parameters import load_config
+    design = load_config().design
+    f1, f2, f3 = design.paper_gains
+    result = simulate_tilt(PidGains(p=f1, i=f3, d=f2), forward_tilt())
+    offline = float(result.settling_time)
+    assert 5.0 < offline < result.t[-1]
+    eta_c = design.critical_angle
+    limits = design.torque_limits
+    series = _series_of(result, start=12.5)
+    window = PhaseWindow('forward', 12.5, math.inf, eta_c)
+    assert phase_metrics(series, window, eta_c, limits)['settling_time'] == offline
+    # A window that ends before eta settles: not settled (None), not a number.
+    short = PhaseWindow('forward', 12.5, 12.5 + offline - 0.5, eta_c)
+    assert phase_metrics(series, short, eta_c, limits)['settling_time'] is None

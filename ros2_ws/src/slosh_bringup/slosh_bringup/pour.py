@@ -308,8 +308,8 @@ class Pour:
             tuning = {'elapsed': details.get('elapsed'), 'evaluations': details.get('evaluations'),
                       'seed': self.args.seed, 'wall_time': by_name['tune'].wall_elapsed,
                       **details}
-        gains = {k: float(in_force.get(f'gains.{k}', gains_record.details['gains_requested'][k]))
-                 for k in 'pid'}
+        # The gains in force are the controller's own answer, never the requested ones.
+        gains = {k: float(in_force[f'gains.{k}']) for k in 'pid'}
         summary = {
             'gains': gains,
             'tuning': tuning,

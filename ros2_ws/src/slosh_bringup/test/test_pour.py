@@ -137,10 +137,13 @@ def _check_summary(summary: dict, tuned: bool) -> None:
     if tuned:
         assert summary['tuning']['elapsed'] >= 0.0
         assert summary['tuning']['evaluations'] >= 1
+        # The gains in force are the tuner's result, read back from the controller.
+        assert [summary['gains'][k] for k in 'pid'] == [summary['tuning'][k] for k in 'pid']
     else:
+        # The controller started with other gains (other_gains_params): the paper's are in
+        # force only if the pour set them, and the summary has them from the controller.
         assert summary['tuning'] is None
-        assert [summary['gains'][k] for k in 'pid'] == pytest.approx(
-            [float(v) for v in PAPER_PID])
+        assert [summary['gains'][k] for k in 'pid'] == [float(v) for v in PAPER_PID]
     eta_c = summary['eta_c']
     assert eta_c == pytest.approx(0.404)
     for phase in ('forward', 'backward'):
@@ -179,14 +182,47 @@ def _check_run(out: Path, code: int, log: str, tuned: bool) -> dict:
     return summary
 
 
+def _params_file(tmp_path: Path, **controller: str) -> Path:
+    """The pour's parameter file with the controller's ``name: value`` lines replaced."""
+    from slosh_bringup.nodes import find_params_file
+    text = find_params_file().read_text()
+    head, _, tail = text.partition('slosh_controller:')
+    for name, value in controller.items():
+        tail, count = re.subn(rf'^(\s+{re.escape(name)}:\s*)\S+', rf'\g<1>{value}', tail,
+                              count=1, flags=re.MULTILINE)
+        if not count:  # not in the file: a new line under ros__parameters
+            tail = tail.replace('ros__parameters:\n', f'ros__parameters:\n    {name}: {value}\n',
+                                1)
+    path = tmp_path / 'slosh.yaml'
+    path.write_text(head + 'slosh_controller:' + tail)
+    return path
+
+
+# Gains the controller starts with instead of the paper's (stable; the tuner's seed-2 result).
+OTHER_GAINS = {'p': '1.1874', 'i': '0.8430', 'd': '0.5743'}
+# The forward window (tilt + hold) must outlast the paper gains' settling (8.4 s offline).
+SETTLING_HOLD = '8.0'
+
+
 def test_pour_with_paper_gains(tmp_path: Path) -> None:
     token = uuid.uuid4().hex
     out = tmp_path / 'run'
     start = time.monotonic()
-    process = _start(_pour_argv(out, '--gains', *PAPER_PID), tmp_path, token)
+    params = _params_file(tmp_path, **OTHER_GAINS)
+    process = _start(_pour_argv(out, '--gains', *PAPER_PID, '--params-file', str(params),
+                                '--hold-time', SETTLING_HOLD), tmp_path, token)
     code = _finish(process, token, POUR_TIMEOUT)
-    _check_run(out, code, process.log_text(), tuned=False)
-    print(f'pour with --gains: {time.monotonic() - start:.1f} s wall')
+    summary = _check_run(out, code, process.log_text(), tuned=False)
+    # One settling time: the pour's, by the conventions (eta(inf) = eta_c, from the goal's
+    # start), is the offline closed loop's for the same gains.
+    ours = summary['forward']['settling_time']
+    offline = summary['paper_gains']['forward']['settling_time']
+    assert ours is not None and offline is not None, (ours, offline)
+    assert ours == pytest.approx(offline, rel=0.01), (ours, offline)
+    assert summary['forward']['settling_final_eta'] == pytest.approx(summary['eta_c'])
+    assert summary['backward']['settling_final_eta'] == 0.0
+    print(f'pour with --gains: forward settling {ours:.3f} s (offline {offline:.3f} s); '
+          f'{time.monotonic() - start:.1f} s wall')
 
 
 def test_pour_with_tuning(tmp_path: Path) -> None:
@@ -256,3 +292,51 @@ def test_node_that_never_comes_up_is_named(tmp_path: Path) -> None:
     assert code == 2, log
     assert ('slosh_tuner never came up within 5 s: service /slosh_tuner/tune_pid not '
             'available') in log, log
+
+
+def test_realtime_pour_with_tilt_timeouts_fails_with_exit_1(tmp_path: Path) -> None:
+    """--realtime end to end, and the FAIL verdict with exit status 1.
+
+    Both tilts time out (2.5 s of phase time; the arm motion takes 2 s), so the pour runs
+    through, reports FAIL and exits with 1.
+    """
+    token = uuid.uuid4().hex
+    out = tmp_path / 'run'
+    params = _params_file(tmp_path, default_tilt_timeout='2.5')
+    process = _start(_pour_argv(out, '--realtime', '--gains', *PAPER_PID, '--params-file',
+                                str(params), '--hold-time', '0.5'), tmp_path, token)
+    code = _finish(process, token, POUR_TIMEOUT)
+    log = process.log_text()
+    assert code == 1, f'exit status {code}:\n{log[-4000:]}'
+    assert re.search(r'verdict\s*\|\s*FAIL', log), log[-3000:]
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['mode'] == 'realtime' and summary['passed'] is False
+    assert summary['actions_succeeded'] is False
+    for phase in ('forward', 'backward'):
+        action = summary['actions'][phase]
+        assert action['success'] is False and 'timed out' in action['message'], action
+    # The realtime plant ran through both tilts: its clock covers them in the recording.
+    steps = {step['name']: step for step in summary['steps']}
+    assert steps['backward']['plant_end'] - steps['forward']['plant_start'] >= 2 * 2.5 + 0.5
+    assert summary['recording']['messages']['/joint_states'] > 0
+    assert not _port_files_of(_domain(log)), 'Fast DDS port files of the run remain'
+
+
+def test_a_node_that_dies_mid_pour_is_named(tmp_path: Path) -> None:
+    token = uuid.uuid4().hex
+    process = _start(_pour_argv(tmp_path / 'run', '--gains', *PAPER_PID), tmp_path, token)
+    try:
+        wait_until(lambda: 'tilting forward' in process.log_text() or not process.running(),
+                   120.0, 'the pour to start the forward tilt')
+    except TimeoutError:
+        process.stop()
+        raise
+    match = re.search(r'started slosh_controller \(pid (\d+)\)', process.log_text())
+    assert match and process.running(), process.log_text()[-3000:]
+    os.killpg(int(match.group(1)), signal.SIGKILL)  # each node has its own process group
+    code = _finish(process, token, 120.0)
+    log = process.log_text()
+    assert code == 2, f'exit status {code}:\n{log[-3000:]}'
+    assert f'slosh_controller exited early with status {-signal.SIGKILL}' in log, log[-3000:]
+    assert 'slosh_controller.log' in log, log[-3000:]
+    assert not _port_files_of(_domain(log)), 'Fast DDS port files of the run remain'
