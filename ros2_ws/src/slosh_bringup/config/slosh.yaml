@@ -21,5 +21,6 @@ slosh_controller:
     k2: 30.0                    # 1/s^2, eq. (3)
     torque_limits: [572.79, 191.69, 12.96]   # N m, u_p,i on the generalized forces
     state_timeout: 1.0          # wall s without a joint state before a goal aborts (default
-                                # 0.1): a lockstep plant on a busy machine can pause that long
+                                # 0.1), for --realtime; in lockstep the pour sets it to its
+                                # --stall-timeout (a lockstep plant waits: a pause is no fault)
     status_decimation: 1        # ~/status every control cycle: the recording needs each one

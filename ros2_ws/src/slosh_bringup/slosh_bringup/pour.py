@@ -43,6 +43,8 @@ __all__ = ['Interrupted', 'build_parser', 'main']
 EXIT_PASS, EXIT_CONSTRAINTS, EXIT_ERROR = 0, 1, 2
 PAPER_GAINS_TIMEOUT = 300.0
 """s to wait at the end for the offline paper-gains run."""
+STATE_TIMEOUT_MAX = 60.0
+"""s: the largest state_timeout the controller accepts."""
 
 
 class Interrupted(Exception):
@@ -194,13 +196,25 @@ class Pour:
              str(self.out / 'paper_gains.json')], name='paper_gains')
         self.processes = start_nodes(
             self.group, env, params_file,
-            extra_args={'slosh_plant_sim': ['-p', f'clock_mode:={args.clock_mode}']},
+            extra_args={'slosh_plant_sim': ['-p', f'clock_mode:={args.clock_mode}'],
+                        'slosh_controller': self._controller_args()},
             overrides={'slosh_plant_sim': args.plant_executable,
                        'slosh_controller': args.controller_executable,
                        'slosh_tuner': args.tuner_executable})
         for name, process in self.processes.items():
             step_line(f'started {name} (pid {process.pid}): {" ".join(process.argv)}; log '
                       f'{process.log_path}')
+
+    def _controller_args(self) -> list[str]:
+        """In lockstep, the controller's state_timeout is the pour's stall timeout.
+
+        A lockstep plant waits for every answer, so a wall-clock pause between two states
+        (a loaded machine makes them) is no fault there; a plant that stops is caught by the
+        stall check and the process watchdog. In realtime the parameter file's value stands.
+        """
+        if self.args.clock_mode != 'lockstep':
+            return []
+        return ['-p', f'state_timeout:={min(self.args.stall_timeout, STATE_TIMEOUT_MAX):g}']
 
     def connect(self) -> None:
         """Create the ROS session and wait until every node is reachable."""

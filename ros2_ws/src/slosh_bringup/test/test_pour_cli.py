@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from slosh_bringup.nodes import NODES, node_command
-from slosh_bringup.pour import build_parser
+from slosh_bringup.pour import Pour, build_parser
 
 
 def test_node_command_uses_overrides_and_ros_args() -> None:
@@ -24,3 +24,11 @@ def test_parser_defaults_and_modes() -> None:
     assert build_parser().parse_args(['--realtime']).clock_mode == 'realtime'
     with pytest.raises(SystemExit):
         build_parser().parse_args(['--realtime', '--lockstep'])
+
+
+def test_lockstep_gives_the_controller_the_stall_timeout_as_state_timeout() -> None:
+    def controller_args(*argv: str) -> list[str]:
+        return Pour(build_parser().parse_args(list(argv)))._controller_args()
+    assert controller_args() == ['-p', 'state_timeout:=20']
+    assert controller_args('--stall-timeout', '300') == ['-p', 'state_timeout:=60']
+    assert controller_args('--realtime') == []
