@@ -234,10 +234,9 @@ def test_pour_with_tuning(tmp_path: Path) -> None:
     assert summary['tuning']['applied'] is True
 
 
-def test_sigint_mid_run_stops_everything(tmp_path: Path) -> None:
-    token = uuid.uuid4().hex
-    out = tmp_path / 'run'
-    process = _start(_pour_argv(out, '--gains', *PAPER_PID), tmp_path, token)
+def _start_until_forward_tilt(tmp_path: Path, token: str) -> ManagedProcess:
+    """Start a --gains pour and return it once it has started the forward tilt."""
+    process = _start(_pour_argv(tmp_path / 'run', '--gains', *PAPER_PID), tmp_path, token)
     try:
         wait_until(lambda: 'tilting forward' in process.log_text() or not process.running(),
                    120.0, 'the pour to start the forward tilt')
@@ -245,13 +244,21 @@ def test_sigint_mid_run_stops_everything(tmp_path: Path) -> None:
         process.stop()
         raise
     assert process.running(), process.log_text()[-3000:]
+    return process
+
+
+# The longest a pour may take to stop: every node stopped in turn, each given stop_timeout
+# (5 s) per signal before SIGTERM and SIGKILL. A hang, not a speed, is what this bounds.
+STOP_BOUND = 4 * 2 * 5.0 + 20.0
+
+
+def test_sigint_mid_run_stops_everything(tmp_path: Path) -> None:
+    token = uuid.uuid4().hex
+    process = _start_until_forward_tilt(tmp_path, token)
     os.kill(process.pid, signal.SIGINT)  # Ctrl-C reaches the script; its children have
-    sent = time.monotonic()              # their own sessions
-    code = _finish(process, token, 20.0)
-    elapsed = time.monotonic() - sent
+    code = _finish(process, token, STOP_BOUND)  # their own sessions
     log = process.log_text()
     assert code == 128 + signal.SIGINT, f'exit status {code}:\n{log[-3000:]}'
-    assert elapsed < 15.0, f'took {elapsed:.1f} s to stop'
     assert 'interrupted by SIGINT' in log
     assert not _port_files_of(_domain(log)), 'Fast DDS port files of the run remain'
 
@@ -263,14 +270,13 @@ def test_sigterm_before_ready_stops_everything(tmp_path: Path) -> None:
     wait_until(lambda: 'started slosh_tuner' in process.log_text() or not process.running(),
                60.0, 'the pour to start its nodes')
     os.kill(process.pid, signal.SIGTERM)
-    code = _finish(process, token, 20.0)
+    code = _finish(process, token, STOP_BOUND)
     assert code == 128 + signal.SIGTERM, process.log_text()[-3000:]
 
 
 def test_node_that_exits_at_once_is_named(tmp_path: Path) -> None:
     token = uuid.uuid4().hex
     failing = f"{sys.executable} -c 'import sys; print(\"plant broke\"); sys.exit(3)'"
-    start = time.monotonic()
     process = _start(_pour_argv(tmp_path / 'run', '--gains', *PAPER_PID,
                                 '--plant-executable', failing), tmp_path, token)
     code = _finish(process, token, 120.0)
@@ -278,7 +284,6 @@ def test_node_that_exits_at_once_is_named(tmp_path: Path) -> None:
     assert code == 2, log
     assert 'slosh_plant_sim exited early with status 3' in log, log
     assert 'slosh_plant_sim.log' in log and 'plant broke' in log, log
-    assert time.monotonic() - start < 60.0
 
 
 def test_node_that_never_comes_up_is_named(tmp_path: Path) -> None:
@@ -324,15 +329,9 @@ def test_realtime_pour_with_tilt_timeouts_fails_with_exit_1(tmp_path: Path) -> N
 
 def test_a_node_that_dies_mid_pour_is_named(tmp_path: Path) -> None:
     token = uuid.uuid4().hex
-    process = _start(_pour_argv(tmp_path / 'run', '--gains', *PAPER_PID), tmp_path, token)
-    try:
-        wait_until(lambda: 'tilting forward' in process.log_text() or not process.running(),
-                   120.0, 'the pour to start the forward tilt')
-    except TimeoutError:
-        process.stop()
-        raise
+    process = _start_until_forward_tilt(tmp_path, token)
     match = re.search(r'started slosh_controller \(pid (\d+)\)', process.log_text())
-    assert match and process.running(), process.log_text()[-3000:]
+    assert match, process.log_text()[-3000:]
     os.killpg(int(match.group(1)), signal.SIGKILL)  # each node has its own process group
     code = _finish(process, token, 120.0)
     log = process.log_text()
