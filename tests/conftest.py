@@ -26,16 +26,19 @@ def send_until_answered(executor: Any, send: Callable[[], Any], what: str) -> An
     A service server drops its answer to a client whose reader it has not matched yet
     (rmw_fastrtps waits 100 ms for the match, then warns "client will not receive
     response"), so a client is ready for a server (a new one, or one restarted) when it got
-    an answer, not when it discovered the server. ``executor`` spins the client's node.
+    an answer, not when it discovered the server. Every request sent stays awaited: on a
+    loaded machine an answer may come after the next try went out. ``executor`` spins the
+    client's node.
     """
     deadline = time.monotonic() + FIRST_ANSWER_TIMEOUT
+    sent: list[Any] = []
     while True:
-        future = send()
+        sent.append(send())
         try:
-            spin_until(executor, future.done, ANSWER_WAIT, what)
-            return future.result()
+            done = spin_until(executor, lambda: next((f for f in sent if f.done()), None),
+                              ANSWER_WAIT, what)
+            return done.result()
         except TimeoutError:
-            future.cancel()
             if time.monotonic() > deadline:
                 pytest.fail(f'no answer to {what} within {FIRST_ANSWER_TIMEOUT:g} s',
                             pytrace=False)

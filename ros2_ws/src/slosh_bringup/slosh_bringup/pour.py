@@ -214,7 +214,7 @@ class Pour:
         """
         if self.args.clock_mode != 'lockstep':
             return []
-        return ['-p', f'state_timeout:={min(self.args.stall_timeout, STATE_TIMEOUT_MAX):g}']
+        return ['-p', f'state_timeout:={float(min(self.args.stall_timeout, STATE_TIMEOUT_MAX))!r}']
 
     def connect(self) -> None:
         """Create the ROS session and wait until every node is reachable."""

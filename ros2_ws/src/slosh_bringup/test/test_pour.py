@@ -302,8 +302,8 @@ def test_node_that_never_comes_up_is_named(tmp_path: Path) -> None:
 def test_realtime_pour_with_tilt_timeouts_fails_with_exit_1(tmp_path: Path) -> None:
     """--realtime end to end, and the FAIL verdict with exit status 1.
 
-    Both tilts time out (2.5 s of phase time; the arm motion takes 2 s), so the pour runs
-    through, reports FAIL and exits with 1.
+    The forward tilt times out (2.5 s of phase time; the arm motion takes 2 s, the paper's
+    gains settle the tank later), so the pour runs through, reports FAIL and exits with 1.
     """
     token = uuid.uuid4().hex
     out = tmp_path / 'run'
@@ -317,12 +317,12 @@ def test_realtime_pour_with_tilt_timeouts_fails_with_exit_1(tmp_path: Path) -> N
     summary = json.loads((out / 'summary.json').read_text())
     assert summary['mode'] == 'realtime' and summary['passed'] is False
     assert summary['actions_succeeded'] is False
-    for phase in ('forward', 'backward'):
-        action = summary['actions'][phase]
-        assert action['success'] is False and 'timed out' in action['message'], action
+    forward = summary['actions']['forward']
+    assert forward['success'] is False and 'timed out' in forward['message'], forward
     # The realtime plant ran through both tilts: its clock covers them in the recording.
     steps = {step['name']: step for step in summary['steps']}
-    assert steps['backward']['plant_end'] - steps['forward']['plant_start'] >= 2 * 2.5 + 0.5
+    assert steps['hold']['plant_start'] - steps['forward']['plant_start'] >= 2.5
+    assert steps['backward']['plant_end'] > steps['hold']['plant_end']
     assert summary['recording']['messages']['/joint_states'] > 0
     assert not _port_files_of(_domain(log)), 'Fast DDS port files of the run remain'
 

@@ -29,6 +29,6 @@ def test_parser_defaults_and_modes() -> None:
 def test_lockstep_gives_the_controller_the_stall_timeout_as_state_timeout() -> None:
     def controller_args(*argv: str) -> list[str]:
         return Pour(build_parser().parse_args(list(argv)))._controller_args()
-    assert controller_args() == ['-p', 'state_timeout:=20']
-    assert controller_args('--stall-timeout', '300') == ['-p', 'state_timeout:=60']
+    assert controller_args() == ['-p', 'state_timeout:=20.0']
+    assert controller_args('--stall-timeout', '300') == ['-p', 'state_timeout:=60.0']
     assert controller_args('--realtime') == []

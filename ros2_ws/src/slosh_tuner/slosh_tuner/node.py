@@ -233,17 +233,19 @@ def _apply(client: AsyncParameterClient, p: float, i: float, d: float) -> tuple[
     if not client.wait_for_services(timeout_sec=APPLY_TIMEOUT):
         return False, f'{full}: parameter services not available'
     deadline = time.monotonic() + APPLY_TIMEOUT
-    while True:
-        done = threading.Event()
-        future = client.set_parameters_atomically(_gain_parameters(p, i, d),
-                                                  callback=lambda _: done.set())
-        if done.wait(min(ANSWER_WAIT, max(deadline - time.monotonic(), 0.0))):
+    answered = threading.Event()
+    sent = []
+    while True:  # every request sent stays awaited: an answer may come after the next try
+        sent.append(client.set_parameters_atomically(_gain_parameters(p, i, d),
+                                                     callback=lambda _: answered.set()))
+        if answered.wait(min(ANSWER_WAIT, max(deadline - time.monotonic(), 0.0))):
             break
-        future.cancel()
         if time.monotonic() >= deadline:
+            for future in sent:
+                future.cancel()
             return False, (f'{full}: no answer to set_parameters_atomically in '
                            f'{APPLY_TIMEOUT:g} s')
-    verdict = future.result().result
+    verdict = next(future for future in sent if future.done()).result().result
     if verdict.successful:
         return True, f'{full} accepted gains.p/i/d'
     return False, f'{full} rejected the gains: {verdict.reason}'

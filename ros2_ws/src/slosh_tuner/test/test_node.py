@@ -92,13 +92,18 @@ class Caller:
         return future.result()
 
     def until_answered(self, send: Callable[[], Any], what: str) -> Any:
-        """Send the idempotent request ``send()`` until one is answered; return the answer."""
+        """Send the idempotent request ``send()`` until one is answered; return the answer.
+
+        Every request sent stays awaited: an answer may come after the next try went out.
+        """
         deadline = time.monotonic() + STARTUP
+        answered = threading.Event()
+        sent: list[Any] = []
         while True:
-            future = send()
-            if wait_answer(future, ANSWER_WAIT):
-                return future.result()
-            future.cancel()
+            sent.append(send())
+            sent[-1].add_done_callback(lambda _: answered.set())
+            if answered.wait(ANSWER_WAIT):
+                return next(future for future in sent if future.done()).result()
             assert time.monotonic() < deadline, f'no answer to {what} within {STARTUP} s'
 
     def wait_ready(self) -> None:
