@@ -1,7 +1,8 @@
 """Table I, the paper's design constants, and eqs. (2) and (7).
 
-Everything physical is loaded from ``pouring_system.yaml`` next to this module, the single
-source of truth that the ROS nodes read as well.
+Everything physical is loaded from a pouring-system description: by default
+``pouring_system.yaml`` next to this module (Table I), or any file of the same schema
+(:mod:`slosh_model.description` validates it and derives what is left out).
 """
 
 from __future__ import annotations
@@ -14,7 +15,6 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 PARAMETER_FILE = 'pouring_system.yaml'
 
@@ -22,6 +22,27 @@ PARAMETER_FILE = 'pouring_system.yaml'
 def parameter_file_path() -> Path:
     """Path of the YAML file that holds Table I and the paper's constants."""
     return Path(str(resources.files('slosh_model').joinpath(PARAMETER_FILE)))
+
+
+SYSTEMS_DIRECTORY = ('config', 'systems')
+"""Shipped descriptions of other pouring systems: ``config/systems/<name>.yaml`` here."""
+
+
+def _systems_directory() -> Path:
+    return Path(str(resources.files('slosh_model').joinpath(*SYSTEMS_DIRECTORY)))
+
+
+def shipped_systems() -> tuple[str, ...]:
+    """Names of the shipped descriptions (``config/systems/<name>.yaml``), sorted."""
+    return tuple(sorted(path.stem for path in _systems_directory().glob('*.yaml')))
+
+
+def system_file_path(name_or_path: str | Path) -> Path:
+    """Path of a description: a file path as given, or the name of a shipped system."""
+    text = str(name_or_path)
+    if text in shipped_systems():
+        return _systems_directory() / f'{text}.yaml'
+    return Path(text)
 
 
 def critical_angle(tank_height: float, liquid_level: float, wall_distance: float) -> float:
@@ -100,6 +121,12 @@ class PouringSystem:
     l_p: float
     c: float
     g: float
+    tank_depth: float
+    """W, m: the tank's inner size perpendicular to the tilting plane."""
+    liquid_density: float
+    """rho, kg/m^3."""
+    discharge_coefficient: float
+    """C_d of the outflow over the rim (docs/OUTPOURING.md)."""
 
     def __post_init__(self) -> None:
         """Reject non-finite or non-physical values, naming the field."""
@@ -172,6 +199,10 @@ class InitialValues:
     tuning_liquid_angle_fraction: float
     tuning_tank_rate: float
     tuning_liquid_rate: float
+    tuning_arm_start: tuple[float, float]
+    """(q1, q2) where Section III's tuning trajectory starts, rad."""
+    tuning_arm_end: tuple[float, float]
+    """(q1, q2) where it ends, rad."""
 
 
 @dataclass(frozen=True)
@@ -194,48 +225,25 @@ class ModelConfig:
 
 
 def load_config(path: str | Path | None = None) -> ModelConfig:
-    """Load Table I and the paper's constants from YAML (default: the packaged file)."""
-    if path is None:
+    """Load and validate a pouring-system description (default: the packaged Table I).
+
+    ``path`` is a YAML file or the name of a shipped system (:func:`system_file_path`).
+
+    Raises
+    ------
+    slosh_model.description.DescriptionError
+        (a ValueError) naming the offending key and the reason.
+    """
+    if path is None or str(path) == '':
         return _packaged_config()
-    return _parse_config(Path(path))
+    from slosh_model.description import load_description
+    return load_description(path).config
 
 
 @lru_cache(maxsize=1)
 def _packaged_config() -> ModelConfig:
-    return _parse_config(parameter_file_path())
-
-
-def _parse_config(path: Path) -> ModelConfig:
-    with path.open(encoding='utf-8') as stream:
-        raw = yaml.safe_load(stream)
-    design = raw['design']
-    initial = raw['initial_values']
-    tuning = initial['tuning']
-    path_raw = raw['grasp_path']
-    return ModelConfig(
-        system=PouringSystem(**{k: float(v) for k, v in raw['table1'].items()}),
-        design=DesignConstants(
-            critical_angle=float(design['critical_angle']),
-            torque_limits=tuple(float(v) for v in design['torque_limits']),
-            k1=float(design['k1']),
-            k2=float(design['k2']),
-            max_imag=float(design['max_imag']),
-            paper_gains=tuple(float(v) for v in design['paper_gains']),
-        ),
-        initial_values=InitialValues(
-            section_iv_q=tuple(float(v) for v in initial['section_iv']['q']),
-            section_iv_q_dot=tuple(float(v) for v in initial['section_iv']['q_dot']),
-            tuning_tank_offset_fraction=float(tuning['tank_offset_fraction']),
-            tuning_liquid_angle_fraction=float(tuning['liquid_angle_fraction']),
-            tuning_tank_rate=float(tuning['tank_rate']),
-            tuning_liquid_rate=float(tuning['liquid_rate']),
-        ),
-        grasp_path=GraspPath(
-            start=tuple(float(v) for v in path_raw['start']),
-            end=tuple(float(v) for v in path_raw['end']),
-            duration=float(path_raw['duration']),
-        ),
-    )
+    from slosh_model.description import load_description
+    return load_description(parameter_file_path()).config
 
 
 def table_one() -> PouringSystem:

@@ -2,6 +2,10 @@
 # This file is the single source of truth for Table I and for the paper's design
 # constants (Section III) and initial values (Sections III and IV). slosh_model loads it;
 # the ROS nodes read the same file. SI units, radians. Conventions: docs/CONVENTIONS.md.
+# It is also the template of a description of your own system: m_p, l_p,
+# design.critical_angle and design.torque_limits may be left out and are then derived
+# (`slosh-model show FILE` prints them with their equations); a value given wins, as
+# Table I's l_p = 0.0442 and the paper's eta_c = 0.404 do here.
 
 table1:
   m1: 10.0          # kg, mass of the 1st link
@@ -23,6 +27,9 @@ table1:
   l_p: 0.0442       # m, pendulum length
   c: 1.88           # N s/m, liquid coefficient of viscosity
   g: 9.81           # m/s^2, gravity acceleration
+  tank_depth: 0.14  # m, W: the tank's inner size perpendicular to the tilting plane (a cube)
+  liquid_density: 1000.0        # kg/m^3, water: m_p = 1000 R W h_s = 2.744 kg
+  discharge_coefficient: 0.6    # C_d of the outflow over the rim (docs/OUTPOURING.md)
 
 design:              # Section III
   critical_angle: 0.404                   # rad, eta_c as the paper sets it (eq. (7) gives 0.4049)
@@ -41,6 +48,8 @@ initial_values:
     liquid_angle_fraction: 0.0833333333333333333  # q_p(0-) = eta_c / 12
     tank_rate: 0.09817477042468103   # delta dq_t(0-) = pi / 32 rad/s
     liquid_rate: 0.04908738521234052 # dq_p(0-) = pi / 64 rad/s
+    arm_start: [0.7853981633974483, -0.6283185307179586]  # (q1, q2) = (pi/4, -pi/5), rad
+    arm_end: [1.5707963267948966, 0.0]                    # (pi/2, 0): piecewise quadratic, 2 s
 
 grasp_path:          # Section IV: straight line of the grasp point, quintic alpha(t)
   start: [1.0, 1.0]

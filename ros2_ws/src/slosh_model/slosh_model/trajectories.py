@@ -13,7 +13,7 @@ from typing import Protocol
 import numpy as np
 
 from slosh_model.kinematics import inverse_kinematics, joint_rates
-from slosh_model.parameters import PouringSystem
+from slosh_model.parameters import InitialValues, PouringSystem
 
 
 @dataclass(frozen=True)
@@ -102,6 +102,47 @@ class HoldPosition:
         return JointReference(position, np.zeros(shape), np.zeros(shape))
 
 
+@dataclass(frozen=True)
+class QuadraticRestToRest:
+    """Section III's piecewise-quadratic rest-to-rest joint motion from ``start`` to ``end``.
+
+    With ``s = t / duration``: ``sigma = 2 s^2`` on [0, 1/2] and ``1 - 2 (1 - s)^2`` on
+    [1/2, 1] (constant acceleration, then constant deceleration); ``q_d = start + sigma
+    (end - start)``, held at the end values after ``duration`` and at the start before 0.
+    """
+
+    start: tuple[float, float]
+    end: tuple[float, float]
+    duration: float = 2.0
+
+    def __call__(self, t: np.ndarray | float) -> JointReference:
+        """Joint references (q1, q2) at t."""
+        time = np.asarray(t, dtype=float)
+        s = np.clip(time / self.duration, 0.0, 1.0)
+        moving = (time >= 0.0) & (time <= self.duration)
+        accelerating = s <= 0.5
+        sigma = np.where(accelerating, 2.0 * s ** 2, 1.0 - 2.0 * (1.0 - s) ** 2)
+        rate = np.where(accelerating, 4.0 * s, 4.0 * (1.0 - s)) / self.duration
+        curvature = np.where(accelerating, 4.0, -4.0) / self.duration ** 2
+        start = np.asarray(self.start, dtype=float)
+        span = np.asarray(self.end, dtype=float) - start
+        position = start + sigma[..., None] * span
+        velocity = np.where(moving, rate, 0.0)[..., None] * span
+        acceleration = np.where(moving & (s < 1.0), curvature, 0.0)[..., None] * span
+        return JointReference(position, velocity, acceleration)
+
+
+def tuning_trajectory(values: InitialValues) -> QuadraticRestToRest:
+    """Build the tuning run's arm references of a description (``initial_values.tuning``)."""
+    return QuadraticRestToRest(start=values.tuning_arm_start, end=values.tuning_arm_end)
+
+
+SECTION_III_TUNING = QuadraticRestToRest(start=(0.25 * math.pi, -0.2 * math.pi),
+                                         end=(0.5 * math.pi, 0.0))
+"""Section III's references: ``q_d1 = 0.125 pi (t^2 + 2)``, ``q_d2 = 0.1 pi (t^2 - 2)`` on
+[0, 1]; ``q_d1 = 0.125 pi (-t^2 + 4 t)``, ``q_d2 = 0.1 pi (-t^2 + 4 t - 4)`` on [1, 2]."""
+
+
 def paper_tuning_trajectory(t: np.ndarray | float) -> JointReference:
     """Section III's piecewise-quadratic arm references used to tune the PID.
 
@@ -109,19 +150,7 @@ def paper_tuning_trajectory(t: np.ndarray | float) -> JointReference:
     ``q_d1 = 0.125 pi (-t^2 + 4 t)`` and ``q_d2 = 0.1 pi (-t^2 + 4 t - 4)`` on [1, 2];
     held at the end values after 2 s (and at the start values before 0).
     """
-    time = np.clip(np.asarray(t, dtype=float), 0.0, 2.0)
-    moving = (np.asarray(t) >= 0.0) & (np.asarray(t) <= 2.0)
-    accelerating = time <= 1.0
-    scale = np.array([0.125 * np.pi, 0.1 * np.pi])
-    base = np.where(accelerating, time ** 2, -time ** 2 + 4.0 * time)
-    rate = np.where(accelerating, 2.0 * time, -2.0 * time + 4.0)
-    curvature = np.where(accelerating, 2.0, -2.0)
-    offset = np.where(accelerating, 2.0, 0.0)
-    position = np.stack([base + offset, base - 2.0 - (2.0 - offset)], axis=-1)
-    position = position * scale
-    velocity = np.where(moving, rate, 0.0)[..., None] * scale
-    acceleration = np.where(moving & (time < 2.0), curvature, 0.0)[..., None] * scale
-    return JointReference(position, velocity, acceleration)
+    return SECTION_III_TUNING(t)
 
 
 class TabulatedTrajectory:

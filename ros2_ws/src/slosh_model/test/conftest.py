@@ -43,7 +43,7 @@ def build_pinocchio_model(system: PouringSystem, *, pendulum: bool = True):
     (0, -(l_t + l_ct), 0), the bob (point mass) at (0, -l_p, 0) of the pendulum frame.
     With ``pendulum=False`` the chain ends at the tank, an ordinary rigid link.
     """
-    pin = pytest.importorskip('pinocchio')
+    import pinocchio as pin  # a pinned dependency: missing is a failure, not a skip
     s = system
     model = pin.Model()
     model.gravity.linear = np.array([0.0, -s.g, 0.0])
@@ -70,6 +70,5 @@ def build_pinocchio_model(system: PouringSystem, *, pendulum: bool = True):
 
 @pytest.fixture(scope='session')
 def pinocchio_chain():
-    """The builder of :func:`build_pinocchio_model`, skipping if Pinocchio is missing."""
-    pytest.importorskip('pinocchio')
+    """The builder of :func:`build_pinocchio_model` (Pinocchio is pinned: no skip)."""
     return build_pinocchio_model

@@ -188,3 +188,14 @@ def test_hold_position(system):
     assert reference.position.shape == (2, 3, 2)
     np.testing.assert_array_equal(reference.position[..., 0], 0.3)
     np.testing.assert_array_equal(reference.velocity, 0.0)
+
+
+def test_tuning_trajectory_of_the_packaged_description_is_section_iii():
+    """The description's arm_start/arm_end rebuild the paper's quadratics to rounding."""
+    from slosh_model.parameters import load_config
+    from slosh_model.trajectories import tuning_trajectory
+    t = np.linspace(-0.5, 2.5, 61)
+    ours, paper = tuning_trajectory(load_config().initial_values)(t), paper_tuning_trajectory(t)
+    for name in ('position', 'velocity', 'acceleration'):
+        np.testing.assert_allclose(getattr(ours, name), getattr(paper, name), rtol=0,
+                                   atol=1e-14)

@@ -22,7 +22,9 @@ from slosh_model.parameters import (
 # Table I of the paper, as printed (the source the YAML must reproduce).
 TABLE_ONE = dict(m1=10.0, m2=10.0, l1=1.0, l2=1.0, I1=2.0, I2=2.0, lc1=0.5, lc2=0.5, m_t=1.68,
                  l_t=0.033, l_ct=0.113, I_t=7.193e-3, R=0.14, h_t=0.17, h_s=0.14, m_p=2.744,
-                 l_p=0.0442, c=1.88, g=9.81)
+                 l_p=0.0442, c=1.88, g=9.81,
+                 # The description's additions (docs/INTERFACES.md): a 0.14 m cube of water.
+                 tank_depth=0.14, liquid_density=1000.0, discharge_coefficient=0.6)
 
 
 def test_yaml_loads_table_one_into_frozen_dataclass(system):
@@ -89,7 +91,7 @@ def test_invalid_yaml_value_raises_naming_field(tmp_path):
     raw['table1']['m_t'] = -1.68
     path = tmp_path / 'bad.yaml'
     path.write_text(yaml.safe_dump(raw), encoding='utf-8')
-    with pytest.raises(ValueError, match=r'PouringSystem\.m_t'):
+    with pytest.raises(ValueError, match=r'table1\.m_t: must be > 0'):
         load_config(path)
     raw['table1']['m_t'] = 1.68
     path.write_text(yaml.safe_dump(raw), encoding='utf-8')

@@ -10,6 +10,7 @@ Both sides are exact up to rounding: entries are O(30) kg m^2, so 1e-9 leaves 1e
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin  # pinned (requirements/): an ImportError fails the suite, never skips
 import pytest
 
 from slosh_model.dynamics import (
@@ -19,8 +20,7 @@ from slosh_model.dynamics import (
     mass_matrix,
     viscous_torque,
 )
-
-pin = pytest.importorskip('pinocchio')
+from slosh_model.parameters import load_config
 
 TOLERANCE = 1e-9  # the brief's bound; measured agreement is ~1e-12
 
@@ -34,9 +34,11 @@ def relative_map():
                      [0.0, 0.0, -1.0, 1.0]])
 
 
-@pytest.fixture(params=['table_one', 'other_level'])
+@pytest.fixture(params=['table_one', 'other_level', 'compact_arm'])
 def parameter_set(request, system):
-    """Table I, and a copy at another liquid level (different m_p and l_p)."""
+    """Table I, a copy at another liquid level, and the shipped second system."""
+    if request.param == 'compact_arm':
+        return load_config('compact_arm').system
     return system if request.param == 'table_one' else system.with_liquid_level(0.05)
 
 

@@ -1,0 +1,447 @@
+"""The pouring-system description: one schema, one loader, the derived values.
+
+A description is one YAML file (docs/INTERFACES.md, "The pouring-system description"):
+``table1`` (Table I plus ``tank_depth``, ``liquid_density``, ``discharge_coefficient``),
+``design``, ``initial_values`` and ``grasp_path``. Four quantities may be left out and are
+then derived, each by a named equation (:data:`DERIVATIONS`); a value that is given wins.
+
+Every problem is a :class:`DescriptionError` that names the key and the reason: a missing
+or unknown key, a non-number, a non-finite or negative value, a liquid level not below the
+tank height, a grasp path the arm cannot reach, initial values that do not start on it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from slosh_model.parameters import (
+    DesignConstants,
+    GraspPath,
+    InitialValues,
+    ModelConfig,
+    PouringSystem,
+    critical_angle,
+    pendulum_length,
+    system_file_path,
+)
+from slosh_model.trajectories import SECTION_III_TUNING
+
+DEFAULT_DISCHARGE_COEFFICIENT = 0.6
+"""C_d of docs/OUTPOURING.md when ``table1.discharge_coefficient`` is left out."""
+
+TORQUE_SAFETY_FACTOR = 2.0
+"""s of the gravity-load rule (docs/DYNAMICS.md, "Torque limits from the gravity load")."""
+
+PATH_START_TOLERANCE = 1e-6
+"""m: how far Section IV's initial arm pose may put the grasp point from the path's start."""
+
+DERIVATIONS = {
+    'table1.m_p': 'm_p = liquid_density * R * tank_depth * h_s',
+    'table1.l_p': 'eq. (2): l_p = g / (4 pi^2 f_s^2) = R / (pi tanh(pi h_s / R))',
+    'table1.discharge_coefficient': f'default C_d = {DEFAULT_DISCHARGE_COEFFICIENT}',
+    'design.critical_angle': 'eq. (7): eta_c = atan(2 (h_t - h_s) / R)',
+    'design.torque_limits': (f'gravity-load rule: u_p,i = {TORQUE_SAFETY_FACTOR:g} g '
+                             'sum_(j>=i) w_j (docs/DYNAMICS.md)'),
+    'initial_values.tuning.arm_start': "default: Section III's (pi/4, -pi/5)",
+    'initial_values.tuning.arm_end': "default: Section III's (pi/2, 0)",
+}
+"""The keys that may be left out, and the equation (or default) that fills each in."""
+
+_TABLE1_POSITIVE = ('m1', 'm2', 'l1', 'l2', 'I1', 'I2', 'm_t', 'R', 'h_t', 'h_s', 'g',
+                    'tank_depth', 'liquid_density', 'm_p', 'l_p', 'discharge_coefficient')
+_TABLE1_NON_NEGATIVE = ('lc1', 'lc2', 'l_t', 'l_ct', 'I_t', 'c')
+_TABLE1_KEYS = ('m1', 'm2', 'l1', 'l2', 'I1', 'I2', 'lc1', 'lc2', 'm_t', 'l_t', 'l_ct', 'I_t',
+                'R', 'h_t', 'h_s', 'm_p', 'l_p', 'c', 'g', 'tank_depth', 'liquid_density',
+                'discharge_coefficient')
+_DESIGN_KEYS = ('critical_angle', 'torque_limits', 'k1', 'k2', 'max_imag', 'paper_gains')
+_TUNING_KEYS = ('tank_offset_fraction', 'liquid_angle_fraction', 'tank_rate', 'liquid_rate',
+                'arm_start', 'arm_end')
+_SECTIONS = ('table1', 'design', 'initial_values', 'grasp_path')
+
+
+class DescriptionError(ValueError):
+    """A description that cannot be used: ``key`` is the dotted key, ``reason`` says why."""
+
+    def __init__(self, key: str, reason: str) -> None:
+        """Build the message ``'<key>: <reason>'``."""
+        super().__init__(f'{key}: {reason}')
+        self.key = key
+        self.reason = reason
+
+
+@dataclass(frozen=True)
+class Description:
+    """A resolved description: the model configuration, what was derived, and where from."""
+
+    config: ModelConfig
+    derived: tuple[str, ...]
+    """Dotted keys that were left out and computed (see :data:`DERIVATIONS`)."""
+    source: str
+    """The file it was read from, or ``'<mapping>'``."""
+
+    @property
+    def model_id(self) -> str:
+        """Short hash of the resolved values (see :func:`model_id`)."""
+        return model_id(self.config)
+
+    def as_dict(self) -> dict[str, Any]:
+        """Return the resolved description in the file's schema (every key present)."""
+        return description_dict(self.config)
+
+
+def model_id(config: ModelConfig) -> str:
+    """First 12 hex digits of SHA-256 over the resolved values, in canonical JSON.
+
+    Two nodes that resolved the same numbers have the same id, whichever file and whichever
+    left-out keys they came from.
+    """
+    canonical = json.dumps(description_dict(config), sort_keys=True,
+                           separators=(',', ':'), allow_nan=False)
+    return hashlib.sha256(canonical.encode('utf-8')).hexdigest()[:12]
+
+
+def description_dict(config: ModelConfig) -> dict[str, Any]:
+    """``config`` in the schema of the YAML file, every value a float or a list of floats."""
+    values = config.initial_values
+    return {
+        'table1': asdict(config.system),
+        'design': {key: _plain(value) for key, value in asdict(config.design).items()},
+        'initial_values': {
+            'section_iv': {'q': list(values.section_iv_q),
+                           'q_dot': list(values.section_iv_q_dot)},
+            'tuning': {'tank_offset_fraction': values.tuning_tank_offset_fraction,
+                       'liquid_angle_fraction': values.tuning_liquid_angle_fraction,
+                       'tank_rate': values.tuning_tank_rate,
+                       'liquid_rate': values.tuning_liquid_rate,
+                       'arm_start': list(values.tuning_arm_start),
+                       'arm_end': list(values.tuning_arm_end)},
+        },
+        'grasp_path': {key: _plain(value) for key, value in asdict(config.grasp_path).items()},
+    }
+
+
+def _plain(value: Any) -> Any:
+    return list(value) if isinstance(value, tuple) else value
+
+
+def load_description(path: str | Path) -> Description:
+    """Read, validate and resolve the description at ``path`` (or a shipped system's name).
+
+    Raises
+    ------
+    DescriptionError
+        Naming the key and the reason (or the file, when it cannot be read as YAML).
+    """
+    file = system_file_path(path)
+    try:
+        text = file.read_text(encoding='utf-8')
+    except OSError as error:
+        raise DescriptionError(str(file), f'cannot read the file ({error.strerror})') from None
+    try:
+        raw = yaml.safe_load(text)
+    except yaml.YAMLError as error:
+        raise DescriptionError(str(file), f'not valid YAML ({error})') from None
+    return resolve_description(raw, source=str(file))
+
+
+def resolve_description(raw: Any, source: str = '<mapping>') -> Description:
+    """Validate a parsed description and derive what it leaves out (:data:`DERIVATIONS`)."""
+    document = _mapping(raw, '(document)', required=_SECTIONS, allowed=_SECTIONS)
+    derived: list[str] = []
+    system = _resolve_system(_mapping(document['table1'], 'table1',
+                                      allowed=_TABLE1_KEYS), derived)
+    design = _resolve_design(_mapping(document['design'], 'design', allowed=_DESIGN_KEYS,
+                                      required=('k1', 'k2', 'max_imag', 'paper_gains')),
+                             system, derived)
+    initial_values = _resolve_initial_values(document['initial_values'], derived)
+    grasp_path = _resolve_grasp_path(document['grasp_path'])
+    config = ModelConfig(system=system, design=design, initial_values=initial_values,
+                         grasp_path=grasp_path)
+    check_grasp_path(config)
+    return Description(config=config, derived=tuple(derived), source=source)
+
+
+def _resolve_system(table: Mapping[str, Any], derived: list[str]) -> PouringSystem:
+    required = [key for key in _TABLE1_KEYS
+                if key not in ('m_p', 'l_p', 'discharge_coefficient')]
+    values = {key: _number(table, key, 'table1') for key in required}
+    for key in ('m_p', 'l_p', 'discharge_coefficient'):
+        if key in table:
+            values[key] = _number(table, key, 'table1')
+    for key in _TABLE1_POSITIVE:
+        if key in values and values[key] <= 0.0:
+            raise DescriptionError(f'table1.{key}', f'must be > 0, got {values[key]!r}')
+    for key in _TABLE1_NON_NEGATIVE:
+        if values[key] < 0.0:
+            raise DescriptionError(f'table1.{key}', f'must be >= 0, got {values[key]!r}')
+    if values['h_s'] >= values['h_t']:
+        raise DescriptionError('table1.h_s', f"the liquid level {values['h_s']!r} m must lie "
+                               f"below the tank height h_t = {values['h_t']!r} m")
+    if values.get('discharge_coefficient', 0.5) > 1.0:
+        raise DescriptionError('table1.discharge_coefficient',
+                               f"must lie in (0, 1], got {values['discharge_coefficient']!r}")
+    if 'm_p' not in values:
+        values['m_p'] = liquid_mass(values['liquid_density'], values['R'],
+                                    values['tank_depth'], values['h_s'])
+        derived.append('table1.m_p')
+    if 'l_p' not in values:
+        values['l_p'] = pendulum_length(values['h_s'], values['R'], values['g'])
+        derived.append('table1.l_p')
+    if 'discharge_coefficient' not in values:
+        values['discharge_coefficient'] = DEFAULT_DISCHARGE_COEFFICIENT
+        derived.append('table1.discharge_coefficient')
+    return PouringSystem(**values)
+
+
+def _resolve_design(design: Mapping[str, Any], system: PouringSystem,
+                    derived: list[str]) -> DesignConstants:
+    gains = {key: _number(design, key, 'design') for key in ('k1', 'k2', 'max_imag')}
+    for key, value in gains.items():
+        if value <= 0.0:
+            raise DescriptionError(f'design.{key}', f'must be > 0, got {value!r}')
+    paper_gains = _vector(design, 'paper_gains', 'design', 3)
+    if min(paper_gains) < 0.0:
+        raise DescriptionError('design.paper_gains', f'must be >= 0, got {list(paper_gains)}')
+    if 'critical_angle' in design:
+        eta_c = _number(design, 'critical_angle', 'design')
+        if not 0.0 < eta_c < 0.5 * math.pi:
+            raise DescriptionError('design.critical_angle',
+                                   f'must lie in (0, pi/2) rad, got {eta_c!r}')
+    else:
+        eta_c = critical_angle(system.h_t, system.h_s, system.R)
+        derived.append('design.critical_angle')
+    if 'torque_limits' in design:
+        limits = _vector(design, 'torque_limits', 'design', 3)
+        if min(limits) <= 0.0:
+            raise DescriptionError('design.torque_limits', f'must be > 0, got {list(limits)}')
+    else:
+        limits = gravity_load_torque_limits(system)
+        derived.append('design.torque_limits')
+    return DesignConstants(critical_angle=eta_c, torque_limits=limits,
+                           paper_gains=paper_gains, **gains)
+
+
+def _resolve_initial_values(raw: Any, derived: list[str]) -> InitialValues:
+    initial = _mapping(raw, 'initial_values', required=('section_iv', 'tuning'),
+                       allowed=('section_iv', 'tuning'))
+    section_iv = _mapping(initial['section_iv'], 'initial_values.section_iv',
+                          required=('q', 'q_dot'), allowed=('q', 'q_dot'))
+    tuning = _mapping(initial['tuning'], 'initial_values.tuning', allowed=_TUNING_KEYS,
+                      required=_TUNING_KEYS[:4])
+    where = 'initial_values.tuning'
+    arm = {}
+    for key, default in zip(('arm_start', 'arm_end'),
+                            (SECTION_III_TUNING.start, SECTION_III_TUNING.end)):
+        if key in tuning:
+            arm[key] = _vector(tuning, key, where, 2)
+        else:
+            arm[key] = default
+            derived.append(f'{where}.{key}')
+    return InitialValues(
+        section_iv_q=_vector(section_iv, 'q', 'initial_values.section_iv', 4),
+        section_iv_q_dot=_vector(section_iv, 'q_dot', 'initial_values.section_iv', 4),
+        tuning_tank_offset_fraction=_number(tuning, 'tank_offset_fraction', where),
+        tuning_liquid_angle_fraction=_number(tuning, 'liquid_angle_fraction', where),
+        tuning_tank_rate=_number(tuning, 'tank_rate', where),
+        tuning_liquid_rate=_number(tuning, 'liquid_rate', where),
+        tuning_arm_start=arm['arm_start'], tuning_arm_end=arm['arm_end'])
+
+
+def _resolve_grasp_path(raw: Any) -> GraspPath:
+    path = _mapping(raw, 'grasp_path', required=('start', 'end', 'duration'),
+                    allowed=('start', 'end', 'duration'))
+    duration = _number(path, 'duration', 'grasp_path')
+    if duration <= 0.0:
+        raise DescriptionError('grasp_path.duration', f'must be > 0, got {duration!r}')
+    return GraspPath(start=_vector(path, 'start', 'grasp_path', 2),
+                     end=_vector(path, 'end', 'grasp_path', 2), duration=duration)
+
+
+def check_grasp_path(config: ModelConfig) -> None:
+    """Check that the arm reaches the whole grasp path and that Section IV starts on it.
+
+    The straight segment must stay strictly inside the annulus ``|l1 - l2| < r < l1 + l2``
+    (away from the stretched and folded singularities), and Section IV's ``(q1, q2)`` must
+    put the grasp point on the path's start, on the elbow branch ``q2 < 0`` that
+    :func:`slosh_model.kinematics.inverse_kinematics` follows.
+    """
+    system, path = config.system, config.grasp_path
+    start, end = np.asarray(path.start), np.asarray(path.end)
+    inner, outer = abs(system.l1 - system.l2), system.l1 + system.l2
+    farthest = max(np.hypot(*start), np.hypot(*end))
+    nearest = _distance_to_segment(np.zeros(2), start, end)
+    if farthest >= outer or nearest <= inner:
+        raise DescriptionError(
+            'grasp_path', f'unreachable: the line {list(path.start)} -> {list(path.end)} '
+            f'passes {nearest:.4g} to {farthest:.4g} m from the base, but the arm '
+            f'(l1 = {system.l1:g}, l2 = {system.l2:g}) reaches only ({inner:g}, {outer:g}) m')
+    q1, q2 = config.initial_values.section_iv_q[:2]
+    point = np.array([system.l1 * math.cos(q1) + system.l2 * math.cos(q1 + q2),
+                      system.l1 * math.sin(q1) + system.l2 * math.sin(q1 + q2)])
+    gap = float(np.hypot(*(point - start)))
+    if gap > PATH_START_TOLERANCE or q2 >= 0.0:
+        raise DescriptionError(
+            'initial_values.section_iv.q', f'(q1, q2) = ({q1:.6g}, {q2:.6g}) puts the grasp '
+            f'point at ({point[0]:.6g}, {point[1]:.6g}), not at grasp_path.start '
+            f'{list(path.start)} on the elbow branch q2 < 0')
+
+
+def _distance_to_segment(point: np.ndarray, start: np.ndarray, end: np.ndarray) -> float:
+    direction = end - start
+    length_squared = float(direction @ direction)
+    fraction = 0.0 if length_squared == 0.0 else float(
+        np.clip((point - start) @ direction / length_squared, 0.0, 1.0))
+    return float(np.hypot(*(start + fraction * direction - point)))
+
+
+def liquid_mass(density: float, wall_distance: float, depth: float, level: float) -> float:
+    """m_p = rho R W h_s: the liquid of a rectangular tank at rest (kg).
+
+    Examples
+    --------
+    >>> round(liquid_mass(1000.0, 0.14, 0.14, 0.14), 6)
+    2.744
+    """
+    return density * wall_distance * depth * level
+
+
+def gravity_load_torque_limits(system: PouringSystem,
+                               safety_factor: float = TORQUE_SAFETY_FACTOR
+                               ) -> tuple[float, float, float]:
+    """u_p of the gravity-load rule: ``u_p,i = s g sum_(j>=i) w_j`` (docs/DYNAMICS.md).
+
+    ``g w_j`` is the gravity moment of segment j of the closed form (link 1, link 2, tank
+    axis, pendulum; :func:`slosh_model.dynamics.chain_coefficients`). The sum is the largest
+    static load on joint i: every segment beyond it horizontal, the liquid held rigid in the
+    tank. ``s`` covers the dynamic part of the load.
+    """
+    from slosh_model.dynamics import chain_coefficients
+    moments = chain_coefficients(system).gravity_torques
+    beyond = np.cumsum(moments[::-1])[::-1]
+    return tuple(float(safety_factor * value) for value in beyond[:3])
+
+
+def at_liquid_level(config: ModelConfig, liquid_level: float) -> ModelConfig:
+    """``config`` at another rest level h_s: m_p, l_p and eta_c recomputed.
+
+    m_p scales with the level (m_p = rho R W h_s); l_p scales by the ratio of eq. (2)'s
+    lengths and eta_c moves by eq. (7)'s difference, so a value the file gave at its own level
+    keeps its offset from the equation, and a derived value is the equation's. Torque limits,
+    gains and paths are the robot's and stay.
+
+    Raises
+    ------
+    DescriptionError
+        ``liquid_level`` outside (0, h_t), or one that leaves no margin to the rim.
+    """
+    system = config.system
+    if not (math.isfinite(liquid_level) and 0.0 < liquid_level < system.h_t):
+        raise DescriptionError('liquid_level', f'must lie in (0, h_t = {system.h_t:g}) m, '
+                               f'got {liquid_level!r}')
+    if liquid_level == system.h_s:
+        return config
+    shift = (critical_angle(system.h_t, liquid_level, system.R)
+             - critical_angle(system.h_t, system.h_s, system.R))
+    eta_c = config.design.critical_angle + shift
+    if eta_c <= 0.0:
+        raise DescriptionError('liquid_level', f'{liquid_level!r} m leaves eta_c = '
+                               f'{eta_c:.4g} rad: no margin to the rim')
+    return replace(config, system=system.with_liquid_level(liquid_level),
+                   design=replace(config.design, critical_angle=eta_c))
+
+
+def _mapping(raw: Any, key: str, *, allowed: Sequence[str],
+             required: Sequence[str] = ()) -> Mapping[str, Any]:
+    if not isinstance(raw, Mapping):
+        raise DescriptionError(key, f'must be a mapping of keys, got {type(raw).__name__}')
+    for name in required:
+        if name not in raw:
+            raise DescriptionError(_join(key, name), 'missing')
+    for name in raw:
+        if name not in allowed:
+            raise DescriptionError(_join(key, str(name)),
+                                   f"unknown key (known: {', '.join(allowed)})")
+    return raw
+
+
+def _join(section: str, name: str) -> str:
+    return name if section == '(document)' else f'{section}.{name}'
+
+
+def _number(table: Mapping[str, Any], name: str, section: str) -> float:
+    if name not in table:
+        raise DescriptionError(f'{section}.{name}', 'missing')
+    return _finite(table[name], f'{section}.{name}')
+
+
+def _finite(value: Any, key: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise DescriptionError(key, f'must be a number, got {value!r}')
+    number = float(value)
+    if not math.isfinite(number):
+        raise DescriptionError(key, f'must be finite, got {number!r}')
+    return number
+
+
+def _vector(table: Mapping[str, Any], name: str, section: str, size: int) -> tuple[float, ...]:
+    key = f'{section}.{name}'
+    if name not in table:
+        raise DescriptionError(key, 'missing')
+    value = table[name]
+    if not isinstance(value, Sequence) or isinstance(value, str) or len(value) != size:
+        raise DescriptionError(key, f'must be a list of {size} numbers, got {value!r}')
+    return tuple(_finite(item, f'{key}[{index}]') for index, item in enumerate(value))
+
+
+def show(description: Description) -> str:
+    """Render the description resolved, as YAML a loader reads back, derived values annotated.
+
+    Each derived value carries ``# derived: <equation>``; a given l_p or eta_c carries what
+    its equation would give, so a reader sees both.
+    """
+    config = description.config
+    system = config.system
+    notes = {key: f'derived: {DERIVATIONS[key]}' for key in description.derived}
+    checks = {
+        'table1.l_p': ('eq. (2)', pendulum_length(system.h_s, system.R, system.g)),
+        'table1.m_p': ('rho R W h_s', liquid_mass(system.liquid_density, system.R,
+                                                  system.tank_depth, system.h_s)),
+        'design.critical_angle': ('eq. (7)', critical_angle(system.h_t, system.h_s, system.R)),
+        'design.torque_limits': ('the gravity-load rule',
+                                 list(gravity_load_torque_limits(system))),
+    }
+    for key, (name, value) in checks.items():
+        shown = [f'{v:.6g}' for v in value] if isinstance(value, list) else f'{value:.6g}'
+        notes.setdefault(key, f'given ({name} gives {shown})'.replace("'", ''))
+    lines = [f'# pouring-system description resolved from {description.source}',
+             f'# model_id: {description.model_id}']
+    _emit(description.as_dict(), '', 0, notes, lines)
+    return '\n'.join(lines) + '\n'
+
+
+def _emit(node: Mapping[str, Any], prefix: str, depth: int, notes: Mapping[str, str],
+          lines: list[str]) -> None:
+    for name, value in node.items():
+        key = f'{prefix}{name}'
+        indent = '  ' * depth
+        if isinstance(value, Mapping):
+            lines.append(f'{indent}{name}:')
+            _emit(value, f'{key}.', depth + 1, notes, lines)
+            continue
+        note = f'  # {notes[key]}' if key in notes else ''
+        lines.append(f'{indent}{name}: {_format(value)}{note}')
+
+
+def _format(value: Any) -> str:
+    if isinstance(value, list):
+        return '[' + ', '.join(_format(item) for item in value) + ']'
+    return repr(float(value))

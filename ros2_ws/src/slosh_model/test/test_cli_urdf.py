@@ -1,0 +1,109 @@
+"""`slosh-model show` and `from-urdf`: the shipped Table I URDF round-trips (cli.py, urdf.py)."""
+
+from __future__ import annotations
+
+import dataclasses
+from importlib import resources
+from pathlib import Path
+
+import pytest
+import yaml
+
+from slosh_model.cli import description_from_urdf, main
+from slosh_model.description import DescriptionError, load_description, resolve_description
+from slosh_model.parameters import load_config
+
+JOINTS = ('arm_joint_1', 'arm_joint_2', 'tank_joint')
+
+
+@pytest.fixture
+def table1_urdf() -> Path:
+    """The shipped URDF of Table I's arm and tank."""
+    return Path(str(resources.files('slosh_model').joinpath('config', 'urdf',
+                                                             'table1_arm_tank.urdf')))
+
+
+def test_table1_urdf_round_trips_to_table_one(table1_urdf):
+    """from-urdf on the shipped URDF with the packaged template gives Table I to 1e-12."""
+    raw, notes = description_from_urdf(table1_urdf, JOINTS)
+    system = resolve_description(raw).config.system
+    table = dataclasses.asdict(load_config().system)
+    for key, value in dataclasses.asdict(system).items():
+        assert value == pytest.approx(table[key], abs=1e-12, rel=0), key
+    assert notes == ["design.torque_limits: dropped (the template's arm); derived by the "
+                     'gravity-load rule']
+
+
+def _edited(urdf: Path, tmp_path: Path, old: str, new: str) -> Path:
+    text = urdf.read_text(encoding='utf-8')
+    assert old in text
+    path = tmp_path / 'edited.urdf'
+    path.write_text(text.replace(old, new), encoding='utf-8')
+    return path
+
+
+def test_non_parallel_axes_are_refused(table1_urdf, tmp_path):
+    """A tank joint about x while the arm turns about y: a clear error naming the joint."""
+    tank_axis = ('<origin xyz="1.0 0 0" rpy="0 0 0"/>\n    <axis xyz="0 -1 0"/>\n'
+                 '    <limit lower="-1.5708"')
+    tilted = _edited(table1_urdf, tmp_path, tank_axis, tank_axis.replace('0 -1 0', '1 0 0'))
+    with pytest.raises(DescriptionError, match=r'^--joints tank_joint: axis .* not parallel'):
+        description_from_urdf(tilted, JOINTS)
+
+
+def test_vertical_axes_are_refused(table1_urdf, tmp_path):
+    """Parallel but vertical axes: the arm would not tilt against gravity."""
+    vertical = table1_urdf.read_text(encoding='utf-8').replace('<axis xyz="0 -1 0"/>',
+                                                               '<axis xyz="0 0 1"/>')
+    path = tmp_path / 'vertical.urdf'
+    path.write_text(vertical, encoding='utf-8')
+    with pytest.raises(DescriptionError, match='must be horizontal'):
+        description_from_urdf(path, JOINTS)
+
+
+@pytest.mark.parametrize(('joints', 'message'), [
+    (('arm_joint_1', 'arm_joint_2', 'wrist'), r'--joints wrist: no such joint'),
+    (('arm_joint_1', 'tank_joint', 'arm_joint_2'), r'--joints tank_joint: is not the child'),
+])
+def test_bad_joint_lists_are_refused(table1_urdf, joints, message):
+    """Unknown joints and joints out of chain order are named."""
+    with pytest.raises(DescriptionError, match=message):
+        description_from_urdf(table1_urdf, joints)
+
+
+def test_off_axis_centre_of_mass_is_reported_and_kept_in_the_joint_inertia(table1_urdf,
+                                                                           tmp_path):
+    """A link CM 0.1 m off the axis: lc is its projection and I gains m d^2 (inertia kept)."""
+    path = _edited(table1_urdf, tmp_path, '<origin xyz="0.5 0 0" rpy="0 0 0"/>\n      <mass',
+                   '<origin xyz="0.5 0 0.1" rpy="0 0 0"/>\n      <mass')
+    raw, notes = description_from_urdf(path, JOINTS)
+    assert raw['table1']['lc1'] == pytest.approx(0.5, abs=1e-12)
+    assert raw['table1']['I1'] == pytest.approx(2.0 + 10.0 * 0.1 ** 2, abs=1e-12)
+    assert any(note.startswith('lc1: the centre of mass is 0.1 m off') for note in notes)
+
+
+def test_cli_writes_a_loadable_description(table1_urdf, tmp_path, capsys):
+    """`slosh-model from-urdf ... -o FILE` writes YAML that `show` then resolves."""
+    out = tmp_path / 'robot.yaml'
+    assert main(['from-urdf', str(table1_urdf), '--joints', *JOINTS, '-o', str(out)]) == 0
+    description = load_description(out)
+    assert 'design.torque_limits' in description.derived
+    assert main(['show', str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert f'# model_id: {description.model_id}' in printed
+    assert 'derived: gravity-load rule' in printed
+    yaml.safe_load(printed)
+
+
+def test_cli_errors_name_the_key_without_a_traceback(tmp_path, capsys):
+    """A bad file: exit code 2 and one line naming the key; no traceback."""
+    path = tmp_path / 'bad.yaml'
+    raw = yaml.safe_load(Path(load_description('compact_arm').source).read_text())
+    raw['table1']['h_s'] = 0.15
+    path.write_text(yaml.safe_dump(raw), encoding='utf-8')
+    assert main(['show', str(path)]) == 2
+    error = capsys.readouterr().err
+    assert error.startswith('slosh-model: error: table1.h_s: the liquid level 0.15 m')
+    assert 'Traceback' not in error
+    assert main(['list']) == 0
+    assert 'compact_arm' in capsys.readouterr().out

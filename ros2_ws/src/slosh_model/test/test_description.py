@@ -1,0 +1,235 @@
+"""The pouring-system description: schema, derived values, validation, model_id."""
+
+from __future__ import annotations
+
+import copy
+import math
+import re
+
+import numpy as np
+import pytest
+import yaml
+
+from slosh_model.description import (
+    DERIVATIONS,
+    DescriptionError,
+    at_liquid_level,
+    gravity_load_torque_limits,
+    load_description,
+    model_id,
+    resolve_description,
+    show,
+)
+from slosh_model.parameters import (
+    critical_angle,
+    load_config,
+    parameter_file_path,
+    pendulum_length,
+    shipped_systems,
+    system_file_path,
+)
+
+DERIVED_KEYS = ('table1.m_p', 'table1.l_p', 'design.critical_angle', 'design.torque_limits')
+
+
+@pytest.fixture
+def packaged_raw() -> dict:
+    """The packaged description as parsed YAML, to be broken by each test."""
+    return yaml.safe_load(parameter_file_path().read_text(encoding='utf-8'))
+
+
+def _without(raw: dict, *keys: str) -> dict:
+    raw = copy.deepcopy(raw)
+    for key in keys:
+        section, name = key.split('.')
+        del raw[section][name]
+    return raw
+
+
+def test_table_one_left_out_values_are_derived_by_their_equations(packaged_raw):
+    """Leaving out m_p, l_p, eta_c, u_p: eq. (2) gives 0.0447 and eq. (7) 0.4049 (Table I)."""
+    description = resolve_description(_without(packaged_raw, *DERIVED_KEYS))
+    config = description.config
+    assert set(DERIVED_KEYS) <= set(description.derived)
+    assert round(config.system.l_p, 4) == 0.0447
+    assert config.system.l_p == pytest.approx(0.14 / (math.pi * math.tanh(math.pi)), rel=1e-13)
+    assert round(config.design.critical_angle, 4) == 0.4049
+    assert config.design.critical_angle == pytest.approx(math.atan(3.0 / 7.0), rel=1e-14)
+    assert config.system.m_p == pytest.approx(1000.0 * 0.14 ** 3, rel=1e-14)  # 2.744 kg
+
+
+def test_given_values_win(packaged_raw):
+    """Table I's printed 0.0442 and 0.404 and the paper's u_p are kept, not recomputed."""
+    description = load_description(parameter_file_path())
+    assert description.config.system.l_p == 0.0442
+    assert description.config.design.critical_angle == 0.404
+    assert description.config.design.torque_limits == (572.79, 191.69, 12.96)
+    assert not set(DERIVED_KEYS) & set(description.derived)
+    packaged_raw['table1']['m_p'] = 2.5  # differs from rho R W h_s = 2.744: still wins
+    assert resolve_description(packaged_raw).config.system.m_p == 2.5
+
+
+def test_gravity_load_rule_against_the_paper_and_by_hand(system):
+    """u_p,i = 2 g sum_(j>=i) w_j: by hand for Table I, and close to the paper's u_p1, u_p2.
+
+    The paper estimated its limits from the weights of the links, tank and liquid ([7]); the
+    rule lands within 1.2 % on the two arm joints and below (0.69x) on the tank joint.
+    """
+    s = system
+    tank = s.m_t * (s.l_t + s.l_ct) + s.m_p * (s.l_t + s.l_p)  # tank and liquid below the CR
+    link2 = s.m2 * s.lc2 + (s.m_t + s.m_p) * s.l2 + tank
+    link1 = s.m1 * s.lc1 + (s.m2 + s.m_t + s.m_p) * s.l1 + link2
+    by_hand = 2.0 * s.g * np.array([link1, link2, tank])
+    limits = np.array(gravity_load_torque_limits(s))
+    np.testing.assert_allclose(limits, by_hand, rtol=1e-13)
+    paper = np.array([572.79, 191.69, 12.96])
+    assert np.all(np.abs(limits[:2] / paper[:2] - 1.0) < 0.012)
+    assert 0.6 < limits[2] / paper[2] < 0.75
+
+
+def _set(raw: dict, path: str, value) -> dict:
+    raw = copy.deepcopy(raw)
+    *parents, name = path.split('.')
+    node = raw
+    for parent in parents:
+        node = node[parent]
+    if value is _DELETE:
+        del node[name]
+    else:
+        node[name] = value
+    return raw
+
+
+_DELETE = object()
+
+BAD_INPUTS = [
+    ('table1.m1', _DELETE, r'^table1\.m1: missing'),
+    ('table1.tank_depth', _DELETE, r'^table1\.tank_depth: missing'),
+    ('design', _DELETE, r'^design: missing'),
+    ('grasp_path.duration', _DELETE, r'^grasp_path\.duration: missing'),
+    ('initial_values.section_iv.q_dot', _DELETE, r'^initial_values\.section_iv\.q_dot: missing'),
+    ('table1.lp', 0.04, r'^table1\.lp: unknown key'),
+    ('table1.R', math.nan, r'^table1\.R: must be finite'),
+    ('table1.g', math.inf, r'^table1\.g: must be finite'),
+    ('design.torque_limits', [1.0, math.inf, 1.0], r'^design\.torque_limits\[1\]: must be finite'),
+    ('table1.m1', 'ten', r'^table1\.m1: must be a number'),
+    ('table1.c', True, r'^table1\.c: must be a number'),
+    ('table1.m_t', -1.68, r'^table1\.m_t: must be > 0'),
+    ('table1.l_ct', -0.1, r'^table1\.l_ct: must be >= 0'),
+    ('table1.l1', 0.0, r'^table1\.l1: must be > 0'),
+    ('design.torque_limits', [572.79, -191.69, 12.96], r'^design\.torque_limits: must be > 0'),
+    ('design.k2', -30.0, r'^design\.k2: must be > 0'),
+    ('design.critical_angle', 2.0, r'^design\.critical_angle: must lie in \(0, pi/2\)'),
+    ('table1.discharge_coefficient', 1.5, r'^table1\.discharge_coefficient: must lie in'),
+    ('table1.h_s', 0.17, r'^table1\.h_s: .*below the tank height'),
+    ('table1.h_s', 0.25, r'^table1\.h_s: .*below the tank height'),
+    ('grasp_path.end', [2.0, 2.0], r'^grasp_path: unreachable'),
+    ('grasp_path.start', [-1.0, -1.0], r'^grasp_path: unreachable'),  # through the base
+    ('grasp_path.start', [1.0], r'^grasp_path\.start: must be a list of 2 numbers'),
+    ('grasp_path.duration', 0.0, r'^grasp_path\.duration: must be > 0'),
+    ('initial_values.section_iv.q', [1.5, -1.5, 0.01, 0.02],
+     r'^initial_values\.section_iv\.q: .* not at grasp_path\.start'),
+    ('initial_values.section_iv.q', [0.0, 1.5707963267948966, 0.01, 0.02],  # other elbow
+     r'^initial_values\.section_iv\.q: .*q2 < 0'),
+    ('initial_values.tuning.arm_end', [1.0, 'x'],
+     r'^initial_values\.tuning\.arm_end\[1\]: must be a number'),
+]
+
+
+@pytest.mark.parametrize(('key', 'value', 'message'), BAD_INPUTS,
+                         ids=[f'{key}={value!r}' for key, value, _ in BAD_INPUTS])
+def test_bad_input_is_refused_naming_key_and_reason(packaged_raw, key, value, message):
+    """Each bad input gets a DescriptionError (a ValueError) whose text names the key."""
+    with pytest.raises(DescriptionError, match=message):
+        resolve_description(_set(packaged_raw, key, value))
+
+
+@pytest.mark.parametrize(('text', 'message'), [
+    ('table1: [1, 2\n', 'not valid YAML'),
+    ('- 1\n- 2\n', r'\(document\): must be a mapping'),
+    ('', r'\(document\): must be a mapping'),
+])
+def test_unreadable_files_are_refused_naming_the_file(tmp_path, text, message):
+    """Broken YAML, a list or an empty file: the error names the file or the document."""
+    path = tmp_path / 'broken.yaml'
+    path.write_text(text, encoding='utf-8')
+    with pytest.raises(DescriptionError, match=message):
+        load_description(path)
+    with pytest.raises(DescriptionError, match='cannot read the file'):
+        load_description(tmp_path / 'absent.yaml')
+
+
+def test_liquid_level_override_recomputes_mass_length_and_critical_angle():
+    """A new h_s: m_p ~ h_s, l_p by eq. (2)'s ratio, eta_c by eq. (7)'s difference."""
+    config = load_config()
+    assert at_liquid_level(config, 0.14) is config
+    other = at_liquid_level(config, 0.10)
+    assert other.system.h_s == 0.10
+    assert other.system.m_p == pytest.approx(2.744 * 0.10 / 0.14, rel=1e-14)
+    ratio = pendulum_length(0.10, 0.14, 9.81) / pendulum_length(0.14, 0.14, 9.81)
+    assert other.system.l_p == pytest.approx(0.0442 * ratio, rel=1e-14)
+    expected = 0.404 + critical_angle(0.17, 0.10, 0.14) - critical_angle(0.17, 0.14, 0.14)
+    assert other.design.critical_angle == pytest.approx(expected, rel=1e-14)
+    assert other.design.torque_limits == config.design.torque_limits
+    assert model_id(other) != model_id(config)
+
+
+def test_liquid_level_of_a_derived_description_is_the_equations():
+    """For the compact arm (derived m_p, l_p, eta_c) the override is eqs. (2), (7), rho R W h."""
+    config = load_config('compact_arm')
+    other = at_liquid_level(config, 0.09)
+    s = config.system
+    assert other.system.m_p == pytest.approx(1000.0 * 0.12 * 0.12 * 0.09, rel=1e-13)
+    assert other.system.l_p == pytest.approx(pendulum_length(0.09, s.R, s.g), rel=1e-13)
+    assert other.design.critical_angle == pytest.approx(critical_angle(0.14, 0.09, 0.12),
+                                                        rel=1e-13)
+
+
+@pytest.mark.parametrize('level', [0.0, -0.01, 0.17, 0.2, math.nan, math.inf])
+def test_bad_liquid_level_is_refused(level):
+    """A level outside (0, h_t) is refused, naming liquid_level."""
+    with pytest.raises(DescriptionError, match=r'^liquid_level: must lie in \(0, h_t'):
+        at_liquid_level(load_config(), level)
+
+
+def test_model_id_is_a_short_hash_of_the_resolved_values(packaged_raw, tmp_path):
+    """Same numbers, same id (whichever file, given or derived); another number, another id."""
+    packaged = load_description(parameter_file_path())
+    assert re.fullmatch(r'[0-9a-f]{12}', packaged.model_id)
+    copy_path = tmp_path / 'copy.yaml'
+    copy_path.write_text(yaml.safe_dump(packaged_raw), encoding='utf-8')
+    assert load_description(copy_path).model_id == packaged.model_id
+    assert resolve_description(_set(packaged_raw, 'table1.c', 1.9)).model_id != packaged.model_id
+    compact = load_description('compact_arm')
+    explicit = yaml.safe_load(system_file_path('compact_arm').read_text(encoding='utf-8'))
+    explicit['table1']['m_p'] = compact.config.system.m_p
+    explicit['design']['critical_angle'] = compact.config.design.critical_angle
+    assert resolve_description(explicit).model_id == compact.model_id
+
+
+@pytest.mark.parametrize('name', ['', 'compact_arm'])
+def test_show_prints_derived_values_with_equations_and_reads_back(name):
+    """`show` is YAML the loader reads back to the same model_id; derived keys are annotated."""
+    description = load_description(name or parameter_file_path())
+    text = show(description)
+    assert f'# model_id: {description.model_id}' in text
+    assert resolve_description(yaml.safe_load(text)).model_id == description.model_id
+    for key in description.derived:
+        assert DERIVATIONS[key] in text
+    if name:
+        assert 'l_p: 0.0384' in text and 'eq. (2)' in text and 'eq. (7)' in text
+    else:
+        assert 'l_p: 0.0442  # given (eq. (2) gives 0.04473' in text
+        assert 'critical_angle: 0.404  # given (eq. (7) gives 0.404892)' in text
+
+
+def test_compact_arm_is_shipped_and_derives_its_tank_quantities():
+    """The second system: links 0.9/0.8 m, a 0.12 m tank at 0.11 m, derived m_p, l_p, eta_c."""
+    assert 'compact_arm' in shipped_systems()
+    description = load_description('compact_arm')
+    s, design = description.config.system, description.config.design
+    assert (s.l1, s.l2, s.R, s.h_s) == (0.9, 0.8, 0.12, 0.11)
+    assert set(DERIVED_KEYS) <= set(description.derived)
+    assert design.critical_angle == pytest.approx(math.atan(0.5), rel=1e-14)  # 2 * 0.03 / 0.12
+    assert design.torque_limits == gravity_load_torque_limits(s)
+    assert description.model_id != load_description(parameter_file_path()).model_id
