@@ -13,13 +13,8 @@ slosh_plant_sim:
 
 slosh_controller:
   ros__parameters:
-    gains:                      # eq. (4): p = f1, i = f3, d = f2; the paper's gains
-      p: 1.8566                 # until the tuner applies its result
-      i: 0.5634
-      d: 2.4191
-    k1: 11.0                    # 1/s, eq. (3)
-    k2: 30.0                    # 1/s^2, eq. (3)
-    torque_limits: [572.79, 191.69, 12.96]   # N m, u_p,i on the generalized forces
+    # gains.p/i/d (until the tuner applies its result), k1, k2 and torque_limits come from
+    # the pouring-system description (slosh-pour --model-file; default the packaged Table I).
     state_timeout: 1.0          # wall s without a joint state before a goal aborts (default
                                 # 0.1): a lockstep plant on a busy machine can pause that long
     status_decimation: 1        # ~/status every control cycle: the recording needs each one

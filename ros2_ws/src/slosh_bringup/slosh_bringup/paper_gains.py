@@ -37,8 +37,10 @@ def _figures(result: Any) -> dict[str, Any]:
     }
 
 
-def paper_gain_figures() -> dict[str, Any]:
+def paper_gain_figures(model_file: str = '') -> dict[str, Any]:
     """Return the paper gains' forward and backward figures from the offline closed loop.
+
+    ``model_file`` is the pour's description ('' = the packaged Table I).
 
     Returns
     -------
@@ -49,10 +51,12 @@ def paper_gain_figures() -> dict[str, Any]:
     """
     from slosh_controller.closed_loop import backward_tilt, forward_tilt, simulate_tilt
     from slosh_controller.law import PidGains
+    from slosh_model.parameters import load_config
 
-    gains = PidGains.from_paper(*PAPER_F)
-    forward = _figures(simulate_tilt(gains, forward_tilt()))
-    backward = _figures(simulate_tilt(gains, backward_tilt()))
+    config = load_config(model_file or None)
+    gains = PidGains.from_paper(*config.design.paper_gains)
+    forward = _figures(simulate_tilt(gains, forward_tilt(config), config=config))
+    backward = _figures(simulate_tilt(gains, backward_tilt(config), config=config))
     return {
         'gains': {'p': float(gains.p), 'i': float(gains.i), 'd': float(gains.d)},
         'source': 'offline closed loop (slosh_controller.closed_loop.simulate_tilt), 1 kHz',
@@ -67,9 +71,10 @@ def main(argv: list[str] | None = None) -> int:
     """Write :func:`paper_gain_figures` as JSON to the file given on the command line."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('output', help='JSON file to write')
+    parser.add_argument('--model-file', default='', help="description ('' = Table I)")
     args = parser.parse_args(argv)
     with open(args.output, 'w') as stream:
-        json.dump(paper_gain_figures(), stream, indent=2)
+        json.dump(paper_gain_figures(args.model_file), stream, indent=2)
     return 0
 
 

@@ -65,6 +65,9 @@ def build_parser() -> argparse.ArgumentParser:
                              'share/slosh_bringup/config/slosh.yaml, else the source one)')
     parser.add_argument('--domain-id', type=int, default=None,
                         help='ROS_DOMAIN_ID (default: a free one, reserved for the run)')
+    parser.add_argument('--model-file', default='', metavar='FILE',
+                        help='pouring-system description (YAML, or a shipped name such as '
+                             "compact_arm) for all three nodes; '' = the packaged Table I")
     parser.add_argument('--seed', type=int, default=1, help='seed of the tuning')
     parser.add_argument('--gains', type=float, nargs=3, metavar=('P', 'I', 'D'),
                         help='skip the tuning and set these gains on the controller')
@@ -162,6 +165,7 @@ class Pour:
         self.recorder: Any = None
         self.records: list[Any] = []
         self.mcap_written = False
+        self.description: Any = None
 
     # -- set-up ------------------------------------------------------------------------------
     def start(self) -> None:
@@ -185,16 +189,25 @@ class Pour:
         if not params_file.is_file():
             raise RuntimeError(f'parameter file {params_file} not found')
         self.params_file = params_file
+        from slosh_model.description import load_description
+        from slosh_model.parameters import parameter_file_path, system_file_path
+        model_file = system_file_path(args.model_file).resolve() if args.model_file else None
+        self.description = load_description(model_file or parameter_file_path())
+        model_args = ['-p', f'model_file:={model_file}'] if model_file else []
+        step_line(f'description {self.description.source} (model_id '
+                  f'{self.description.model_id})')
         launcher = 'ros2 run' if ros2cli_works() else 'console scripts'
         step_line(f'output {self.out}; ROS_DOMAIN_ID {self.domain_id}, loopback only; '
                   f'{args.clock_mode}; parameters {params_file}; nodes via {launcher}')
         self.group = ProcessGroup(env=env, log_dir=self.logs, stop_timeout=5.0)
         self.paper_process = self.group.start(
             [sys.executable, '-m', 'slosh_bringup.paper_gains',
-             str(self.out / 'paper_gains.json')], name='paper_gains')
+             str(self.out / 'paper_gains.json'), '--model-file', self.description.source],
+            name='paper_gains')
         self.processes = start_nodes(
             self.group, env, params_file,
-            extra_args={'slosh_plant_sim': ['-p', f'clock_mode:={args.clock_mode}']},
+            extra_args={'slosh_plant_sim': ['-p', f'clock_mode:={args.clock_mode}', *model_args],
+                        'slosh_controller': model_args, 'slosh_tuner': model_args},
             overrides={'slosh_plant_sim': args.plant_executable,
                        'slosh_controller': args.controller_executable,
                        'slosh_tuner': args.tuner_executable})
@@ -249,9 +262,21 @@ class Pour:
                               lambda t=t: seen[t] > 0)
                   for t in ('/slosh_controller/status', '/effort_controller/commands')]
         wait_until_ready(self.session, first, self.processes, timeout)
+        self._check_model_ids()
         step_line(f'every node is up after {time.monotonic() - self.wall_start:.1f} s; '
                   f'plant time {self.recorder.plant_time:.3f} s; recording with '
                   f'{self.recorder.reliability}')
+
+    def _check_model_ids(self) -> None:
+        """Refuse to pour unless every node runs the pour's description (#10)."""
+        from slosh_bringup.model_check import fetch_model_ids, mismatch_reason
+        from slosh_bringup.ros_session import Watchdog
+        ids = fetch_model_ids(self.session, timeout=self.args.startup_timeout,
+                              check=Watchdog(self.processes).check)
+        reason = mismatch_reason(self.description.model_id, ids, self.description.source)
+        if reason:
+            raise RuntimeError(reason)
+        step_line(f'every node runs model_id {self.description.model_id}')
 
     # -- the run -----------------------------------------------------------------------------
     def run_scenario(self) -> None:
@@ -278,11 +303,9 @@ class Pour:
         from slosh_bringup.analysis import phase_metrics, phase_windows, series_from_recorder
         from slosh_bringup.figures import write_figures
         from slosh_bringup.summary import format_table, write_summary
-        from slosh_model.parameters import load_config
-
         step_line('writing recording.mcap')
         counts = self.write_recording()
-        config = load_config()
+        config = self.description.config
         eta_c = float(config.design.critical_angle)
         by_name = {r.name: r for r in self.records}
         gains_record = by_name.get('tune') or by_name.get('set_gains')
@@ -321,6 +344,8 @@ class Pour:
             'passed': (not spilled) and held and actions_ok,
             'actions_succeeded': actions_ok,
             'eta_c': eta_c,
+            'model_id': self.description.model_id,
+            'model_file': self.description.source,
             'torque_limits': limits,
             'tracking_rms': {w: phases[w]['tracking_rms'] for w in phases},
             'actions': {n: by_name[n].details for n in ('forward', 'backward')},

@@ -130,7 +130,7 @@ def _check_recording(path: Path, summary: dict) -> None:
         assert counts[topic] >= 0.97 * counts['/joint_states'], (topic, counts)
 
 
-def _check_summary(summary: dict, tuned: bool) -> None:
+def _check_summary(summary: dict, tuned: bool, eta_c: float = 0.404) -> None:
     assert set(summary) >= {'gains', 'tuning', 'forward', 'backward', 'spilled',
                             'constraints_held', 'paper_gains'}
     assert set(summary['gains']) == {'p', 'i', 'd'}
@@ -141,8 +141,7 @@ def _check_summary(summary: dict, tuned: bool) -> None:
         assert summary['tuning'] is None
         assert [summary['gains'][k] for k in 'pid'] == pytest.approx(
             [float(v) for v in PAPER_PID])
-    eta_c = summary['eta_c']
-    assert eta_c == pytest.approx(0.404)
+    assert summary['eta_c'] == pytest.approx(eta_c)
     for phase in ('forward', 'backward'):
         data = summary[phase]
         assert set(data) >= CONTRACT_PHASE_KEYS, phase
@@ -162,10 +161,10 @@ def _check_summary(summary: dict, tuned: bool) -> None:
     assert paper['constraints_held'] is True
 
 
-def _check_run(out: Path, code: int, log: str, tuned: bool) -> dict:
+def _check_run(out: Path, code: int, log: str, tuned: bool, eta_c: float = 0.404) -> dict:
     assert code == 0, f'exit status {code}:\n{log[-4000:]}'
     summary = json.loads((out / 'summary.json').read_text())
-    _check_summary(summary, tuned)
+    _check_summary(summary, tuned, eta_c)
     figures = sorted((out / 'figures').glob('*.png'))
     assert len(figures) == EXPECTED_FIGURES, [f.name for f in figures]
     assert sorted(summary['figures']) == [f.name for f in figures]
@@ -256,3 +255,38 @@ def test_node_that_never_comes_up_is_named(tmp_path: Path) -> None:
     assert code == 2, log
     assert ('slosh_tuner never came up within 5 s: service /slosh_tuner/tune_pid not '
             'available') in log, log
+
+
+def test_pour_of_the_second_system(tmp_path: Path) -> None:
+    """`slosh-pour --model-file compact_arm` tunes, pours and passes (#10)."""
+    from slosh_model.description import load_description
+    description = load_description('compact_arm')
+    token = uuid.uuid4().hex
+    out = tmp_path / 'run'
+    process = _start(_pour_argv(out, '--model-file', 'compact_arm', '--seed', '1',
+                                  '--tune-max-evaluations', '800', '--hold-time', '1.0'), tmp_path,
+                     token)
+    code = _finish(process, token, POUR_TIMEOUT)
+    summary = _check_run(out, code, process.log_text(), tuned=True,
+                         eta_c=description.config.design.critical_angle)
+    assert summary['model_id'] == description.model_id
+    assert Path(summary['model_file']).resolve() == Path(description.source).resolve()
+    assert summary['torque_limits'] == pytest.approx(description.config.design.torque_limits)
+    assert f'every node runs model_id {description.model_id}' in process.log_text()
+
+
+def test_pour_refuses_a_node_with_another_model_id(tmp_path: Path) -> None:
+    """A plant started on another description: the pour names it and moves nothing."""
+    from slosh_model.description import load_description
+    token = uuid.uuid4().hex
+    out = tmp_path / 'run'
+    plant = f'{shutil.which("slosh-plant-sim")} --ros-args -p model_file:=compact_arm'
+    process = _start(_pour_argv(out, '--gains', *PAPER_PID, '--plant-executable', plant),
+                     tmp_path, token)
+    code = _finish(process, token, POUR_TIMEOUT)
+    log = process.log_text()
+    assert code == 2, log[-3000:]
+    expected = load_description('compact_arm').model_id
+    assert f"model_id mismatch: /slosh_plant_sim runs '{expected}', but" in log, log[-3000:]
+    assert '/slosh_controller runs' not in log and '/slosh_tuner runs' not in log
+    assert 'resetting the plant' not in log  # refused before anything moved

@@ -4,13 +4,8 @@
 # Use: slosh-controller --ros-args --params-file $(ros2 pkg prefix slosh_controller)/share/slosh_controller/config/controller.yaml
 slosh_controller:
   ros__parameters:
-    gains:
-      p: 1.8566                   # paper's f1 (1)
-      i: 0.5634                   # paper's f3 (1/s)
-      d: 2.4191                   # paper's f2 (s)
-    k1: 11.0                      # 1/s, eq. (3)
-    k2: 30.0                      # 1/s^2, eq. (3)
-    torque_limits: [572.79, 191.69, 12.96]  # N m, on the generalized forces u
+    # gains.p/i/d, k1, k2 and torque_limits default to the pouring-system description's
+    # (model_file: design.paper_gains, k1, k2, torque_limits); set them here to override.
     joint_names: [arm_joint_1, arm_joint_2, tank_joint]  # read-only
     settle_tolerance: 0.01        # rad, |e_t| bound of the settle rule
     settle_rate_tolerance: 0.05   # rad/s, |dq_t| bound of the settle rule

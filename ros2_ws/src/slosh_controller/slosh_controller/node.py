@@ -102,6 +102,12 @@ from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from slosh_common.model_parameters import (
+    declare_model_parameters,
+    describe,
+    description_defaults,
+    design_defaults,
+)
 from slosh_common.qos import STREAM_READER, STREAM_WRITER
 from slosh_common.ros_parameters import declare_parameters, parameter_changes
 from slosh_common.spin import events_executor, run_nodes
@@ -114,7 +120,7 @@ from slosh_controller.tilt_action import (
     fast_hold_reference,
     resolve_request,
 )
-from slosh_model.parameters import load_config
+from slosh_model.parameters import ModelConfig
 from slosh_msgs.action import Tilt
 from slosh_msgs.msg import ControllerStatus
 
@@ -163,15 +169,20 @@ class ControllerNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
+        # The pouring-system description (model_file, liquid_level between goals, model_id)
+        # first: it gives the defaults of gains.*, k1, k2 and torque_limits.
+        self._model = declare_model_parameters(self, refuse=self._level_refusal,
+                                               on_change=self._use_model)
+        self._config = self._model.config
         # Parameters, from the one spec table.
-        values = declare_parameters(self, PARAMETERS)
-        reason = validate(values, ControllerSettings.from_values({}))
+        values = declare_parameters(self, description_defaults(PARAMETERS,
+                                                               design_defaults(self._config)))
+        reason = validate(values, ControllerSettings.from_values({}), self._config)
         if reason:
             raise ValueError(reason)
         self._settings = ControllerSettings.from_values(values)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._post_set_parameters)
-        self._config = load_config()
         self._law = TiltLaw(self._config.system, self._settings.law_settings())
         self._warm_up()
 
@@ -227,6 +238,7 @@ class ControllerNode(Node):
             f'gains p={s.gain_p:g} i={s.gain_i:g} d={s.gain_d:g}, k1={s.k1:g}, k2={s.k2:g}, '
             f'torque_limits={list(s.torque_limits)}, joints={list(s.joint_names)}, '
             f'executor={s.executor}')
+        self.get_logger().info(describe(self._model))
 
     def _warm_up(self) -> None:
         """Compile and exercise the 1 kHz path once, so the first real cycle is not slow."""
@@ -239,9 +251,20 @@ class ControllerNode(Node):
         self._law.reset()
 
     # -- parameters --------------------------------------------------------------------------
+    def _level_refusal(self) -> str:
+        """Refuse a new liquid_level during a Tilt goal (the reason, or '')."""
+        busy = self._job is not None or self._pending is not None
+        return 'a Tilt goal is running; set it between goals' if busy else ''
+
+    def _use_model(self, config: ModelConfig) -> None:
+        """Take a new liquid level: the law's m_p, l_p and the forward default -eta_c."""
+        self._law = TiltLaw(config.system, self._law.settings)
+        self._config = config
+        self.get_logger().info(f'liquid_level set: {describe(self._model)}')
+
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         """Validate only (the proposed set merged over the current one)."""
-        reason = validate(parameter_changes(parameters), self._settings)
+        reason = validate(parameter_changes(parameters), self._settings, self._config)
         return SetParametersResult(successful=not reason, reason=reason)
 
     def _post_set_parameters(self, parameters: list[Parameter]) -> None:

@@ -24,7 +24,7 @@ import numpy as np
 
 from slosh_common.parameter_spec import ParameterSpec, check_all
 from slosh_controller.law import ANTI_WINDUP_STRATEGIES, LawSettings, PidGains
-from slosh_model.parameters import load_config
+from slosh_model.parameters import ModelConfig, load_config
 
 _DESIGN = load_config().design
 _F1, _F2, _F3 = _DESIGN.paper_gains
@@ -173,19 +173,20 @@ def _parameter_name(field_name: str) -> str:
 
 
 @lru_cache(maxsize=32)
-def _linear_loop(k1: float, k2: float) -> Any:
+def _linear_loop(k1: float, k2: float, config: ModelConfig | None = None) -> Any:
     from slosh_controller.closed_loop import linearize
-    return linearize(model='locked', k1=k1, k2=k2)
+    return linearize(config, model='locked', k1=k1, k2=k2)
 
 
-def unstable_reason(p: float, i: float, d: float, k1: float, k2: float) -> str:
+def unstable_reason(p: float, i: float, d: float, k1: float, k2: float,
+                    config: ModelConfig | None = None) -> str:
     """'' if the linearized closed loop with these gains is stable, else the reason.
 
     The loop is eqs. (5)-(6) (``linearize(model='locked', k1=k1, k2=k2)``, around
     ``q_t0 = -eta_c``) augmented with the PID integral; stable means every pole has a
     negative real part.
     """
-    poles = _linear_loop(k1, k2).poles(PidGains(p=p, i=i, d=d))
+    poles = _linear_loop(k1, k2, config).poles(PidGains(p=p, i=i, d=d))
     worst = float(np.max(poles.real))
     if not math.isfinite(worst) or worst >= 0.0:
         return (f'gains.p={p!r}, gains.i={i!r}, gains.d={d!r} with k1={k1!r}, k2={k2!r}: '
@@ -194,8 +195,11 @@ def unstable_reason(p: float, i: float, d: float, k1: float, k2: float) -> str:
     return ''
 
 
-def validate(changes: Mapping[str, Any], current: ControllerSettings) -> str:
+def validate(changes: Mapping[str, Any], current: ControllerSettings,
+             config: ModelConfig | None = None) -> str:
     """'' if ``changes`` merged over ``current`` is a valid set, else the first reason.
+
+    ``config`` is the node's description (the stability rule's plant; default Table I).
 
     Names this node does not own are left alone (rclpy warns against rejecting them).
     """
@@ -206,7 +210,7 @@ def validate(changes: Mapping[str, Any], current: ControllerSettings) -> str:
     candidate = current.merged(own)
     if any(name in own for name in GAIN_NAMES):
         reason = unstable_reason(candidate.gain_p, candidate.gain_i, candidate.gain_d,
-                                 candidate.k1, candidate.k2)
+                                 candidate.k1, candidate.k2, config)
         if reason:
             return reason
     try:

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import yaml
 
+from slosh_common.model_parameters import design_defaults
 from slosh_common.parameter_spec import markdown_table
 from slosh_controller.closed_loop import forward_tilt
 from slosh_controller.law import hold_reference
@@ -40,8 +41,9 @@ def flatten(tree: dict, prefix: str = '') -> dict:
 def test_config_yaml_matches_the_spec():
     path = Path(__file__).parents[1] / 'config' / 'controller.yaml'
     values = flatten(yaml.safe_load(path.read_text())['slosh_controller']['ros__parameters'])
+    described = design_defaults(load_config())  # these come from the description (#10)
     expected = {spec.name: list(spec.default) if spec.array else spec.default
-                for spec in PARAMETERS}
+                for spec in PARAMETERS if spec.name not in described}
     assert values == expected
 
 

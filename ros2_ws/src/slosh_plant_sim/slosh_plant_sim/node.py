@@ -78,10 +78,11 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from slosh_common.model_parameters import declare_model_parameters, describe
 from slosh_common.qos import STREAM_READER, STREAM_WRITER
 from slosh_common.ros_parameters import declare_parameters, parameter_changes
 from slosh_common.spin import SPIN_TIMEOUT, events_executor
-from slosh_model.parameters import ModelConfig, initial_state, load_config
+from slosh_model.parameters import ModelConfig, initial_state
 from slosh_msgs.msg import LiquidState
 from slosh_msgs.srv import ResetPlant
 from slosh_plant_sim.loop_stats import LoopStats
@@ -132,7 +133,9 @@ class PlantSimNode(Node):
             raise ValueError(reason)
         self._settings = PlantSimSettings().merged(values)
         settings = self._settings
-        config = load_config(settings.model_file or None)
+        # model_file, liquid_level (taken at the next ~/reset) and model_id.
+        self._model = declare_model_parameters(self)
+        config = self._model.config
         q0, q_dot0 = initial_state(settings.initial_preset, config)
         self._plant = PlantSimulator(config, settings.dt, q0, q_dot0,
                                      substeps=settings.substeps,
@@ -178,7 +181,7 @@ class PlantSimNode(Node):
         self.get_logger().info(
             f'{settings.clock_mode} at {settings.rate:g} Hz, command_timeout '
             f'{settings.command_timeout:g} s, substeps {settings.substeps}, initial preset '
-            f"'{settings.initial_preset}', model '{settings.model_file or 'packaged'}'")
+            f"'{settings.initial_preset}'; {describe(self._model)}")
 
     # -- life cycle --------------------------------------------------------------------------
     def spin(self, executor: Any) -> None:
@@ -255,7 +258,7 @@ class PlantSimNode(Node):
     def _on_reset(self, request: ResetPlant.Request,
                   response: ResetPlant.Response) -> ResetPlant.Response:
         try:
-            self._plant.reset(request.q, request.q_dot)
+            self._plant.reset(request.q, request.q_dot, config=self._model.config)
         except ValueError as error:
             response.success = False
             response.message = f'reset rejected: {error}; nothing changed'

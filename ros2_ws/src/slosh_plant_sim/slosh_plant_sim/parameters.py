@@ -72,8 +72,8 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         choices=tuple(INITIAL_STATE_PRESETS), read_only=True),
     ParameterSpec(
         'model_file', str, '',
-        "Path of the shared YAML with Table I (slosh_model's format); '' = the packaged "
-        'pouring_system.yaml.',
+        "Pouring-system description (YAML of slosh_model's schema, or a shipped name such as "
+        "'compact_arm'); '' = the packaged Table I. See also liquid_level and model_id.",
         read_only=True),
 )
 """Every parameter of ``/slosh_plant_sim``, in declaration order."""

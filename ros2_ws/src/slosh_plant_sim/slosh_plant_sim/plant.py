@@ -299,7 +299,8 @@ class PlantSimulator:
         return True
 
     def reset(self, q: Sequence[float] | np.ndarray | None = None,
-              q_dot: Sequence[float] | np.ndarray | None = None) -> None:
+              q_dot: Sequence[float] | np.ndarray | None = None,
+              config: ModelConfig | None = None) -> None:
         """Set a new state; clear the brakes, the held command and the spill statistics.
 
         Plant time advances by one period (no integration), so it stays strictly monotonic.
@@ -308,6 +309,9 @@ class PlantSimulator:
         ----------
         q, q_dot : None, empty, or 4 finite numbers each — None or empty restores the
             initial values given at construction.
+        config : ModelConfig, optional — from now on, this tank and liquid (e.g. another
+            ``liquid_level``: m_p, l_p and eta_c of
+            :func:`slosh_model.description.at_liquid_level`).
 
         Raises
         ------
@@ -316,6 +320,9 @@ class PlantSimulator:
         """
         new_q = validate_state_vector('q', [] if q is None else q)
         new_q_dot = validate_state_vector('q_dot', [] if q_dot is None else q_dot)
+        if config is not None:
+            self._coefficients = dynamics.chain_coefficients(config.system)
+            self._critical_angle = float(config.design.critical_angle)
         self._steps += 1
         self._resets += 1
         self._restart(self._default_q if new_q is None else new_q,

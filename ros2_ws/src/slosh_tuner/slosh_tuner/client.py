@@ -15,6 +15,7 @@ examples:
   slosh-tune --seed 1
   slosh-tune --seed 1 --apply /slosh_controller
   slosh-tune --seed 2 --lower -1 -0.5 -1 --upper 1 0.5 1 --max-evaluations 4000 --strict
+  slosh-tune --model-file compact_arm --liquid-level 0.10 --apply /slosh_controller
 '''
 
 REPORTS = (('linear', 'paper_linear', 'linear (Section III run)'),
@@ -53,6 +54,11 @@ def build_parser() -> argparse.ArgumentParser:
                         help='reject gains whose slowest mode oscillates; always verify')
     parser.add_argument('--apply', default='', metavar='NODE',
                         help='node whose gains.p/i/d receive the result, e.g. /slosh_controller')
+    parser.add_argument('--model-file', default='', metavar='FILE',
+                        help='description the tuner must run (YAML or shipped name): its '
+                             'model_id is checked first, and its paper_gains are shown')
+    parser.add_argument('--liquid-level', type=float, metavar='H',
+                        help="h_s in m to tune at (default: the tuner's liquid_level)")
     parser.add_argument('--timeout', type=float, default=300.0,
                         help='s to wait for the service and its answer (default 300)')
     return parser
@@ -76,6 +82,7 @@ def make_request(args: argparse.Namespace):
     request.refine_evaluations = args.refine_evaluations
     request.skip_refinement = args.skip_refinement
     request.apply_to = args.apply
+    request.liquid_level = [] if args.liquid_level is None else [args.liquid_level]
     return request
 
 
@@ -87,10 +94,10 @@ def _number(value: float, digits: int = 4) -> str:
     return f'{value:.{digits}f}'
 
 
-def format_response(response) -> str:
+def format_response(response, model_file: str = '') -> str:
     """Format the response as a table: gains, margins, timings, ours vs the paper's."""
     from slosh_model.parameters import load_config
-    f1p, f2p, f3p = load_config().design.paper_gains
+    f1p, f2p, f3p = load_config(model_file or None).design.paper_gains
     if response.message.startswith('refused'):
         return f'FAILED: {response.message}'
     lines = [f'{"success" if response.success else "FAILED"}: {response.message}', '',
@@ -150,12 +157,16 @@ def main(argv: list[str] | None = None) -> int:
                 print('slosh-tune: service /slosh_tuner/tune_pid not available '
                       '(is slosh-tuner running?)', file=sys.stderr)
                 return 2
+            reason = _model_mismatch(node, executor, args)
+            if reason:
+                print(f'slosh-tune: {reason}', file=sys.stderr)
+                return 2
             future = client.call_async(make_request(args))
             executor.spin_until_future_complete(future, timeout_sec=args.timeout)
             if not future.done():
                 print(f'slosh-tune: no answer within {args.timeout:g} s', file=sys.stderr)
                 return 2
-            print(format_response(future.result()))
+            print(format_response(future.result(), args.model_file))
             return 0 if future.result().success else 1
         finally:
             executor.shutdown(timeout_sec=1.0)
@@ -164,6 +175,30 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     finally:
         rclpy.try_shutdown()
+
+
+def _model_mismatch(node, executor, args: argparse.Namespace) -> str:
+    """'' unless ``--model-file`` is given and /slosh_tuner runs another description."""
+    if not args.model_file:
+        return ''
+    from rclpy.parameter import parameter_value_to_python
+    from rclpy.parameter_client import AsyncParameterClient
+
+    from slosh_model.description import DescriptionError, load_description
+    try:
+        expected = load_description(args.model_file).model_id
+    except DescriptionError as error:
+        return f'--model-file: {error}'
+    client = AsyncParameterClient(node, '/slosh_tuner')
+    future = client.get_parameters(['model_id'])
+    executor.spin_until_future_complete(future, timeout_sec=min(args.timeout, 10.0))
+    if not future.done() or not future.result().values:
+        return 'no model_id from /slosh_tuner'
+    running = parameter_value_to_python(future.result().values[0])
+    if running != expected:
+        return (f'/slosh_tuner runs model_id {running!r}, but {args.model_file} resolves to '
+                f'{expected!r}: start the tuner with -p model_file:={args.model_file}')
+    return ''
 
 
 if __name__ == '__main__':

@@ -33,7 +33,7 @@ from slosh_controller.closed_loop.linear import LINEAR_MODELS, LinearClosedLoop,
 from slosh_controller.law import PidGains, partial_inverse_dynamics
 from slosh_model.constraints import ConstraintMargins
 from slosh_model.parameters import ModelConfig
-from slosh_model.trajectories import paper_tuning_trajectory
+from slosh_model.trajectories import tuning_trajectory
 from slosh_tuner.linear_simulation import simulate_linear, tuning_initial_state
 
 SETTLING_BAND_FRACTION = 0.02
@@ -90,13 +90,14 @@ def make_problem(config: ModelConfig, *, model: str = 'locked',
         raise ValueError(f'max_imag must be finite and > 0, got {max_imag}')
     if limits.shape != (3,) or not np.all(np.isfinite(limits) & (limits > 0.0)):
         raise ValueError(f'torque_limits must be 3 finite values > 0, got {limits.tolist()}')
-    closed_loop = linearize(config, model=model, operating_point=operating_point)
+    closed_loop = linearize(config, model=model, operating_point=operating_point,
+                            arm_configuration=config.initial_values.tuning_arm_start)
     t = np.arange(int(round(horizon / dt)) + 1) * dt
     return DesignProblem(config=config, closed_loop=closed_loop,
                          critical_angle=design.critical_angle, max_imag=max_imag,
                          torque_limits=limits, horizon=horizon, dt=dt, strict=strict,
                          initial_state=tuning_initial_state(config), t=t,
-                         arm=paper_tuning_trajectory(t))
+                         arm=tuning_trajectory(config.initial_values)(t))
 
 
 @dataclass(frozen=True)

@@ -7,14 +7,17 @@
   one runs is refused at once.
 - pub ``/slosh_tuner/progress`` (``slosh_msgs/msg/TuneProgress``): one message per search
   iteration, plus the log lines.
-- parameters ``gains.p``, ``gains.i``, ``gains.d``: the last result (the paper's gains until
-  then). With ``apply_to`` the gains are set on that node with ``set_parameters_atomically``
-  and its verdict (``successful``, ``reason``) is returned.
+- parameters ``gains.p``, ``gains.i``, ``gains.d``: the last result (the description's
+  paper_gains until then); ``model_file``, ``liquid_level`` (the default of a request's
+  ``liquid_level[]``) and ``model_id`` (slosh_common.model_parameters). With ``apply_to``
+  the gains are set on that node with ``set_parameters_atomically`` and its verdict
+  (``successful``, ``reason``) is returned.
 """
 
 from __future__ import annotations
 
 import math
+import sys
 import threading
 import time
 from typing import Any
@@ -25,10 +28,17 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
+from slosh_common.model_parameters import (
+    declare_model_parameters,
+    describe,
+    description_defaults,
+    design_defaults,
+)
 from slosh_common.parameter_spec import ParameterSpec
 from slosh_common.ros_parameters import declare_parameters
 from slosh_common.spin import run_nodes
-from slosh_model.parameters import load_config
+from slosh_model.description import DescriptionError, at_liquid_level
+from slosh_model.parameters import ModelConfig
 from slosh_msgs.msg import ConstraintReport, TuneProgress
 from slosh_msgs.srv import TunePID
 from slosh_tuner.design import Report, TuneRequest, check_request, tune
@@ -39,18 +49,16 @@ DISCOVERY_GRACE = 1.0
 APPLY_TIMEOUT = 5.0
 """s: the longest to wait for apply_to's parameter services and their answer."""
 
-_PAPER = load_config().design.paper_gains  # (f1, f2, f3) = (p, d, i)
-
 PARAMETERS: tuple[ParameterSpec, ...] = (
-    ParameterSpec('gains.p', float, _PAPER[0],
-                  'Proportional gain of eq. (4), f1, of the last tuning result (paper\'s until '
-                  'then)', unit='1'),
-    ParameterSpec('gains.i', float, _PAPER[2],
+    ParameterSpec('gains.p', float, 0.0,
+                  'Proportional gain of eq. (4), f1, of the last tuning result (the '
+                  "description's paper_gains until then)", unit='1'),
+    ParameterSpec('gains.i', float, 0.0,
                   'Integral gain of eq. (4), f3, of the last tuning result', unit='1/s'),
-    ParameterSpec('gains.d', float, _PAPER[1],
+    ParameterSpec('gains.d', float, 0.0,
                   'Derivative gain of eq. (4), f2, of the last tuning result', unit='s'),
 )
-"""Parameters of /slosh_tuner."""
+"""Parameters of /slosh_tuner; the defaults are set from the description at start."""
 
 
 def request_from_msg(msg: TunePID.Request) -> tuple[TuneRequest | None, str]:
@@ -101,7 +109,10 @@ class TunerNode(Node):
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        declare_parameters(self, PARAMETERS)
+        # model_file, liquid_level (the default of requests) and model_id.
+        self._model = declare_model_parameters(self)
+        declare_parameters(self, description_defaults(PARAMETERS,
+                                                      design_defaults(self._model.config)))
         self._busy = threading.Lock()
         self._stopping = threading.Event()
         self._progress = self.create_publisher(TuneProgress, '~/progress', 10)
@@ -109,7 +120,7 @@ class TunerNode(Node):
         self._client_group = MutuallyExclusiveCallbackGroup()
         self.create_service(TunePID, '~/tune_pid', self._on_tune,
                             callback_group=self._tune_group)
-        self.get_logger().info('ready: /slosh_tuner/tune_pid')
+        self.get_logger().info(f'ready: /slosh_tuner/tune_pid; {describe(self._model)}')
 
     def destroy_node(self) -> None:
         """Stop a running search at its next iteration, then destroy the node."""
@@ -123,6 +134,15 @@ class TunerNode(Node):
             request, reason = request_from_msg(msg)
         except Exception as error:  # a malformed request must not kill the node
             request, reason = None, f'malformed request: {error!r}'
+        config = self._model.config
+        if not reason and len(msg.liquid_level) > 1:
+            reason = f'liquid_level must have 1 element or none, got {len(msg.liquid_level)}'
+        elif not reason and len(msg.liquid_level) == 1:
+            try:
+                config = at_liquid_level(self._model.description.config,
+                                         float(msg.liquid_level[0]))
+            except DescriptionError as error:
+                reason = str(error)
         if not reason and msg.apply_to:
             reason = self._check_apply_to(msg.apply_to)
         if reason:
@@ -134,7 +154,7 @@ class TunerNode(Node):
             self.get_logger().warning(response.message)
             return response
         try:
-            return self._run(request, msg.apply_to, response)
+            return self._run(request, config, msg.apply_to, response)
         except Exception as error:  # a bug must not kill the node: report it
             self.get_logger().error(f'tuning failed: {error!r}')
             response.success = False
@@ -143,10 +163,10 @@ class TunerNode(Node):
         finally:
             self._busy.release()
 
-    def _run(self, request: TuneRequest, apply_to: str,
+    def _run(self, request: TuneRequest, config: ModelConfig, apply_to: str,
              response: TunePID.Response) -> TunePID.Response:
         logger = self.get_logger()
-        logger.info(f'tuning: {request}')
+        logger.info(f'tuning: {request} at liquid_level {config.system.h_s:g} m')
 
         def progress(entry) -> None:
             self._progress.publish(TuneProgress(
@@ -155,7 +175,7 @@ class TunerNode(Node):
                 box_lower=list(entry.box_lower), box_upper=list(entry.box_upper),
                 elapsed=entry.elapsed))
 
-        result = tune(request, progress=progress, log=logger.info,
+        result = tune(request, config, progress=progress, log=logger.info,
                       should_stop=self._stopping.is_set)
         response.success = result.success
         response.message = result.message
@@ -239,7 +259,14 @@ def _blank(response: TunePID.Response) -> None:
 
 def main(args: list[str] | None = None) -> int:
     """Run ``/slosh_tuner`` on a multi-threaded executor (composed.py's main loop)."""
-    return run_nodes(lambda: [TunerNode()], args,
+    def make_nodes() -> list[TunerNode]:
+        try:
+            return [TunerNode()]
+        except ValueError as error:  # a bad description or liquid_level: say so, no traceback
+            print(f'{NODE_NAME}: invalid parameters: {error}', file=sys.stderr)
+            raise SystemExit(2) from None
+
+    return run_nodes(make_nodes, args,
                      make_executor=lambda: MultiThreadedExecutor(num_threads=4))
 
 

@@ -49,7 +49,7 @@ def forward_tilt(config: ModelConfig | None = None, *, q0: np.ndarray | None = N
                  horizon: float = DEFAULT_HORIZON) -> TiltScenario:
     """Section IV's forward tilt; every default is the paper's."""
     config = config or load_config()
-    q_default, q_dot_default = initial_state('section_iv')
+    q_default, q_dot_default = initial_state('section_iv', config)
     q0 = q_default if q0 is None else np.asarray(q0, dtype=float)
     q_dot0 = q_dot_default if q_dot0 is None else np.asarray(q_dot0, dtype=float)
     path = config.grasp_path
