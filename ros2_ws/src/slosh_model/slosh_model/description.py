@@ -186,7 +186,7 @@ def _resolve_system(table: Mapping[str, Any], derived: list[str]) -> PouringSyst
     if values['h_s'] >= values['h_t']:
         raise DescriptionError('table1.h_s', f"the liquid level {values['h_s']!r} m must lie "
                                f"below the tank height h_t = {values['h_t']!r} m")
-    if values.get('discharge_coefficient', 0.5) > 1.0:
+    if values.get('discharge_coefficient', DEFAULT_DISCHARGE_COEFFICIENT) > 1.0:
         raise DescriptionError('table1.discharge_coefficient',
                                f"must lie in (0, 1], got {values['discharge_coefficient']!r}")
     if 'm_p' not in values:
@@ -420,8 +420,9 @@ def show(description: Description) -> str:
                                  list(gravity_load_torque_limits(system))),
     }
     for key, (name, value) in checks.items():
-        shown = [f'{v:.6g}' for v in value] if isinstance(value, list) else f'{value:.6g}'
-        notes.setdefault(key, f'given ({name} gives {shown})'.replace("'", ''))
+        shown = ('[' + ', '.join(f'{v:.6g}' for v in value) + ']' if isinstance(value, list)
+                 else f'{value:.6g}')
+        notes.setdefault(key, f'given ({name} gives {shown})')
     lines = [f'# pouring-system description resolved from {description.source}',
              f'# model_id: {description.model_id}']
     _emit(description.as_dict(), '', 0, notes, lines)
