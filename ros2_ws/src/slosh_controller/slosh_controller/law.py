@@ -389,6 +389,11 @@ class ControlCycle:
         self._parameters = (law_constants(settings, self._coefficients), gains)
         self._settings = settings
 
+    def use_system(self, system: SystemLike) -> None:
+        """Compute with another plant model (a new liquid level) from the next cycle."""
+        self._coefficients = chain_coefficients(system)
+        self.settings = self._settings
+
     @property
     def i_term(self) -> float:
         """The PID's integral term ``i * int e_t dt`` for the next cycle."""

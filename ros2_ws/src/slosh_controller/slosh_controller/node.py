@@ -44,6 +44,12 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from slosh_common.gc_policy import GcPolicy
+from slosh_common.model_parameters import (
+    declare_model_parameters,
+    describe,
+    description_defaults,
+    design_defaults,
+)
 from slosh_common.qos import STREAM_READER, STREAM_WRITER
 from slosh_common.ros_parameters import declare_parameters, parameter_changes
 from slosh_common.spin import events_executor, run_nodes
@@ -52,7 +58,7 @@ from slosh_controller.parameters import PARAMETERS, ControllerSettings, validate
 from slosh_controller.state_input import StateInput
 from slosh_controller.supervisor import TiltSupervisor
 from slosh_controller.tilt_server import TiltServer
-from slosh_model.parameters import load_config
+from slosh_model.parameters import ModelConfig
 from slosh_msgs.msg import ControllerStatus
 
 NODE_NAME = 'slosh_controller'
@@ -72,14 +78,19 @@ class ControllerNode(Node):
     def __init__(self, gc_policy: GcPolicy | None = None, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._gc_policy = GcPolicy.manual(GC_PERIOD) if gc_policy is None else gc_policy
-        values = declare_parameters(self, PARAMETERS)
-        reason = validate(values, ControllerSettings.from_values({}))
+        # The pouring-system description (model_file, liquid_level between goals, model_id)
+        # first: it gives the defaults of gains.*, k1, k2 and torque_limits.
+        self._model = declare_model_parameters(self, refuse=self._level_refusal,
+                                               on_change=self._use_model)
+        self._config = self._model.config
+        values = declare_parameters(self, description_defaults(PARAMETERS,
+                                                               design_defaults(self._config)))
+        reason = validate(values, ControllerSettings.from_values({}), self._config)
         if reason:
             raise ValueError(reason)
         self._settings = s = ControllerSettings.from_values(values)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._post_set_parameters)
-        self._config = load_config()
         self._law = ControlCycle(self._config.system, s.law_settings())
         self._input = StateInput(s.joint_names, s.nominal_period)
         self._supervisor = TiltSupervisor(self._law, self._config, lambda: self._settings,
@@ -112,6 +123,7 @@ class ControllerNode(Node):
             f'gains p={s.gain_p:g} i={s.gain_i:g} d={s.gain_d:g}, k1={s.k1:g}, k2={s.k2:g}, '
             f'torque_limits={list(s.torque_limits)}, joints={list(s.joint_names)}, '
             f'executor={s.executor}')
+        self.get_logger().info(describe(self._model))
 
     def _warm_up(self) -> None:
         """Run the 1 kHz path once (numba's cache is filled at setup), then reset it."""
@@ -122,9 +134,19 @@ class ControllerNode(Node):
         self._law.i_term = 0.0
 
     # -- parameters --------------------------------------------------------------------------
+    def _level_refusal(self) -> str:
+        """Refuse a new liquid_level during a Tilt goal (the reason, or '')."""
+        return 'a Tilt goal is running; set it between goals' if self._supervisor.busy else ''
+
+    def _use_model(self, config: ModelConfig) -> None:
+        """Take a new liquid level: the law's m_p, l_p and the forward default -eta_c."""
+        self._law.use_system(config.system)
+        self._supervisor.config = self._tilt_server.config = self._config = config
+        self.get_logger().info(f'liquid_level set: {describe(self._model)}')
+
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         """Validate only (the proposed set merged over the current one)."""
-        reason = validate(parameter_changes(parameters), self._settings)
+        reason = validate(parameter_changes(parameters), self._settings, self._config)
         return SetParametersResult(successful=not reason, reason=reason)
 
     def _post_set_parameters(self, parameters: list[Parameter]) -> None:

@@ -84,7 +84,7 @@ class TiltSupervisor:
                  settings: Callable[[], ControllerSettings],
                  log: Callable[[str], None] = lambda message: None,
                  clock: Callable[[], float] = time.monotonic) -> None:
-        self._law, self._config, self._settings = law, config, settings
+        self._law, self.config, self._settings = law, config, settings
         self._log, self._clock = log, clock
         self._lock = threading.Lock()
         self._pending: Job | None = None
@@ -94,6 +94,11 @@ class TiltSupervisor:
         self._holding = False
         self._time_base_ns = 0
         self._last_feedback = -math.inf
+
+    @property
+    def busy(self) -> bool:
+        """True while a goal waits or runs."""
+        return self._pending is not None or self.job is not None
 
     # -- action side -------------------------------------------------------------------------
     def submit(self, job: Job) -> None:
@@ -162,7 +167,7 @@ class TiltSupervisor:
             self._end(ABORTED, self.phase.outcome(False, f'preempted by {job.label}'))
         grid = round(period * 1e9) * 1e-9
         try:
-            reference = job.request.start(q_bar, self._config, grid)
+            reference = job.request.start(q_bar, self.config, grid)
         except ValueError as error:
             job.finish(ABORTED, no_phase_outcome(f'invalid goal: {error}'))
             return

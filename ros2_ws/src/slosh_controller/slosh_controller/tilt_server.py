@@ -40,7 +40,8 @@ class TiltServer:
     def __init__(self, node: Node, supervisor: TiltSupervisor, config: ModelConfig,
                  settings: Callable[[], ControllerSettings], stale: Callable[[], bool]
                  ) -> None:
-        self._node, self._supervisor, self._config = node, supervisor, config
+        self._node, self._supervisor, self.config = node, supervisor, config
+        """The description in force: goal defaults (-eta_c, the grasp path) come from it."""
         self._settings, self._stale = settings, stale
         self._goal_count = 0
         self._server = ActionServer(node, Tilt, '~/tilt', execute_callback=self._execute,
@@ -60,7 +61,7 @@ class TiltServer:
         try:
             request = resolve_request(goal.direction, goal.target_angle, goal.grasp_start,
                                       goal.grasp_end, goal.duration, goal.timeout,
-                                      config=self._config,
+                                      config=self.config,
                                       default_timeout=self._settings().default_tilt_timeout)
         except ValueError as error:
             self._node.get_logger().warn(f'{label} aborted: invalid goal: {error}')

@@ -8,11 +8,13 @@
   a request that arrives while one runs is refused at once.
 - pub ``/slosh_tuner/progress`` (``slosh_msgs/msg/TuneProgress``): one message per search
   iteration, plus the log lines.
-- parameters ``gains.p``, ``gains.i``, ``gains.d``: the last result (the paper's gains until
-  then). With ``apply_to`` the gains are set on that node with ``set_parameters_atomically``
-  and its verdict (``successful``, ``reason``) is returned. The node named by ``apply_to``
-  may take up to ``DISCOVERY_TIMEOUT`` s to appear in the graph (discovery takes seconds on
-  a loaded machine) before the request is refused.
+- parameters ``gains.p``, ``gains.i``, ``gains.d``: the last result (the description's
+  paper_gains until then); ``model_file``, ``liquid_level`` (the default of a request's
+  ``liquid_level[]``) and ``model_id`` (slosh_common.model_parameters). With ``apply_to``
+  the gains are set on that node with ``set_parameters_atomically`` and its verdict
+  (``successful``, ``reason``) is returned. The node named by ``apply_to`` may take up to
+  ``DISCOVERY_TIMEOUT`` s to appear in the graph (discovery takes seconds on a loaded
+  machine) before the request is refused.
 """
 
 from __future__ import annotations
@@ -32,10 +34,17 @@ from rclpy.validate_namespace import validate_namespace
 from rclpy.validate_node_name import validate_node_name
 
 from slosh_common.gc_policy import GcPolicy
+from slosh_common.model_parameters import (
+    declare_model_parameters,
+    describe,
+    description_defaults,
+    design_defaults,
+)
 from slosh_common.parameter_spec import ParameterSpec
 from slosh_common.ros_parameters import declare_parameters
 from slosh_common.spin import run_nodes
-from slosh_model.parameters import load_config
+from slosh_model.description import DescriptionError, at_liquid_level
+from slosh_model.parameters import ModelConfig
 from slosh_msgs.msg import ConstraintReport, TuneProgress
 from slosh_msgs.srv import TunePID
 from slosh_tuner.design import Report, TuneRequest, check_request
@@ -49,18 +58,16 @@ APPLY_TIMEOUT = 5.0
 ANSWER_WAIT = 1.0
 """s: how long one set_parameters_atomically waits for its answer before it is sent again."""
 
-_PAPER = load_config().design.paper_gains  # (f1, f2, f3) = (p, d, i)
-
 PARAMETERS: tuple[ParameterSpec, ...] = (
-    ParameterSpec('gains.p', float, _PAPER[0],
-                  'Proportional gain of eq. (4), f1, of the last tuning result (paper\'s until '
-                  'then)', unit='1'),
-    ParameterSpec('gains.i', float, _PAPER[2],
+    ParameterSpec('gains.p', float, 0.0,
+                  'Proportional gain of eq. (4), f1, of the last tuning result (the '
+                  "description's paper_gains until then)", unit='1'),
+    ParameterSpec('gains.i', float, 0.0,
                   'Integral gain of eq. (4), f3, of the last tuning result', unit='1/s'),
-    ParameterSpec('gains.d', float, _PAPER[1],
+    ParameterSpec('gains.d', float, 0.0,
                   'Derivative gain of eq. (4), f2, of the last tuning result', unit='s'),
 )
-"""Parameters of /slosh_tuner."""
+"""Parameters of /slosh_tuner; the defaults are set from the description at start."""
 
 
 def request_from_msg(msg: TunePID.Request) -> tuple[TuneRequest | None, str]:
@@ -112,7 +119,10 @@ class TunerNode(Node):
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        declare_parameters(self, PARAMETERS)
+        # model_file, liquid_level (the default of requests) and model_id.
+        self._model = declare_model_parameters(self)
+        declare_parameters(self, description_defaults(PARAMETERS,
+                                                      design_defaults(self._model.config)))
         self._busy = threading.Lock()
         self._worker = TuneWorker()
         self._progress = self.create_publisher(TuneProgress, '~/progress', 10)
@@ -120,7 +130,7 @@ class TunerNode(Node):
         self._client_group = MutuallyExclusiveCallbackGroup()
         self.create_service(TunePID, '~/tune_pid', self._on_tune,
                             callback_group=self._tune_group)
-        self.get_logger().info('ready: /slosh_tuner/tune_pid')
+        self.get_logger().info(f'ready: /slosh_tuner/tune_pid; {describe(self._model)}')
 
     def destroy_node(self) -> None:
         """Stop a running search and its process, then destroy the node."""
@@ -134,6 +144,15 @@ class TunerNode(Node):
             request, reason = request_from_msg(msg)
         except Exception as error:  # a malformed request must not kill the node
             request, reason = None, f'malformed request: {error!r}'
+        config = self._model.config
+        if not reason and len(msg.liquid_level) > 1:
+            reason = f'liquid_level must have 1 element or none, got {len(msg.liquid_level)}'
+        elif not reason and len(msg.liquid_level) == 1:
+            try:
+                config = at_liquid_level(self._model.description.config,
+                                         float(msg.liquid_level[0]))
+            except DescriptionError as error:
+                reason = str(error)
         if reason:
             return self._refuse(response, reason)
         if not self._busy.acquire(blocking=False):
@@ -144,7 +163,7 @@ class TunerNode(Node):
                 target, reason = self._find_apply_to(msg.apply_to)
                 if reason:
                     return self._refuse(response, reason)
-            return self._run(request, target, response)
+            return self._run(request, config, target, response)
         except Exception as error:  # a bug must not kill the node: report it
             self.get_logger().error(f'tuning failed: {error!r}')
             response.success = False
@@ -160,10 +179,11 @@ class TunerNode(Node):
         self.get_logger().warning(response.message)
         return response
 
-    def _run(self, request: TuneRequest, target: AsyncParameterClient | None,
+    def _run(self, request: TuneRequest, config: ModelConfig,
+             target: AsyncParameterClient | None,
              response: TunePID.Response) -> TunePID.Response:
         logger = self.get_logger()
-        logger.info(f'tuning: {request}')
+        logger.info(f'tuning: {request} at liquid_level {config.system.h_s:g} m')
 
         def progress(entry) -> None:
             self._progress.publish(TuneProgress(
@@ -172,7 +192,7 @@ class TunerNode(Node):
                 box_lower=list(entry.box_lower), box_upper=list(entry.box_upper),
                 elapsed=entry.elapsed))
 
-        result = self._worker.run(request, progress=progress, log=logger.info)
+        result = self._worker.run(request, config, progress=progress, log=logger.info)
         response.success = result.success
         response.message = result.message
         for name in ('linear', 'nonlinear_forward', 'nonlinear_backward', 'paper_linear',

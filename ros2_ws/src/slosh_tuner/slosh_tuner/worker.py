@@ -20,6 +20,7 @@ import signal
 from collections.abc import Callable
 from multiprocessing.connection import Connection
 
+from slosh_model.parameters import ModelConfig
 from slosh_tuner.design import TuneRequest, TuneResult
 from slosh_tuner.search import HistoryEntry
 
@@ -51,14 +52,16 @@ def _serve(channel: Connection, parent: int) -> None:
             if orphaned():
                 return
             continue
-        request = channel.recv()
-        if request is None:
+        message = channel.recv()
+        if message is None:
             return
-        if request == STOP:  # a stop that came after its tuning ended
+        if message == STOP:  # a stop that came after its tuning ended
             continue
+        request, config = message
         asked['stop'] = False
         try:
-            result = tune(request, progress=lambda entry: channel.send(('progress', entry)),
+            result = tune(request, config,
+                          progress=lambda entry: channel.send(('progress', entry)),
                           log=lambda line: channel.send(('log', line)), should_stop=should_stop)
         except Exception as error:  # reported to the caller, the child keeps serving
             channel.send(('error', repr(error)))
@@ -77,16 +80,19 @@ class TuneWorker:
         self._process.start()
         child.close()
 
-    def run(self, request: TuneRequest, *, progress: Callable[[HistoryEntry], None],
+    def run(self, request: TuneRequest, config: ModelConfig | None = None, *,
+            progress: Callable[[HistoryEntry], None],
             log: Callable[[str], None]) -> TuneResult:
-        """Run :func:`~slosh_tuner.design.tune` on ``request`` in the child; return its result.
+        """Run :func:`~slosh_tuner.design.tune` on ``request`` for ``config`` in the child.
+
+        ``config`` is the pouring system (None: the packaged one); returns the result.
 
         Raises
         ------
         RuntimeError
             If ``tune`` raised (its ``repr`` is the message) or the child exited.
         """
-        self._channel.send(request)
+        self._channel.send((request, config))
         while True:
             try:
                 ready = self._channel.poll(POLL)
