@@ -40,16 +40,14 @@ def _figures(result: Any) -> dict[str, Any]:
     }
 
 
-def _tilts(f: tuple[float, float, float], shaping: Any = None) -> dict[str, Any]:
+def _tilts(config: Any, f: tuple[float, float, float], shaping: Any = None) -> dict[str, Any]:
     """Figures of gains ``f`` (the paper's f1, f2, f3) with the step or a shaped reference."""
     import dataclasses
 
     from slosh_controller.closed_loop import backward_tilt, forward_tilt, simulate_tilt
     from slosh_controller.law import PidGains
-    from slosh_model.parameters import load_config
     from slosh_model.tank_reference import TankLoop, design_tilt_reference
 
-    config = load_config()
     gains = PidGains.from_paper(*f)
     figures = {}
     for index, scenario in enumerate((forward_tilt(config), backward_tilt(config))):
@@ -72,19 +70,10 @@ def _tilts(f: tuple[float, float, float], shaping: Any = None) -> dict[str, Any]
     }
 
 
-def tuned_figures(reference: str, seed: int) -> dict[str, Any]:
-    """Tune offline for ``reference`` (TunePID's defaults, ``seed``) and run the result."""
-    from slosh_tuner.design import TuneRequest, tune
-
-    result = tune(TuneRequest(seed=seed, tank_reference=reference))
-    if result.f is None:
-        return {'tank_reference': reference, 'success': False, 'message': result.message}
-    return {**_tilts(result.f, result.shaping), 'tank_reference': reference,
-            'success': result.success, 'tuning_elapsed': result.elapsed}
-
-
-def paper_gain_figures() -> dict[str, Any]:
+def paper_gain_figures(model_file: str = '') -> dict[str, Any]:
     """Return the paper gains' forward and backward figures from the offline closed loop.
+
+    ``model_file`` is the pour's description ('' = the packaged Table I).
 
     Returns
     -------
@@ -93,19 +82,37 @@ def paper_gain_figures() -> dict[str, Any]:
         phases, plus ``constraints_held``, ``tracking_rms``, ``saturated_steps``,
         ``horizon``), ``spilled`` and ``constraints_held``.
     """
-    return _tilts(PAPER_F)
+    from slosh_model.parameters import load_config
+
+    config = load_config(model_file or None)
+    return _tilts(config, config.design.paper_gains)
+
+
+def tuned_figures(reference: str, seed: int, model_file: str = '') -> dict[str, Any]:
+    """Tune offline for ``reference`` (TunePID's defaults, ``seed``) and run the result."""
+    from slosh_model.parameters import load_config
+    from slosh_tuner.design import TuneRequest, tune
+
+    config = load_config(model_file or None)
+    result = tune(TuneRequest(seed=seed, tank_reference=reference), config)
+    if result.f is None:
+        return {'tank_reference': reference, 'success': False, 'message': result.message}
+    return {**_tilts(config, result.f, result.shaping), 'tank_reference': reference,
+            'success': result.success, 'tuning_elapsed': result.elapsed}
 
 
 def main(argv: list[str] | None = None) -> int:
     """Write :func:`paper_gain_figures` as JSON to the file given on the command line."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('output', help='JSON file to write')
+    parser.add_argument('--model-file', default='', help="description ('' = Table I)")
     parser.add_argument('--seed', type=int, default=1, help='seed of the offline tunings')
     parser.add_argument('--tuned', nargs='*', default=[], metavar='REF',
                         help='also tune offline for these tank references and run them')
     args = parser.parse_args(argv)
-    figures = paper_gain_figures()
-    figures['tuned'] = {name: tuned_figures(name, args.seed) for name in args.tuned}
+    figures = paper_gain_figures(args.model_file)
+    figures['tuned'] = {name: tuned_figures(name, args.seed, args.model_file)
+                        for name in args.tuned}
     with open(args.output, 'w') as stream:
         json.dump(figures, stream, indent=2)
     return 0

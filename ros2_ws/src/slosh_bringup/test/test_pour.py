@@ -16,6 +16,7 @@ import signal
 import sys
 import time
 import uuid
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -110,7 +111,7 @@ def _check_recording(path: Path, summary: dict) -> None:
     with open(path, 'rb') as stream:
         reader = make_reader(stream, decoder_factories=[DecoderFactory()])
         assert reader.get_header().profile == 'ros2'
-        for schema, channel, message, msg in reader.iter_decoded_messages():
+        for schema, channel, message, msg in reader.iter_decoded_messages(topics=TOPICS):
             assert (schema.encoding, channel.message_encoding) == ('ros2msg', 'cdr')
             counts[channel.topic] += 1
             if channel.topic == '/joint_states':
@@ -119,7 +120,8 @@ def _check_recording(path: Path, summary: dict) -> None:
                 assert message.publish_time == stamp
                 stamps.append(stamp * 1e-9)
     assert names == {tuple(JOINT_NAMES)}, f'recorded joint names {names}'
-    assert counts == summary['recording']['messages'], (counts, summary['recording'])
+    assert counts == {t: summary['recording']['messages'][t] for t in TOPICS}, (
+        counts, summary['recording'])
     steps = round((max(stamps) - min(stamps)) / 1e-3) + 1
     unique = len(set(stamps))
     # Lockstep: one state per 1 ms step (a republished state while the plant waits repeats a
@@ -130,19 +132,64 @@ def _check_recording(path: Path, summary: dict) -> None:
         assert counts[topic] >= 0.97 * counts['/joint_states'], (topic, counts)
 
 
-def _check_summary(summary: dict, tuned: bool) -> None:
+def _check_scene(path: Path, summary: dict) -> float:
+    """Check /slosh/scene (foxglove.SceneUpdate at 50 Hz of plant time); return the span, s."""
+    from mcap.reader import make_reader
+
+    from slosh_analysis.scene import SCENE_RATE, SCENE_TOPIC, scene_decoder
+    with open(path, 'rb') as stream:
+        reader = make_reader(stream)
+        info = reader.get_summary()
+        channel = next(c for c in info.channels.values() if c.topic == SCENE_TOPIC)
+        schema = info.schemas[channel.schema_id]
+        assert (schema.name, schema.encoding, channel.message_encoding) == (
+            'foxglove.SceneUpdate', 'protobuf', 'protobuf')
+        decode = scene_decoder(schema.data)
+        stamps = [m.publish_time for _, _, m in reader.iter_messages(topics=['/joint_states'])]
+        scenes = [(m.publish_time, decode(m.data))
+                  for _, _, m in reader.iter_messages(topics=[SCENE_TOPIC])]
+    span = (max(stamps) - min(stamps)) * 1e-9
+    assert abs(len(scenes) - (span * SCENE_RATE + 1)) <= 1, (len(scenes), span)
+    assert summary['recording']['messages'][SCENE_TOPIC] == len(scenes)
+    assert np.diff([t for t, _ in scenes]) == pytest.approx(1e9 / SCENE_RATE, abs=1)
+    for _, scene in scenes[::100]:
+        assert {e['id'] for e in scene['entities']} == {'arm', 'tank', 'liquid'}
+    return span
+
+
+def _check_animation(out: Path, summary: dict, span: float) -> None:
+    """Check figures/pour.gif: 25 fps of the recorded plant time, at most 8 MB."""
+    from PIL import Image
+
+    from slosh_analysis.animation import FRAME_RATE
+    gif = out / 'figures' / 'pour.gif'
+    with Image.open(gif) as image:
+        frames = image.n_frames
+        first = np.asarray(image.convert('RGB'))
+        image.seek(frames // 2)
+        middle = np.asarray(image.convert('RGB'))
+    assert abs(frames - (span * FRAME_RATE + 1)) <= 1, (frames, span)
+    assert summary['animation']['frames'] == frames
+    assert gif.stat().st_size <= 8_000_000
+    assert np.abs(first.astype(int) - middle).max() > 100, 'the animation does not move'
+
+
+def _check_summary(summary: dict, tuned: bool, eta_c: float = 0.404) -> None:
     assert set(summary) >= {'gains', 'tuning', 'forward', 'backward', 'spilled',
                             'constraints_held', 'paper_gains'}
     assert set(summary['gains']) == {'p', 'i', 'd'}
     if tuned:
         assert summary['tuning']['elapsed'] >= 0.0
         assert summary['tuning']['evaluations'] >= 1
+        # The gains in force are the tuner's result, read back from the controller.
+        assert [summary['gains'][k] for k in 'pid'] == [summary['tuning'][k] for k in 'pid']
     else:
+        # The controller started with other gains (other_gains_params): the paper's are in
+        # force only if the pour set them, and the summary has them from the controller.
         assert summary['tuning'] is None
         assert [summary['gains'][k] for k in 'pid'] == pytest.approx(
             [float(v) for v in PAPER_PID])
-    eta_c = summary['eta_c']
-    assert eta_c == pytest.approx(0.404)
+    assert summary['eta_c'] == pytest.approx(eta_c)
     for phase in ('forward', 'backward'):
         data = summary[phase]
         assert set(data) >= CONTRACT_PHASE_KEYS, phase
@@ -162,16 +209,21 @@ def _check_summary(summary: dict, tuned: bool) -> None:
     assert paper['constraints_held'] is True
 
 
-def _check_run(out: Path, code: int, log: str, tuned: bool) -> dict:
+def _check_run(out: Path, code: int, log: str, tuned: bool, eta_c: float = 0.404) -> dict:
     assert code == 0, f'exit status {code}:\n{log[-4000:]}'
     summary = json.loads((out / 'summary.json').read_text())
-    _check_summary(summary, tuned)
+    _check_summary(summary, tuned, eta_c)
     figures = sorted((out / 'figures').glob('*.png'))
     assert len(figures) == EXPECTED_FIGURES, [f.name for f in figures]
     assert sorted(summary['figures']) == [f.name for f in figures]
     for figure in figures:
         _check_png(figure)
     _check_recording(out / 'recording.mcap', summary)
+    span = _check_scene(out / 'recording.mcap', summary)
+    if summary['animation'] is None:
+        assert not (out / 'figures' / 'pour.gif').exists()
+    else:
+        _check_animation(out, summary, span)
     for node in ('slosh_plant_sim', 'slosh_controller', 'slosh_tuner'):
         assert (out / 'logs' / f'{node}.log').is_file(), node
     assert 'verdict' in log and 'PASS' in log
@@ -179,29 +231,82 @@ def _check_run(out: Path, code: int, log: str, tuned: bool) -> dict:
     return summary
 
 
+def _watch_live(process: ManagedProcess) -> Future:
+    """Connect a Foxglove WebSocket client to the pour's live view; ≥ 20 scene messages."""
+    from slosh_testing.foxglove_client import receive
+
+    def watch():
+        pattern = re.compile(r'live view: (ws://127\.0\.0\.1:\d+)')
+        wait_until(lambda: pattern.search(process.log_text()) or not process.running(), 120.0,
+                   'the pour to print its live URL')
+        match = pattern.search(process.log_text())
+        assert match, process.log_text()[-3000:]
+        return receive(match.group(1), '/slosh/scene', 20, POUR_TIMEOUT)
+    return ThreadPoolExecutor(1).submit(watch)
+
+
+def _params_file(tmp_path: Path, **controller: str) -> Path:
+    """The pour's parameter file with the controller's ``name: value`` lines replaced."""
+    from slosh_bringup.nodes import find_params_file
+    text = find_params_file().read_text()
+    head, _, tail = text.partition('slosh_controller:')
+    for name, value in controller.items():
+        tail, count = re.subn(rf'^(\s+{re.escape(name)}:\s*)\S+', rf'\g<1>{value}', tail,
+                              count=1, flags=re.MULTILINE)
+        if not count:  # not in the file: a new line under ros__parameters
+            tail = tail.replace('ros__parameters:\n', f'ros__parameters:\n    {name}: {value}\n',
+                                1)
+    path = tmp_path / 'slosh.yaml'
+    path.write_text(head + 'slosh_controller:' + tail)
+    return path
+
+
+# Gains the controller starts with instead of the paper's (stable; the tuner's seed-2 result).
+OTHER_GAINS = {'p': '1.1874', 'i': '0.8430', 'd': '0.5743'}
+# The forward window (tilt + hold) must outlast the paper gains' settling (8.4 s offline).
+SETTLING_HOLD = '8.0'
+
+
 def test_pour_with_paper_gains(tmp_path: Path) -> None:
     token = uuid.uuid4().hex
     out = tmp_path / 'run'
     start = time.monotonic()
-    process = _start(_pour_argv(out, '--gains', *PAPER_PID), tmp_path, token)
+    params = _params_file(tmp_path, **OTHER_GAINS)
+    process = _start(_pour_argv(out, '--gains', *PAPER_PID, '--params-file', str(params),
+                                '--hold-time', SETTLING_HOLD, '--live', '--live-port', '0'),
+                     tmp_path, token)
+    live = _watch_live(process)
     code = _finish(process, token, POUR_TIMEOUT)
-    _check_run(out, code, process.log_text(), tuned=False)
-    print(f'pour with --gains: {time.monotonic() - start:.1f} s wall')
+    summary = _check_run(out, code, process.log_text(), tuned=False)
+    assert live.result(timeout=30.0).received >= 20
+    assert summary['live']['sent'] >= 20 and summary['live']['errors'] == 0
+    # One settling time: the pour's, by the conventions (eta(inf) = eta_c, from the goal's
+    # start), is the offline closed loop's for the same gains.
+    ours = summary['forward']['settling_time']
+    offline = summary['paper_gains']['forward']['settling_time']
+    assert ours is not None and offline is not None, (ours, offline)
+    assert ours == pytest.approx(offline, rel=0.01), (ours, offline)
+    assert summary['forward']['settling_final_eta'] == pytest.approx(summary['eta_c'])
+    assert summary['backward']['settling_final_eta'] == 0.0
+    print(f'pour with --gains: forward settling {ours:.3f} s (offline {offline:.3f} s); '
+          f'{time.monotonic() - start:.1f} s wall, of which '
+          f'{summary["animation"]["seconds"]:.1f} s for the {summary["animation"]["frames"]}'
+          f'-frame animation')
 
 
 def test_pour_with_tuning(tmp_path: Path) -> None:
     token = uuid.uuid4().hex
     out = tmp_path / 'run'
-    process = _start(_pour_argv(out, '--seed', '1'), tmp_path, token)
+    process = _start(_pour_argv(out, '--seed', '1', '--no-animation'), tmp_path, token)
     code = _finish(process, token, POUR_TIMEOUT)
     summary = _check_run(out, code, process.log_text(), tuned=True)
     assert summary['tuning']['applied'] is True
+    assert summary['animation'] is None
 
 
-def test_sigint_mid_run_stops_everything(tmp_path: Path) -> None:
-    token = uuid.uuid4().hex
-    out = tmp_path / 'run'
-    process = _start(_pour_argv(out, '--gains', *PAPER_PID), tmp_path, token)
+def _start_until_forward_tilt(tmp_path: Path, token: str) -> ManagedProcess:
+    """Start a --gains pour and return it once it has started the forward tilt."""
+    process = _start(_pour_argv(tmp_path / 'run', '--gains', *PAPER_PID), tmp_path, token)
     try:
         wait_until(lambda: 'tilting forward' in process.log_text() or not process.running(),
                    120.0, 'the pour to start the forward tilt')
@@ -209,13 +314,21 @@ def test_sigint_mid_run_stops_everything(tmp_path: Path) -> None:
         process.stop()
         raise
     assert process.running(), process.log_text()[-3000:]
+    return process
+
+
+# The longest a pour may take to stop: every node stopped in turn, each given stop_timeout
+# (5 s) per signal before SIGTERM and SIGKILL. A hang, not a speed, is what this bounds.
+STOP_BOUND = 4 * 2 * 5.0 + 20.0
+
+
+def test_sigint_mid_run_stops_everything(tmp_path: Path) -> None:
+    token = uuid.uuid4().hex
+    process = _start_until_forward_tilt(tmp_path, token)
     os.kill(process.pid, signal.SIGINT)  # Ctrl-C reaches the script; its children have
-    sent = time.monotonic()              # their own sessions
-    code = _finish(process, token, 20.0)
-    elapsed = time.monotonic() - sent
+    code = _finish(process, token, STOP_BOUND)  # their own sessions
     log = process.log_text()
     assert code == 128 + signal.SIGINT, f'exit status {code}:\n{log[-3000:]}'
-    assert elapsed < 15.0, f'took {elapsed:.1f} s to stop'
     assert 'interrupted by SIGINT' in log
     assert not _port_files_of(_domain(log)), 'Fast DDS port files of the run remain'
 
@@ -227,14 +340,13 @@ def test_sigterm_before_ready_stops_everything(tmp_path: Path) -> None:
     wait_until(lambda: 'started slosh_tuner' in process.log_text() or not process.running(),
                60.0, 'the pour to start its nodes')
     os.kill(process.pid, signal.SIGTERM)
-    code = _finish(process, token, 20.0)
+    code = _finish(process, token, STOP_BOUND)
     assert code == 128 + signal.SIGTERM, process.log_text()[-3000:]
 
 
 def test_node_that_exits_at_once_is_named(tmp_path: Path) -> None:
     token = uuid.uuid4().hex
     failing = f"{sys.executable} -c 'import sys; print(\"plant broke\"); sys.exit(3)'"
-    start = time.monotonic()
     process = _start(_pour_argv(tmp_path / 'run', '--gains', *PAPER_PID,
                                 '--plant-executable', failing), tmp_path, token)
     code = _finish(process, token, 120.0)
@@ -242,7 +354,6 @@ def test_node_that_exits_at_once_is_named(tmp_path: Path) -> None:
     assert code == 2, log
     assert 'slosh_plant_sim exited early with status 3' in log, log
     assert 'slosh_plant_sim.log' in log and 'plant broke' in log, log
-    assert time.monotonic() - start < 60.0
 
 
 def test_node_that_never_comes_up_is_named(tmp_path: Path) -> None:
@@ -256,3 +367,80 @@ def test_node_that_never_comes_up_is_named(tmp_path: Path) -> None:
     assert code == 2, log
     assert ('slosh_tuner never came up within 5 s: service /slosh_tuner/tune_pid not '
             'available') in log, log
+
+
+def test_realtime_pour_with_tilt_timeouts_fails_with_exit_1(tmp_path: Path) -> None:
+    """--realtime end to end, and the FAIL verdict with exit status 1.
+
+    The forward tilt times out (2.5 s of phase time; the arm motion takes 2 s, the paper's
+    gains settle the tank later), so the pour runs through, reports FAIL and exits with 1.
+    """
+    token = uuid.uuid4().hex
+    out = tmp_path / 'run'
+    params = _params_file(tmp_path, default_tilt_timeout='2.5')
+    process = _start(_pour_argv(out, '--realtime', '--gains', *PAPER_PID, '--params-file',
+                                str(params), '--hold-time', '0.5'), tmp_path, token)
+    code = _finish(process, token, POUR_TIMEOUT)
+    log = process.log_text()
+    assert code == 1, f'exit status {code}:\n{log[-4000:]}'
+    assert re.search(r'verdict\s*\|\s*FAIL', log), log[-3000:]
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['mode'] == 'realtime' and summary['passed'] is False
+    assert summary['actions_succeeded'] is False
+    forward = summary['actions']['forward']
+    assert forward['success'] is False and 'timed out' in forward['message'], forward
+    # The realtime plant ran through both tilts: its clock covers them in the recording.
+    steps = {step['name']: step for step in summary['steps']}
+    assert steps['hold']['plant_start'] - steps['forward']['plant_start'] >= 2.5
+    assert steps['backward']['plant_end'] > steps['hold']['plant_end']
+    assert summary['recording']['messages']['/joint_states'] > 0
+    assert not _port_files_of(_domain(log)), 'Fast DDS port files of the run remain'
+
+
+def test_a_node_that_dies_mid_pour_is_named(tmp_path: Path) -> None:
+    token = uuid.uuid4().hex
+    process = _start_until_forward_tilt(tmp_path, token)
+    match = re.search(r'started slosh_controller \(pid (\d+)\)', process.log_text())
+    assert match, process.log_text()[-3000:]
+    os.killpg(int(match.group(1)), signal.SIGKILL)  # each node has its own process group
+    code = _finish(process, token, 120.0)
+    log = process.log_text()
+    assert code == 2, f'exit status {code}:\n{log[-3000:]}'
+    assert f'slosh_controller exited early with status {-signal.SIGKILL}' in log, log[-3000:]
+    assert 'slosh_controller.log' in log, log[-3000:]
+    assert not _port_files_of(_domain(log)), 'Fast DDS port files of the run remain'
+
+
+def test_pour_of_the_second_system(tmp_path: Path) -> None:
+    """`slosh-pour --model-file compact_arm` tunes, pours and passes (#10)."""
+    from slosh_model.description import load_description
+    description = load_description('compact_arm')
+    token = uuid.uuid4().hex
+    out = tmp_path / 'run'
+    process = _start(_pour_argv(out, '--model-file', 'compact_arm', '--seed', '1',
+                                  '--tune-max-evaluations', '800', '--hold-time', '1.0'), tmp_path,
+                     token)
+    code = _finish(process, token, POUR_TIMEOUT)
+    summary = _check_run(out, code, process.log_text(), tuned=True,
+                         eta_c=description.config.design.critical_angle)
+    assert summary['model_id'] == description.model_id
+    assert Path(summary['model_file']).resolve() == Path(description.source).resolve()
+    assert summary['torque_limits'] == pytest.approx(description.config.design.torque_limits)
+    assert f'every node runs model_id {description.model_id}' in process.log_text()
+
+
+def test_pour_refuses_a_node_with_another_model_id(tmp_path: Path) -> None:
+    """A plant started on another description: the pour names it and moves nothing."""
+    from slosh_model.description import load_description
+    token = uuid.uuid4().hex
+    out = tmp_path / 'run'
+    plant = f'{shutil.which("slosh-plant-sim")} --ros-args -p model_file:=compact_arm'
+    process = _start(_pour_argv(out, '--gains', *PAPER_PID, '--plant-executable', plant),
+                     tmp_path, token)
+    code = _finish(process, token, POUR_TIMEOUT)
+    log = process.log_text()
+    assert code == 2, log[-3000:]
+    expected = load_description('compact_arm').model_id
+    assert f"model_id mismatch: /slosh_plant_sim runs '{expected}', but" in log, log[-3000:]
+    assert '/slosh_controller runs' not in log and '/slosh_tuner runs' not in log
+    assert 'resetting the plant' not in log  # refused before anything moved

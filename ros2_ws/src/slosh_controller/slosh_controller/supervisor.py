@@ -86,7 +86,7 @@ class TiltSupervisor:
                  settings: Callable[[], ControllerSettings],
                  log: Callable[[str], None] = lambda message: None,
                  clock: Callable[[], float] = time.monotonic) -> None:
-        self._law, self._config, self._settings = law, config, settings
+        self._law, self.config, self._settings = law, config, settings
         self._log, self._clock = log, clock
         self._lock = threading.Lock()
         self._pending: Job | None = None
@@ -96,6 +96,11 @@ class TiltSupervisor:
         self._holding = False
         self._time_base_ns = 0
         self._last_feedback = -math.inf
+
+    @property
+    def busy(self) -> bool:
+        """True while a goal waits or runs."""
+        return self._pending is not None or self.job is not None
 
     # -- action side -------------------------------------------------------------------------
     def submit(self, job: Job) -> None:
@@ -165,7 +170,7 @@ class TiltSupervisor:
         grid = round(period * 1e9) * 1e-9
         s = self._settings()
         try:
-            reference = job.request.start(q_bar, self._config, grid, s.tank_loop())
+            reference = job.request.start(q_bar, self.config, grid, s.tank_loop())
         except ValueError as error:
             job.finish(ABORTED, no_phase_outcome(f'invalid goal: {error}'))
             return

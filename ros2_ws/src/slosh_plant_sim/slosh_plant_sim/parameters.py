@@ -12,10 +12,9 @@ the docs. This module does not import ROS.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
 from typing import Any
 
-from slosh_common.parameter_spec import ParameterSpec, check_all
+from slosh_common.parameter_spec import ParameterSpec, check_all, settings_base
 from slosh_common.parameter_spec import markdown_table as _markdown_table
 from slosh_model.parameters import INITIAL_STATE_PRESETS
 
@@ -48,12 +47,13 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         'lockstep_timeout', float, 0.5,
         'Lockstep: wall time to wait for the command that answers the last published state '
         'before stepping anyway with the held command. Before the first command after '
-        'start-up or a reset, the state is republished instead.',
+        'start-up or a reset, the state is republished instead (every 0.5 s at most).',
         unit='s', minimum=1e-4, maximum=3600.0),
     ParameterSpec(
-        'liquid_state_decimation', int, 1,
-        'Publish ~/liquid_state every this many steps (1 = every step). The spill statistics '
-        'are kept at every step regardless.',
+        'liquid_state_decimation', int, 10,
+        'Publish ~/liquid_state every this many steps (default 10: 100 Hz at 1 kHz, for '
+        'monitoring; 1 = every step, for a recording). The spill statistics are kept at '
+        'every step regardless.',
         minimum=1, maximum=100000),
     ParameterSpec(
         'max_catch_up', float, 0.1,
@@ -62,9 +62,17 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         unit='s', minimum=0.0, maximum=60.0),
     ParameterSpec(
         'realtime_priority', int, 10,
-        'Realtime: SCHED_FIFO priority of the loop thread (0 = normal scheduling). Without '
-        'the privilege (CAP_SYS_NICE / rtprio limit) the loop logs it and runs normally.',
+        'Realtime: SCHED_FIFO priority of the loop thread (0 = normal scheduling). The loop '
+        'sleeps between deadlines, so FIFO only makes it wake on time; measured on a loaded '
+        '2-core machine it loses fewer periods and the controller answers more states than '
+        'with 0 (docs/BENCHMARKS.md). Without the privilege (CAP_SYS_NICE / rtprio limit) '
+        'the loop logs it and runs normally.',
         minimum=0, maximum=98, read_only=True),
+    ParameterSpec(
+        'busy_wait', float, 0.0,
+        'Realtime: the last part of the sleep to each deadline spent spinning on the clock '
+        'instead (0 = sleep all the way; the core stays free for the controller).',
+        unit='s', minimum=0.0, maximum=0.001, read_only=True),
     ParameterSpec(
         'initial_preset', str, 'section_iv',
         'Named initial state of slosh_model used at start-up and by a reset with empty '
@@ -72,8 +80,8 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         choices=tuple(INITIAL_STATE_PRESETS), read_only=True),
     ParameterSpec(
         'model_file', str, '',
-        "Path of the shared YAML with Table I (slosh_model's format); '' = the packaged "
-        'pouring_system.yaml.',
+        "Pouring-system description (YAML of slosh_model's schema, or a shipped name such as "
+        "'compact_arm'); '' = the packaged Table I. See also liquid_level and model_id.",
         read_only=True),
 )
 """Every parameter of ``/slosh_plant_sim``, in declaration order."""
@@ -81,33 +89,16 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
 SPECS: dict[str, ParameterSpec] = {spec.name: spec for spec in PARAMETERS}
 
 
-@dataclass(frozen=True)
-class PlantSimSettings:
-    """One consistent set of parameter values, swapped in atomically by the post-set callback."""
+class PlantSimSettings(settings_base('PlantSimSettingsFields', PARAMETERS)):
+    """One consistent set of parameter values, one field per row of :data:`PARAMETERS`.
 
-    clock_mode: str = SPECS['clock_mode'].default
-    rate: float = SPECS['rate'].default
-    command_timeout: float = SPECS['command_timeout'].default
-    substeps: int = SPECS['substeps'].default
-    lockstep_timeout: float = SPECS['lockstep_timeout'].default
-    liquid_state_decimation: int = SPECS['liquid_state_decimation'].default
-    max_catch_up: float = SPECS['max_catch_up'].default
-    realtime_priority: int = SPECS['realtime_priority'].default
-    initial_preset: str = SPECS['initial_preset'].default
-    model_file: str = SPECS['model_file'].default
+    Swapped in atomically by the post-set callback; ``merged(changes)`` gives a new one.
+    """
 
     @property
     def dt(self) -> float:
         """The fixed period 1 / rate, s."""
         return 1.0 / self.rate
-
-    def merged(self, changes: Mapping[str, Any]) -> PlantSimSettings:
-        """Return a copy with ``changes`` applied (ints promoted for float parameters)."""
-        values = {f.name: getattr(self, f.name) for f in fields(self)}
-        for name, value in changes.items():
-            if name in SPECS:
-                values[name] = SPECS[name].coerce(value)
-        return PlantSimSettings(**values)
 
 
 def validate(changes: Mapping[str, Any], current: PlantSimSettings) -> str:
