@@ -61,26 +61,21 @@ TANK_REFERENCE_COLUMNS = ('step', 'zvd')
 
 
 def _columns(summary: dict[str, Any]) -> list[tuple[str, dict[str, Any]]]:
-    """Return the columns: the paper's gains with a step, then tuned with each reference.
+    """Return the columns: this pour, the paper's gains with a step, tuned with each reference.
 
-    The pour's own run fills the column of its reference when it tuned; otherwise it gets a
-    column of its own and the tuned columns come from the offline runs
-    (``paper_gains['tuned']``), as does every column the pour did not run.
+    The pour's own run comes first (the verdict row reads ``verdict | PASS``); when it tuned,
+    it is the column of its reference. The other columns come from the offline runs
+    (``paper_gains``, ``paper_gains['tuned']``).
     """
     paper = summary.get('paper_gains') or {}
     reference = summary.get('tank_reference') or 'step'
     offline = paper.get('tuned') or {}
-    columns = [("paper's gains, step (offline)", paper)]
-    pour = ('this pour', summary)
-    if summary.get('tuning'):
-        pour = (f'tuned, {reference} (this pour)', summary)
-    else:
-        columns.append((f'this pour (--gains, {reference})', summary))
-    for name in TANK_REFERENCE_COLUMNS:
-        if summary.get('tuning') and name == reference:
-            columns.append(pour)
-        elif name in offline:
-            columns.append((f'tuned, {name} (offline)', offline[name]))
+    tuned = bool(summary.get('tuning'))
+    columns = [(f'tuned, {reference} (this pour)' if tuned
+                else f'this pour (--gains, {reference})', summary),
+               ("paper's gains, step (offline)", paper)]
+    columns += [(f'tuned, {name} (offline)', offline[name]) for name in TANK_REFERENCE_COLUMNS
+                if name in offline and not (tuned and name == reference)]
     return columns
 
 

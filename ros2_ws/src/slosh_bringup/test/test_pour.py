@@ -273,7 +273,8 @@ def test_pour_with_paper_gains(tmp_path: Path) -> None:
     start = time.monotonic()
     params = _params_file(tmp_path, **OTHER_GAINS)
     process = _start(_pour_argv(out, '--gains', *PAPER_PID, '--params-file', str(params),
-                                '--hold-time', SETTLING_HOLD, '--live', '--live-port', '0'),
+                                '--hold-time', SETTLING_HOLD, '--live', '--live-port', '0',
+                                '--tank-reference', 'step'),
                      tmp_path, token)
     live = _watch_live(process)
     code = _finish(process, token, POUR_TIMEOUT)
