@@ -48,7 +48,8 @@ PAPER_GAINS = {'gains.p': CONFIG.design.paper_gains[0], 'gains.i': CONFIG.design
                'gains.d': CONFIG.design.paper_gains[1]}
 DT = 1e-3  # s, the plant period at the default rate (1 kHz)
 NS = 1_000_000_000
-LOCKSTEP = ['-p', 'clock_mode:=lockstep']
+# Every liquid state: the tests read the liquid at exact plant stamps (the default is 1 in 10).
+LOCKSTEP = ['-p', 'clock_mode:=lockstep', '-p', 'liquid_state_decimation:=1']
 COMMAND_TIMEOUT = 0.05  # s of plant time: the plant's default command_timeout
 FAST_LOCKSTEP_TIMEOUT = 0.001  # s (wall): braked plant time passes at about 1 kHz
 SLOW_LOCKSTEP_TIMEOUT = 0.5  # s (wall): the default, every step answers a command

@@ -389,9 +389,13 @@ def test_realtime_pour_with_tilt_timeouts_fails_with_exit_1(tmp_path: Path) -> N
     assert summary['actions_succeeded'] is False
     forward = summary['actions']['forward']
     assert forward['success'] is False and 'timed out' in forward['message'], forward
-    # The realtime plant ran through both tilts: its clock covers them in the recording.
+    # The controller's own account, in phase time: the goal ran for its whole 2.5 s.
+    assert 'timed out after 2.5 s' in forward['message'], forward
+    # The realtime plant ran through both tilts and the hold: its clock, as the pour saw it,
+    # covers at least the forward timeout plus the hold (the pour observes plant time a few ms
+    # late at each end, so a single step's span is no exact measure of the goal's).
     steps = {step['name']: step for step in summary['steps']}
-    assert steps['hold']['plant_start'] - steps['forward']['plant_start'] >= 2.5
+    assert steps['backward']['plant_end'] - steps['forward']['plant_start'] >= 2.5 + 0.5
     assert steps['backward']['plant_end'] > steps['hold']['plant_end']
     assert summary['recording']['messages']['/joint_states'] > 0
     assert not _port_files_of(_domain(log)), 'Fast DDS port files of the run remain'

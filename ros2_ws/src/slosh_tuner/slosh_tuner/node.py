@@ -55,6 +55,9 @@ DISCOVERY_TIMEOUT = 5.0
 """s: how long an apply_to node may take to show up in the graph before a refusal."""
 APPLY_TIMEOUT = 5.0
 """s: the longest to wait for apply_to's parameter services, and then for their answer."""
+STOP_TIMEOUT = 20.0
+"""s: at shutdown, the longest to wait for a running request's answer (the search stops at
+its next iteration and returns what it has)."""
 ANSWER_WAIT = 1.0
 """s: how long one set_parameters_atomically waits for its answer before it is sent again."""
 
@@ -133,7 +136,14 @@ class TunerNode(Node):
         self.get_logger().info(f'ready: /slosh_tuner/tune_pid; {describe(self._model)}')
 
     def destroy_node(self) -> None:
-        """Stop a running search and its process, then destroy the node."""
+        """Stop a running search, wait for its request to be answered, then destroy the node.
+
+        The service callback must return before the node (and then the context) goes away: an
+        rclpy entity destroyed under a running callback takes the process down with it.
+        """
+        self._worker.stop()
+        if self._busy.acquire(timeout=STOP_TIMEOUT):
+            self._busy.release()
         self._worker.close()
         super().destroy_node()
 
