@@ -20,8 +20,7 @@ from typing import Any
 import numpy as np
 
 from slosh_analysis.recorder import Recorder
-from slosh_controller.closed_loop.nonlinear import SETTLING_BAND_FRACTION
-from slosh_model.constraints import settling_time
+from slosh_model.constraints import SETTLING_BAND_FRACTION, settling_time
 
 __all__ = ['PhaseWindow', 'RunSeries', 'phase_metrics', 'phase_windows', 'series_from_recorder']
 

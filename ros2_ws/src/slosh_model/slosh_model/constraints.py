@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import numpy as np
 
+SETTLING_BAND_FRACTION = 0.02
+"""Settling band of eta: 2 % of eta_c (docs/CONVENTIONS.md)."""
+
 
 def surface_tank_angle(q: np.ndarray) -> np.ndarray:
     """Angle eta = q_p - q_t of the free surface against the tank bottom, rad.

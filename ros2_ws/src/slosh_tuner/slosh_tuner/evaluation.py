@@ -31,13 +31,10 @@ import numpy as np
 
 from slosh_controller.closed_loop.linear import LINEAR_MODELS, LinearClosedLoop, linearize
 from slosh_controller.law import LawSettings, PidGains, law_on_the_arm_path
-from slosh_model.constraints import ConstraintMargins
+from slosh_model.constraints import SETTLING_BAND_FRACTION, ConstraintMargins
 from slosh_model.parameters import ModelConfig
 from slosh_model.trajectories import tuning_trajectory
 from slosh_tuner.linear_simulation import simulate_linear, tuning_initial_state
-
-SETTLING_BAND_FRACTION = 0.02
-"""Settling band of eta, fraction of eta_c (docs/CONVENTIONS.md)."""
 
 DEFAULT_HORIZON = 20.0
 """s, of the linear tuning run: the paper's gains settle at ~11.7 s."""

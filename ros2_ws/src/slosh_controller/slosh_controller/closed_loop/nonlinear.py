@@ -15,13 +15,15 @@ import numpy as np
 from slosh_controller.closed_loop.kernel import closed_loop_kernel
 from slosh_controller.closed_loop.scenarios import TiltScenario
 from slosh_controller.law import LawSettings, PidGains, law_constants, reference_table
-from slosh_model.constraints import ConstraintMargins, settling_time, surface_tank_angle
+from slosh_model.constraints import (
+    SETTLING_BAND_FRACTION,
+    ConstraintMargins,
+    settling_time,
+    surface_tank_angle,
+)
 from slosh_model.dynamics import SystemLike, chain_coefficients
 from slosh_model.joint_space import motor_torques
 from slosh_model.parameters import ModelConfig, load_config
-
-SETTLING_BAND_FRACTION = 0.02
-"""Settling band of eta: 2 % of eta_c (docs/CONVENTIONS.md)."""
 
 
 @dataclass(frozen=True)
