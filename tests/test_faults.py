@@ -38,7 +38,7 @@ from slosh_model import dynamics, joint_space
 from slosh_model.parameters import initial_state, load_config
 from slosh_msgs.action import Tilt
 from slosh_msgs.msg import ControllerStatus, LiquidState, TuneProgress
-from slosh_msgs.srv import TunePID
+from slosh_msgs.srv import ResetPlant, TunePID
 from slosh_testing.processes import allocate_domain_id, release_domain_id
 
 pytestmark = pytest.mark.ros
@@ -58,6 +58,7 @@ SLOW_LOCKSTEP_TIMEOUT = 0.5  # s (wall): the default, every step answers a comma
 CONTROLLER = ['-p', 'settle_tolerance:=0.05', '-p', 'settle_dwell:=0.1',
               '-p', 'state_timeout:=1.0', '-p', 'status_decimation:=10']
 STARTUP = 60.0  # s (wall): start-up to discovery on a loaded 2-core machine
+GOAL_RESPONSE_WAIT = 10.0  # s (wall): for one goal's answer before it is sent again
 BRAKED_WINDOW = 3.0  # s of plant time observed with the brakes on
 FORWARD_PHASE_TIME = 0.5  # s into the forward tilt when the fault is injected
 
@@ -99,6 +100,7 @@ class Rig:
         self.state_pub = node.create_publisher(JointState, '/joint_states', reliable)
         self.tilt = ActionClient(node, Tilt, '/slosh_controller/tilt')
         self.tune = node.create_client(TunePID, '/slosh_tuner/tune_pid')
+        self.reset = node.create_client(ResetPlant, '/slosh_plant_sim/reset')
         self._parameter_clients: dict[str, AsyncParameterClient] = {}
 
     # -- recording ---------------------------------------------------------------------------
@@ -172,10 +174,21 @@ class Rig:
     def send_goal(self, goal: Tilt.Goal, feedback: list | None = None) -> Any:
         """Send a Tilt goal and return its (accepted) handle."""
         self.spin_until(self.tilt.server_is_ready, STARTUP, 'the Tilt action server')
-        future = self.tilt.send_goal_async(
-            goal, feedback_callback=None if feedback is None else
-            (lambda m: feedback.append(m.feedback)))
-        handle = self.call(future, 10.0, 'the goal response')
+        deadline = time.monotonic() + STARTUP
+        while True:
+            future = self.tilt.send_goal_async(
+                goal, feedback_callback=None if feedback is None else
+                (lambda m: feedback.append(m.feedback)))
+            try:
+                handle = self.call(future, GOAL_RESPONSE_WAIT, 'the goal response')
+                break
+            except TimeoutError:
+                # A restarted server that has not discovered this client yet answers into
+                # the void (Fast DDS drops a reply to an unknown reader); a graph entry of a
+                # killed server lingers for its lease. Send again: a new goal preempts one
+                # whose answer was lost.
+                if time.monotonic() > deadline:
+                    raise
         assert handle.accepted
         return handle
 
@@ -548,8 +561,10 @@ def test_each_node_restarted_twice_starts_clean(start, rig):
         expected = [1 + ghosts.get(n, 0) for n in names]
         assert counts == expected, (f'instance {instance}: node counts '
                                     f'{dict(zip(names, counts))}, expected {expected}')
-        reset = rig.node.get_service_names_and_types_by_node('slosh_plant_sim', '/')
-        assert '/slosh_plant_sim/reset' in dict(reset)
+        # By node name the graph may answer for a lingering entry of the last instance: ask
+        # for the service itself, as a client would.
+        rig.spin_until(rig.reset.service_is_ready, STARTUP,
+                       f'instance {instance}: the plant\'s ~/reset service')
 
         # The plant starts at its preset, at t = 0, with every counter at 0.
         first = rig.joint_states[0]
