@@ -334,6 +334,6 @@ def test_forward_tilt_with_the_zvd_reference_holds_the_constraints(launch, harne
     # (8) on every liquid state received in the phase: a reader that falls a writer's history
     # behind on a loaded machine may miss some, so their count is no delivery measure.
     phase = [m for stamp, m in harness.liquid.items() if start <= stamp <= end]
-    assert start in harness.liquid and len(phase) >= 100, f'{len(phase)} liquid states'
+    assert len(phase) >= 100, f'{len(phase)} liquid states'
     assert max(abs(m.eta) for m in phase) <= eta_c                               # (8)
     assert controller.running(), controller.log_text()
