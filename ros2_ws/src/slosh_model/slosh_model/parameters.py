@@ -95,6 +95,12 @@ def pendulum_length(liquid_level: float, wall_distance: float, gravity: float) -
     return gravity / (4.0 * math.pi ** 2 * frequency ** 2)
 
 
+SIGNED_FIELDS = frozenset({'l_ct'})
+"""Fields that may be negative: l_ct, the pivot-to-tank-CM offset, changes sign when a low
+volume lowers the pendulum's pivot (the free surface) below the tank's own center of mass
+(:func:`slosh_model.outpouring.system_at_volume`)."""
+
+
 @dataclass(frozen=True)
 class PouringSystem:
     """Table I: the physical parameters of the liquid transfer structure (SI units).
@@ -134,7 +140,7 @@ class PouringSystem:
             value = getattr(self, field.name)
             if not math.isfinite(value):
                 raise ValueError(f'PouringSystem.{field.name} must be finite, got {value!r}')
-            if value < 0.0:
+            if value < 0.0 and field.name not in SIGNED_FIELDS:
                 raise ValueError(f'PouringSystem.{field.name} must be >= 0, got {value!r}')
 
     def replace(self, **changes: float) -> PouringSystem:

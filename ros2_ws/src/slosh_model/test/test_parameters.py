@@ -10,6 +10,7 @@ import pytest
 import yaml
 
 from slosh_model.parameters import (
+    SIGNED_FIELDS,
     PouringSystem,
     critical_angle,
     initial_state,
@@ -80,7 +81,10 @@ def test_eq2_pendulum_length_differs_from_table(system):
 @pytest.mark.parametrize('field', [f.name for f in dataclasses.fields(PouringSystem)])
 @pytest.mark.parametrize('bad', [math.nan, math.inf, -math.inf, -1e-3])
 def test_invalid_field_raises_naming_it(system, field, bad):
-    """Every non-finite or negative field is rejected with its name in the message."""
+    """Every non-finite field, and every negative one but l_ct, is rejected by name."""
+    if field in SIGNED_FIELDS and math.isfinite(bad):
+        assert getattr(system.replace(**{field: bad}), field) == bad
+        return
     with pytest.raises(ValueError, match=rf'PouringSystem\.{field}\b'):
         system.replace(**{field: bad})
 
