@@ -247,6 +247,10 @@ CONTRACT = {
         bool spilling
         uint32 spill_episodes
         float64 spill_duration
+        float64 volume
+        float64 head
+        float64 outflow_rate
+        float64 poured_volume
     """,
     'msg/ControllerStatus': """
         uint8 IDLE=0
@@ -291,6 +295,7 @@ CONTRACT = {
     'srv/ResetPlant.Request': """
         float64[] q
         float64[] q_dot
+        + float64[] volume
     """,
     'srv/ResetPlant.Response': """
         bool success
@@ -355,6 +360,22 @@ CONTRACT = {
         float64 tank_angle
         float64 tank_error
         float64[3] max_abs_generalized_force
+    """,
+    'action/Pour.Goal': """
+        float64 volume
+        float64 flow_rate
+        float64 timeout
+    """,
+    'action/Pour.Result': """
+        bool success
+        string message
+        float64 estimated_poured_volume
+        float64 duration
+    """,
+    'action/Pour.Feedback': """
+        float64 estimated_poured_volume
+        float64 estimated_flow_rate
+        float64 tank_angle
     """,
 }
 

@@ -15,6 +15,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/ResetPlant.srv"
   "srv/TunePID.srv"
   "action/Tilt.action"
+  "action/Pour.action"
   DEPENDENCIES std_msgs builtin_interfaces action_msgs
 )
 
