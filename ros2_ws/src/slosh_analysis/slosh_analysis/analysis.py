@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -71,6 +71,14 @@ class RunSeries:
     spill_episodes: np.ndarray
     joint_state_messages: int
     """Raw /joint_states count, duplicates included."""
+    volume: np.ndarray = field(default_factory=lambda: np.empty(0))
+    """m^3 of liquid in the tank (phase II, docs/OUTPOURING.md); at the liquid stamps."""
+    head: np.ndarray = field(default_factory=lambda: np.empty(0))
+    """m above the rim, normal to the surface."""
+    outflow_rate: np.ndarray = field(default_factory=lambda: np.empty(0))
+    """Q, m^3/s."""
+    poured_volume: np.ndarray = field(default_factory=lambda: np.empty(0))
+    """m^3 that left since the plant's last reset (cumulative)."""
 
     def q_at(self, times: np.ndarray) -> np.ndarray:
         """Return the generalized q (k, 3) of the joint states stamped at or before ``times``."""
@@ -130,6 +138,8 @@ def series_from_recorder(recorder: Recorder) -> RunSeries:
         eta=liquid_array('eta'), spilling=liquid_array('spilling', bool),
         spill_episodes=liquid_array('spill_episodes', int),
         joint_state_messages=len(joints),
+        volume=liquid_array('volume'), head=liquid_array('head'),
+        outflow_rate=liquid_array('outflow_rate'), poured_volume=liquid_array('poured_volume'),
     )
 
 
@@ -143,15 +153,22 @@ class PhaseWindow:
     final_eta: float
     """eta(inf) of the settling time, eta at rest at the phase's target: +eta_c forward,
     0 backward (docs/CONVENTIONS.md)."""
+    bounds_from: float = -math.inf
+    """Plant time from which constraints (8) and (9) apply and outflow is a spill: the
+    backward tilt from the pouring angle checks them once the pour's stream has stopped;
+    ``inf`` for phase II itself, where the liquid is meant to pass the rim."""
 
 
-def phase_windows(series: RunSeries, records: Sequence[Any], critical_angle: float
-                  ) -> list[PhaseWindow]:
-    """Return the forward and backward windows.
+def phase_windows(series: RunSeries, records: Sequence[Any], critical_angle: float,
+                  flow_end: float | None = None) -> list[PhaseWindow]:
+    """Return the forward and backward windows, and phase II's between them if it ran.
 
     Forward runs from the first status in the FORWARD phase to the first in BACKWARD (so it
-    includes the hold at -eta_c); backward from there to the end of the recording. Without
-    phase information the step records' plant times are used.
+    includes the hold at -eta_c), or to the start of the ``pour`` step when there is one;
+    phase II (``pour``) from there to the backward tilt; backward from there to the end of
+    the recording. Without phase information the step records' plant times are used. With
+    a pour, the backward window checks (8) and (9) from ``flow_end`` on (the stream's stop,
+    :func:`slosh_analysis.outpour.outpour_metrics`; its start when None).
 
     Parameters
     ----------
@@ -165,7 +182,7 @@ def phase_windows(series: RunSeries, records: Sequence[Any], critical_angle: flo
     Returns
     -------
     list of PhaseWindow
-        ``[forward, backward]``.
+        ``[forward, backward]``, or ``[forward, pour, backward]``.
     """
     by_name = {r.name: r for r in records}
     end = float(series.t[-1]) if len(series.t) else 0.0
@@ -179,8 +196,28 @@ def phase_windows(series: RunSeries, records: Sequence[Any], critical_angle: flo
 
     forward_start = first(FORWARD, 'forward')
     backward_start = first(BACKWARD, 'backward')
-    return [PhaseWindow('forward', forward_start, backward_start, critical_angle),
-            PhaseWindow('backward', backward_start, math.nextafter(end, math.inf), 0.0)]
+    after = math.nextafter(end, math.inf)
+    pour = by_name.get('pour')
+    if pour is None or pour.plant_start is None:
+        return [PhaseWindow('forward', forward_start, backward_start, critical_angle),
+                PhaseWindow('backward', backward_start, after, 0.0)]
+    pour_start = float(pour.plant_start)
+    return [PhaseWindow('forward', forward_start, pour_start, critical_angle),
+            PhaseWindow('pour', pour_start, backward_start, critical_angle,
+                        bounds_from=math.inf),
+            PhaseWindow('backward', backward_start, after, 0.0,
+                        bounds_from=backward_start if flow_end is None else flow_end)]
+
+
+def _outflow_within(series: RunSeries, selected: np.ndarray) -> float:
+    """m^3 that left between the first and the last selected liquid sample.
+
+    The rise of the cumulative ``poured_volume`` over them; 0 without that series.
+    """
+    if len(series.poured_volume) != len(series.liquid_t) or not np.any(selected):
+        return 0.0
+    index = np.flatnonzero(selected)
+    return float(series.poured_volume[index[-1]] - series.poured_volume[index[0]])
 
 
 def _rms(values: np.ndarray) -> float:
@@ -199,7 +236,7 @@ def phase_metrics(series: RunSeries, window: PhaseWindow, critical_angle: float,
     window : PhaseWindow
         The phase.
     critical_angle : float
-        eta_c, rad.
+        eta_c, rad (after a pour: eta_c at the volume left, docs/OUTPOURING.md).
     torque_limits : sequence of 3 float
         u_p,i, N m (the controller's ``torque_limits``).
     action_result : dict, optional
@@ -210,13 +247,17 @@ def phase_metrics(series: RunSeries, window: PhaseWindow, critical_angle: float,
     dict
         ``max_abs_eta``, ``min_tank_angle``, ``max_tank_angle``,
         ``max_abs_generalized_force`` (3), ``settling_time`` (s from the phase start, None if
-        not settled), ``spilled`` (the contract keys), plus ``duration``, ``samples``,
+        not settled), ``spilled`` (the contract keys), plus ``spilled_volume`` (m^3 that
+        left from ``window.bounds_from`` on: any is a spill), ``duration``, ``samples``,
         ``saturated_samples``, ``tracking_rms`` {arm, q1, q2, tank}, ``eta_margin``,
         ``tank_margin``, ``torque_margin`` (3), ``constraints`` {eta, tank, torque} and
         ``constraints_held``.
     """
     def inside(t: np.ndarray) -> np.ndarray:
         return (t >= window.start) & (t < window.end)
+
+    def checked(t: np.ndarray) -> np.ndarray:
+        return inside(t) & (t >= window.bounds_from)
 
     joint = inside(series.t)
     status = inside(series.status_t)
@@ -234,11 +275,17 @@ def phase_metrics(series: RunSeries, window: PhaseWindow, critical_angle: float,
     max_abs_eta = float(np.max(np.abs(eta))) if len(eta) else math.nan
     min_tank = float(np.min(q_t)) if len(q_t) else math.nan
     max_tank = float(np.max(q_t)) if len(q_t) else math.nan
-    max_abs_tank = max(abs(min_tank), abs(max_tank))
-    episodes = series.spill_episodes[liquid]
-    spilled = bool(np.any(series.spilling[liquid])
+    # Constraints (8), (9) and spills: from bounds_from on (phase II: never).
+    bounded = checked(series.liquid_t)
+    bounded_eta = np.abs(series.eta[bounded])
+    bounded_tank = np.abs(series.q[checked(series.t), 2])
+    checked_eta = float(np.max(bounded_eta)) if len(bounded_eta) else 0.0
+    checked_tank = float(np.max(bounded_tank)) if len(bounded_tank) else 0.0
+    episodes = series.spill_episodes[bounded]
+    spilled_volume = _outflow_within(series, bounded)
+    spilled = bool(np.any(series.spilling[bounded])
                    or (len(episodes) > 1 and episodes[-1] > episodes[0])
-                   or max_abs_eta > critical_angle)
+                   or checked_eta > critical_angle or spilled_volume > 0.0)
     torque_held = (not bool(np.any(saturated))
                    and bool(np.all(max_u <= limits))
                    and (action_result is None
@@ -250,8 +297,8 @@ def phase_metrics(series: RunSeries, window: PhaseWindow, critical_angle: float,
     settling = (float(settling_time(series.liquid_t[liquid] - window.start, eta, final_eta,
                                     band)) if len(eta) else math.inf)
     constraints = {
-        'eta': bool(max_abs_eta <= critical_angle),
-        'tank': bool(max_abs_tank <= critical_angle),
+        'eta': bool(checked_eta <= critical_angle),
+        'tank': bool(checked_tank <= critical_angle),
         'torque': torque_held,
     }
     return {
@@ -261,6 +308,9 @@ def phase_metrics(series: RunSeries, window: PhaseWindow, critical_angle: float,
         'max_abs_generalized_force': [float(v) for v in max_u],
         'settling_time': settling if math.isfinite(settling) else None,
         'spilled': spilled,
+        'spilled_volume': spilled_volume,
+        'critical_angle': critical_angle,
+        'bounds_from': window.bounds_from if math.isfinite(window.bounds_from) else None,
         'settling_final_eta': final_eta,
         'settling_band': band,
         'start': window.start,
@@ -273,8 +323,8 @@ def phase_metrics(series: RunSeries, window: PhaseWindow, critical_angle: float,
             'q2': _rms(errors[:, 1]) if len(errors) else math.nan,
             'tank': _rms(errors[:, 2]) if len(errors) else math.nan,
         },
-        'eta_margin': critical_angle - max_abs_eta,
-        'tank_margin': critical_angle - max_abs_tank,
+        'eta_margin': critical_angle - checked_eta,
+        'tank_margin': critical_angle - checked_tank,
         'torque_margin': [float(v) for v in limits - max_u],
         'constraints': constraints,
         'constraints_held': bool(all(constraints.values())) and not spilled,

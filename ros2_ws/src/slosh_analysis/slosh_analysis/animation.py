@@ -3,11 +3,13 @@
 Left, the whole arm in the vertical plane to scale (links, grasp point, tank); right, a
 close-up of the tank to scale, in metres from the grasp point: its walls and rim, the liquid
 up to its free surface at angle ``q_p`` (blue, amber near the limit, red once
-``|eta| >= eta_c``), and under it a bar of ``|eta| / eta_c``. The title line gives the plant
-time, the phase and SPILLING while it spills. Matplotlib draws the still part once (again
-when the phase changes) and, per frame, only what moves (blitting on the Agg canvas); its
-animation writers encode the frames: Pillow for the GIF, and ffmpeg
-for an MP4 beside it when ffmpeg is installed.
+``|eta| >= eta_c``) at the volume the tank holds (it falls as phase II pours), the stream
+over the rim while liquid flows out, and under it a bar of ``|eta| / eta_c``. The title line
+gives the plant time, the phase, and POURING while phase II's stream runs or SPILLING while
+liquid leaves (or ``|eta| >= eta_c``) at any other time. Matplotlib draws the still part
+once (again when the phase changes) and, per frame, only what moves (blitting on the Agg
+canvas); its animation writers encode the frames: Pillow for the GIF, and ffmpeg for an MP4
+beside it when ffmpeg is installed.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ import numpy as np  # noqa: E402
 from matplotlib import animation  # noqa: E402
 from PIL import Image  # noqa: E402
 
-from slosh_analysis.pour_geometry import margin_color, pose  # noqa: E402
+from slosh_analysis.pour_geometry import margin_color, pose, stream  # noqa: E402
 from slosh_analysis.track import Track  # noqa: E402
 from slosh_model.parameters import PouringSystem  # noqa: E402
 
@@ -39,7 +41,8 @@ CLOSE_UP = ((-0.16, 0.10), (-0.21, 0.05))
 """m from the grasp point: the close-up's x and y limits."""
 BAR_END = 1.25
 """Right end of the |eta| / eta_c bar's axis."""
-PHASE_NAMES = {0: 'idle / hold', 1: 'forward tilting (phase I)', 2: 'backward tilting (phase III)'}
+PHASE_NAMES = {0: 'idle / hold', 1: 'forward tilting (phase I)', 2: 'backward tilting (phase III)',
+               3: 'pouring (phase II)'}
 """ControllerStatus phase to text."""
 
 
@@ -130,6 +133,8 @@ class PourFigure:
         (self.surface,) = tank.plot([], [], '-', color='navy', linewidth=1.0)
         (self.walls,) = tank.plot([], [], '-s', color='black', linewidth=2.5, markersize=3,
                                   markevery=[0, 3])
+        (self.stream,) = tank.plot([], [], '-', color=calm, linewidth=2.5,
+                                   solid_capstyle='round')
         tank.plot([0.0], [0.0], '+', color='black', markersize=8)
         (left, bottom), (right, top) = bar.transData.transform([(0.0, 0.1), (BAR_END, 0.9)])
         height = self.figure.canvas.get_width_height()[1]
@@ -141,7 +146,8 @@ class PourFigure:
         width, height = self.figure.canvas.get_width_height()
         self.clock = _Clock(DPI)
         self._clock_at = (int(0.25 * width), int(round(0.05 * height)))
-        self.moving = [self.links, self.arm_tank, self.liquid, self.surface, self.walls]
+        self.moving = [self.links, self.arm_tank, self.liquid, self.surface, self.walls,
+                       self.stream]
         for artist in self.moving:
             artist.set_animated(True)
         self._background = None
@@ -156,9 +162,15 @@ class PourFigure:
         self.figure.canvas.draw()
         self._background = self.figure.canvas.copy_from_bbox(self.figure.bbox)
 
-    def show(self, t: float, q: Sequence[float], eta: float, phase: int) -> None:
-        """Draw plant time ``t``, joints ``q = (q1, q2, q_t)`` and ``eta`` on the canvas."""
-        at = pose(q[0], q[1], q[2], eta, self.system)
+    def show(self, t: float, q: Sequence[float], eta: float, phase: int,
+             volume: float = float('nan'), head: float = float('nan'),
+             pouring: bool = False) -> None:
+        """Draw plant time ``t``, joints ``q = (q1, q2, q_t)`` and ``eta`` on the canvas.
+
+        ``volume`` (m^3, NaN: the description's) sets the level, ``head`` (m) the stream;
+        ``pouring`` says that outflow now is phase II's stream, not a spill.
+        """
+        at = pose(q[0], q[1], q[2], eta, self.system, volume)
         self._grasp_point = at.grasp
         self.links.set_data([at.base[0], at.elbow[0], at.grasp[0]],
                             [at.base[1], at.elbow[1], at.grasp[1]])
@@ -170,8 +182,13 @@ class PourFigure:
         self.liquid.set_color(color)
         self.surface.set_data(liquid[2:, 0], liquid[2:, 1])
         self.walls.set_data(tank[:, 0], tank[:, 1])
-        self._set_state(f'{PHASE_NAMES.get(int(phase), "?")}'
-                        f'{"   SPILLING" if ratio >= 1.0 else ""}')
+        jet = stream(at, head, self.system.g) - at.grasp
+        self.stream.set_data(jet[:, 0], jet[:, 1])
+        self.stream.set_color(color)
+        flowing = len(jet) > 0
+        alarm = ('   POURING' if pouring and flowing else
+                 '   SPILLING' if flowing or (ratio >= 1.0 and not pouring) else '')
+        self._set_state(f'{PHASE_NAMES.get(int(phase), "?")}{alarm}')
         canvas = self.figure.canvas
         canvas.restore_region(self._background)
         for artist in self.moving:
@@ -244,7 +261,8 @@ class _Mp4Writer(_CanvasFrames, animation.FFMpegWriter):
 
 
 def write_animation(track: Track, system: PouringSystem, critical_angle: float,
-                    path: str | Path) -> list[Path]:
+                    path: str | Path, pour_window: tuple[float, float] | None = None
+                    ) -> list[Path]:
     """Write the animation of ``track`` to ``path`` (a GIF), and an MP4 beside it with ffmpeg.
 
     Parameters
@@ -257,6 +275,9 @@ def write_animation(track: Track, system: PouringSystem, critical_angle: float,
         eta_c, rad.
     path : path-like
         The GIF's file name.
+    pour_window : (float, float), optional
+        Plant times of phase II's stream (start of the pour, end of its flow): outflow
+        inside is POURING, outside SPILLING.
 
     Returns
     -------
@@ -283,8 +304,10 @@ def write_animation(track: Track, system: PouringSystem, critical_angle: float,
         writers[0][0].palette = _palette(frame, track.t[0], track.q[0])
         for writer, target in writers:
             writer.setup(frame.figure, str(target), dpi=DPI)
+        start, end = pour_window or (np.inf, -np.inf)
         for k in range(len(track)):
-            frame.show(track.t[k], track.q[k], track.eta[k], track.phase[k])
+            frame.show(track.t[k], track.q[k], track.eta[k], track.phase[k],
+                       track.volume[k], track.head[k], bool(start <= track.t[k] <= end))
             for writer, _ in writers:
                 writer.grab_frame()
         for writer, _ in writers:

@@ -3,7 +3,9 @@
 Per phase (forward = Phase I plus the hold, backward = Phase III), on the phase's own time
 axis: q1 and q2 against their references (Figs. 3-4), the grasp-point path (Fig. 5), q_t and
 q_p (Figs. 6-7), ``q_t - (-eta_c)`` and ``eta - eta_c`` with their bounds (Figs. 8-9, 13-14),
-and u1, u2, u3 with their limits (Figs. 10-12). Matplotlib runs with the Agg backend.
+and u1, u2, u3 with their limits (Figs. 10-12). A pour with phase II adds ``outpour.png``:
+the liquid volume, the outflow rate and the head over the rim against time, with the tank
+angle, over the whole run (docs/OUTPOURING.md). Matplotlib runs with the Agg backend.
 """
 
 from __future__ import annotations
@@ -20,10 +22,12 @@ import numpy as np  # noqa: E402
 
 from slosh_analysis.analysis import PhaseWindow, RunSeries  # noqa: E402
 
-__all__ = ['MAX_POINTS', 'write_figures']
+__all__ = ['MAX_POINTS', 'PHASE_FIGURE_WINDOWS', 'write_figures']
 
 MAX_POINTS = 5000
 """Samples per curve at most (decimated evenly; the extremes are in summary.json)."""
+PHASE_FIGURE_WINDOWS = ('forward', 'backward')
+"""The windows that get the paper's per-phase figures (phase II has outpour.png)."""
 
 
 def _decimate(*arrays: np.ndarray) -> list[np.ndarray]:
@@ -161,13 +165,55 @@ def _overview(series: RunSeries, windows: Sequence[PhaseWindow], directory: Path
         ax.legend(loc='best', fontsize=8)
     for ax in axes[1]:
         ax.set_xlabel('time since the forward tilt started [s]')
-    fig.suptitle('slosh pour overview: forward tilt, hold at -eta_c, backward tilt')
+    poured = any(w.name == 'pour' for w in windows)
+    fig.suptitle('slosh pour overview: forward tilt, '
+                 f'{"pour (phase II)" if poured else "hold at -eta_c"}, backward tilt')
     return _save(fig, directory / 'overview.png')
+
+
+def _outpour(series: RunSeries, windows: Sequence[PhaseWindow], directory: Path,
+             commanded_volume: float | None) -> Path:
+    """Volume, outflow rate, head and tank angle against time, the phases marked."""
+    origin = windows[0].start if windows else float(series.liquid_t[0])
+    tl, volume, rate, head, left = _decimate(series.liquid_t - origin, series.volume,
+                                             series.outflow_rate, series.head,
+                                             series.poured_volume)
+    tj, q = _decimate(series.t - origin, series.q)
+    fig, axes = plt.subplots(4, 1, figsize=(9, 9), sharex=True)
+    ax = axes[0]
+    ax.plot(tl, volume * 1e3, label='volume in the tank')
+    ax.plot(tl, left * 1e3, '--', label='volume that left (cumulative)')
+    if commanded_volume:
+        ax.axhline(commanded_volume * 1e3, color='green', linestyle=':',
+                   label=f'commanded {commanded_volume * 1e3:.4g} L')
+    ax.set_ylabel('volume [L]')
+    ax.set_title('liquid volume [L = 1e-3 m^3]')
+    ax = axes[1]
+    ax.plot(tl, rate * 1e3, label='outflow rate Q')
+    ax.set_ylabel('Q [L/s]')
+    ax.set_title('outflow rate over the rim [L/s]')
+    ax = axes[2]
+    ax.plot(tl, head * 1e3, label='head over the rim')
+    ax.set_ylabel('h [mm]')
+    ax.set_title('head above the rim, normal to the surface [mm]')
+    ax = axes[3]
+    ax.plot(tj, q[:, 2], label='q_t')
+    ax.set_ylabel('q_t [rad]')
+    ax.set_title('tank angle q_t [rad]')
+    ax.set_xlabel('time since the forward tilt started [s]')
+    for ax in axes:
+        for window in windows:
+            ax.axvline(window.start - origin, color='grey', linestyle=':', linewidth=0.8)
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc='best', fontsize=8)
+    fig.suptitle('phase II: forward tilt, pour, backward tilt (dotted: phase starts)')
+    return _save(fig, directory / 'outpour.png')
 
 
 def write_figures(series: RunSeries, windows: Sequence[PhaseWindow], directory: str | Path,
                   critical_angle: float, torque_limits: Sequence[float],
-                  link_lengths: Sequence[float]) -> list[Path]:
+                  link_lengths: Sequence[float], commanded_volume: float | None = None
+                  ) -> list[Path]:
     """Write every figure of a pour.
 
     Parameters
@@ -175,7 +221,8 @@ def write_figures(series: RunSeries, windows: Sequence[PhaseWindow], directory: 
     series : RunSeries
         The recorded run.
     windows : sequence of PhaseWindow
-        Forward and backward.
+        Forward and backward (:data:`PHASE_FIGURE_WINDOWS` get the per-phase figures), and
+        ``pour`` between them with phase II.
     directory : path-like
         Created if missing.
     critical_angle : float
@@ -184,17 +231,24 @@ def write_figures(series: RunSeries, windows: Sequence[PhaseWindow], directory: 
         u_p,i, N m.
     link_lengths : sequence of 2 float
         l1, l2, m (Table I), for the grasp point.
+    commanded_volume : float, optional
+        V_cmd of phase II, m^3, drawn in ``outpour.png``.
 
     Returns
     -------
     list of pathlib.Path
-        The PNG files, the overview last.
+        The PNG files: the per-phase ones, then ``outpour.png`` (with a ``pour`` window and
+        the volume recorded), the overview last.
     """
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     paths = []
     for window in windows:
-        paths += _phase_figures(series, window, directory, critical_angle, torque_limits,
-                                link_lengths)
+        if window.name in PHASE_FIGURE_WINDOWS:
+            paths += _phase_figures(series, window, directory, critical_angle, torque_limits,
+                                    link_lengths)
+    if (any(w.name == 'pour' for w in windows) and len(series.volume)
+            and len(series.volume) == len(series.liquid_t)):
+        paths.append(_outpour(series, windows, directory, commanded_volume))
     paths.append(_overview(series, windows, directory, critical_angle, torque_limits))
     return paths

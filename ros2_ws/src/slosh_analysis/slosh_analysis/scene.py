@@ -7,12 +7,14 @@ Three entities, replaced by every update:
 
 - ``arm``: the two links as a line strip from the base through the elbow to the grasp point;
 - ``tank``: a translucent box ``R x R x h_t`` and the outline of its walls and rim;
-- ``liquid``: the liquid body up to its free surface (triangle list), coloured by the eta
-  margin (:func:`slosh_analysis.pour_geometry.margin_color`), and a label with ``|eta|/eta_c``.
+- ``liquid``: the liquid body up to its free surface at the volume in the tank (triangle
+  list), coloured by the eta margin (:func:`slosh_analysis.pour_geometry.margin_color`), the
+  stream over the rim while liquid flows out (a line strip), and a label with
+  ``|eta|/eta_c``.
 
 ``/slosh/signals`` is JSON (schema :data:`SIGNALS_SCHEMA`) on the same grid: eta and +-eta_c,
-q_t and its reference, u_i and +-u_p,i, so one Foxglove layout plots a recording and a live
-pour alike (docs/foxglove/slosh-layout.json).
+q_t and its reference, u_i and +-u_p,i, the volume, outflow rate and head, so one Foxglove
+layout plots a recording and a live pour alike (docs/foxglove/slosh-layout.json).
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ from foxglove.messages import (
     Vector3,
 )
 
-from slosh_analysis.pour_geometry import margin_color, pose
+from slosh_analysis.pour_geometry import margin_color, pose, stream
 from slosh_analysis.track import Sample, Track
 from slosh_model.parameters import PouringSystem
 
@@ -71,6 +73,9 @@ SIGNALS_SCHEMA = {
         'u': {'type': 'array', 'items': {'type': 'number'}, 'description': 'N m'},
         'u_limit': {'type': 'array', 'items': {'type': 'number'}, 'description': 'u_p,i, N m'},
         'minus_u_limit': {'type': 'array', 'items': {'type': 'number'}},
+        'volume': {'type': 'number', 'description': 'liquid in the tank, m^3'},
+        'outflow_rate': {'type': 'number', 'description': 'over the rim, m^3/s'},
+        'head': {'type': 'number', 'description': 'above the rim, m'},
     },
 }
 
@@ -89,9 +94,14 @@ def _timestamp(t: float) -> Timestamp:
 
 
 def scene_update(t: float, q: Sequence[float], eta: float, system: PouringSystem,
-                 critical_angle: float) -> SceneUpdate:
-    """Return the scene of one instant: plant time ``t``, ``q = (q1, q2, q_t)``, ``eta``."""
-    at = pose(q[0], q[1], q[2], eta, system)
+                 critical_angle: float, volume: float = math.nan,
+                 head: float = math.nan) -> SceneUpdate:
+    """Return the scene of one instant: plant time ``t``, ``q = (q1, q2, q_t)``, ``eta``.
+
+    ``volume`` (m^3; NaN: the description's) sets the liquid's level, ``head`` (m above the
+    rim; NaN or 0: none) the stream.
+    """
+    at = pose(q[0], q[1], q[2], eta, system, volume)
     stamp = _timestamp(t)
     half = system.R / 2.0
     arm = SceneEntity(
@@ -116,15 +126,21 @@ def scene_update(t: float, q: Sequence[float], eta: float, system: PouringSystem
     ratio = abs(eta) / critical_angle
     front = [_point(p, -half) for p in at.liquid]
     back = [_point(p, half) for p in at.liquid]
-    # Surface (2 triangles), front and back faces (2 each): the body up to the free surface.
-    corners = [front[3], front[2], back[2], front[3], back[2], back[3],
-               front[0], front[1], front[2], front[0], front[2], front[3],
-               back[0], back[1], back[2], back[0], back[2], back[3]]
+    # The free surface (2 triangles per segment), the front and back faces (fans of the
+    # convex section): the body up to the surface.
+    corners = [p for k in range(2, len(front) - 1)
+               for p in (front[k + 1], front[k], back[k], front[k + 1], back[k], back[k + 1])]
+    corners += [p for face in (front, back) for k in range(1, len(face) - 1)
+                for p in (face[0], face[k], face[k + 1])]
+    jet = stream(at, head, system.g)
     label = at.grasp + 0.12 * at.up
     liquid = SceneEntity(
         timestamp=stamp, frame_id=FRAME_ID, id='liquid',
         triangles=[TriangleListPrimitive(points=corners,
                                          color=_rgba(margin_color(ratio), 0.85))],
+        lines=[LinePrimitive(type=LinePrimitiveLineType.LineStrip, thickness=0.01,
+                             points=[_point(p) for p in jet],
+                             color=_rgba(margin_color(ratio), 0.85))] if len(jet) else [],
         texts=[TextPrimitive(pose=Pose(position=Vector3(x=float(label[0]), y=0.0,
                                                         z=float(label[1])),
                                        orientation=Quaternion(w=1.0)),
@@ -146,7 +162,8 @@ def signals(sample: Sample, critical_angle: float, torque_limits: Sequence[float
         'eta_c': critical_angle, 'minus_eta_c': -critical_angle, 'q_t': number(sample.q[2]),
         'q_t_reference': number(sample.tank_reference), 'q_p': number(sample.liquid_angle),
         'u': [number(v) for v in sample.generalized_force], 'u_limit': limits,
-        'minus_u_limit': [-v for v in limits],
+        'minus_u_limit': [-v for v in limits], 'volume': number(sample.volume),
+        'outflow_rate': number(sample.outflow_rate), 'head': number(sample.head),
     }
 
 
@@ -167,7 +184,8 @@ def encode(sample: Sample, system: PouringSystem, critical_angle: float,
     """
     if not (np.all(np.isfinite(sample.q)) and math.isfinite(sample.eta)):
         return None
-    update = scene_update(sample.t, sample.q, sample.eta, system, critical_angle)
+    update = scene_update(sample.t, sample.q, sample.eta, system, critical_angle,
+                          sample.volume, sample.head)
     return EncodedSample(int(round(sample.t * 1e9)), update.encode(),
                          json.dumps(signals(sample, critical_angle, torque_limits)).encode())
 

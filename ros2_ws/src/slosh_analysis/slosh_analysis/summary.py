@@ -1,8 +1,9 @@
 """The pour's verdict: ``summary.json`` and the table printed at the end.
 
 The contract keys (docs/INTERFACES.md, "Outputs of slosh-pour") are ``gains``, ``tuning``,
-``forward``, ``backward``, ``spilled``, ``constraints_held`` and ``paper_gains``. Non-finite
-numbers are written as ``null`` (a settling time of ``null`` means "not settled").
+``forward``, ``backward``, ``outpour`` (with phase II), ``spilled``, ``constraints_held`` and
+``paper_gains``. Non-finite numbers are written as ``null`` (a settling time of ``null``
+means "not settled").
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ['format_table', 'json_ready', 'write_summary']
+__all__ = ['format_pour_error', 'format_table', 'json_ready', 'write_summary']
 
 
 def json_ready(value: Any) -> Any:
@@ -54,6 +55,14 @@ def _vector(values: Sequence[float] | None, digits: int = 2) -> str:
     if not values:
         return '-'
     return ', '.join(_num(v, digits) for v in values)
+
+
+def format_pour_error(outpour: dict[str, Any]) -> str:
+    """Return the one line that gives the pour error of an ``outpour`` block."""
+    return (f"pour error {100.0 * outpour['pour_error']:+.2f} %: poured "
+            f"{outpour['poured_volume']:.4e} m^3 of {outpour['commanded_volume']:.4e} m^3 "
+            f"commanded; {outpour['dribbles']} dribble(s), "
+            f"{outpour['spilled_volume_tilting']:.3e} m^3 spilled in the tilting phases")
 
 
 TANK_REFERENCE_COLUMNS = ('step', 'zvd')
@@ -136,6 +145,16 @@ def format_table(summary: dict[str, Any]) -> str:
         row(f'{phase}: spilled', lambda data: _num(of(data).get('spilled')) if of(data) else '')
         row(f'{phase}: constraints held',
             lambda data: _num(of(data).get('constraints_held')) if of(data) else '')
+    outpour = summary.get('outpour')
+    if outpour:
+        row('pour: commanded, poured', pour_only(
+            f"{outpour['commanded_volume']:.4e}, {outpour['poured_volume']:.4e} m^3"))
+        row('pour error', pour_only(f"{100.0 * outpour['pour_error']:+.2f} %"))
+        row('pour: duration, peak flow', pour_only(
+            f"{_num(outpour.get('duration'), 3)} s, {outpour['peak_flow_rate']:.3e} m^3/s"))
+        row('pour: dribbles', pour_only(str(outpour['dribbles'])))
+        row('spilled volume (tilting)',
+            pour_only(f"{outpour['spilled_volume_tilting']:.3e} m^3"))
     row('spilled', lambda data: _num(data.get('spilled')) if data else '')
     row('constraints held', lambda data: _num(data.get('constraints_held')) if data else '')
     row('verdict', pour_only('PASS' if summary.get('passed') else 'FAIL'))

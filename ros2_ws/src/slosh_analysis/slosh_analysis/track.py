@@ -28,6 +28,12 @@ class Sample:
     tank_reference: float
     generalized_force: np.ndarray
     """(3,) u."""
+    volume: float = float('nan')
+    """m^3 of liquid (NaN: not recorded)."""
+    head: float = float('nan')
+    """m above the rim."""
+    outflow_rate: float = float('nan')
+    """Q, m^3/s."""
 
 
 @dataclass(frozen=True)
@@ -49,6 +55,12 @@ class Track:
     """(k,) reference of q_t."""
     generalized_force: np.ndarray
     """(k, 3) u after saturation."""
+    volume: np.ndarray
+    """(k,) m^3 of liquid in the tank (NaN where not recorded)."""
+    head: np.ndarray
+    """(k,) m above the rim."""
+    outflow_rate: np.ndarray
+    """(k,) Q, m^3/s."""
 
     def __len__(self) -> int:
         return len(self.t)
@@ -58,7 +70,9 @@ class Track:
         return Sample(t=float(self.t[k]), q=self.q[k], liquid_angle=float(self.liquid_angle[k]),
                       eta=float(self.eta[k]), phase=int(self.phase[k]),
                       tank_reference=float(self.tank_reference[k]),
-                      generalized_force=self.generalized_force[k])
+                      generalized_force=self.generalized_force[k],
+                      volume=float(self.volume[k]), head=float(self.head[k]),
+                      outflow_rate=float(self.outflow_rate[k]))
 
 
 def grid(start: float, end: float, rate: float) -> np.ndarray:
@@ -82,11 +96,14 @@ def _hold(stamps: np.ndarray, values: np.ndarray, times: np.ndarray, fill: Any) 
 def resample(rate: float, t: np.ndarray, q: np.ndarray, liquid_t: np.ndarray,
              liquid_angle: np.ndarray, eta: np.ndarray, status_t: np.ndarray,
              phase: np.ndarray, tank_reference: np.ndarray, generalized_force: np.ndarray,
-             start: float | None = None, end: float | None = None) -> Track:
+             start: float | None = None, end: float | None = None,
+             volume: np.ndarray | None = None, head: np.ndarray | None = None,
+             outflow_rate: np.ndarray | None = None) -> Track:
     """Sample every stream at ``rate`` Hz from ``start`` to ``end`` (default: the joint states').
 
     Stamps must be sorted ascending (the recording's are, after deduplication). A stream
-    without samples reads NaN (phase 0).
+    without samples reads NaN (phase 0); so do ``volume``, ``head`` and ``outflow_rate``
+    (at the liquid stamps) when not given.
     """
     t = np.asarray(t, dtype=float)
     if start is None:
@@ -102,11 +119,21 @@ def resample(rate: float, t: np.ndarray, q: np.ndarray, liquid_t: np.ndarray,
         phase=_hold(status_t, np.asarray(phase, dtype=int), times, 0),
         tank_reference=_hold(status_t, tank_reference, times, np.nan),
         generalized_force=_hold(status_t, np.asarray(generalized_force, dtype=float)
-                                .reshape(-1, 3), times, np.nan))
+                                .reshape(-1, 3), times, np.nan),
+        **{name: _liquid(liquid_t, values, times) for name, values in (
+            ('volume', volume), ('head', head), ('outflow_rate', outflow_rate))})
+
+
+def _liquid(liquid_t: np.ndarray, values: np.ndarray | None, times: np.ndarray) -> np.ndarray:
+    """Return a phase II liquid series at the grid times; NaN where it was not recorded."""
+    if values is None or len(values) != len(liquid_t):
+        return np.full(len(times), np.nan)
+    return _hold(liquid_t, np.asarray(values, dtype=float), times, np.nan)
 
 
 def track_of_series(series: Any, rate: float) -> Track:
     """Resample a recorded pour (a ``RunSeries``: the arrays of :func:`resample`) at ``rate``."""
     return resample(rate, series.t, series.q, series.liquid_t, series.liquid_angle,
                     series.eta, series.status_t, series.phase, series.tank_reference,
-                    series.generalized_force)
+                    series.generalized_force, volume=series.volume, head=series.head,
+                    outflow_rate=series.outflow_rate)

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from slosh_analysis.analysis import PhaseWindow, RunSeries, phase_metrics
+from slosh_analysis.analysis import PhaseWindow, RunSeries, phase_metrics, phase_windows
 from slosh_analysis.message_definitions import (
     SEPARATOR,
     full_definition,
@@ -132,3 +132,61 @@ def test_the_pour_settling_time_is_the_offline_closed_loops() -> None:
     # A window that ends before eta settles: not settled (None), not a number.
     short = PhaseWindow('forward', 12.5, 12.5 + offline - 0.5, eta_c)
     assert phase_metrics(series, short, eta_c, limits)['settling_time'] is None
+
+
+def _poured_series() -> tuple[RunSeries, list]:
+    """A run with phase II: forward 0-2 s, pour 2-6 s (flow 3-6.5 s), backward 6-10 s.
+
+    eta is beyond eta_c through the pour and the stream's tail, and within it after.
+    """
+    from types import SimpleNamespace
+    n = 10001
+    t = np.arange(n) * 1e-3
+    q_t = np.interp(t, [0.0, 2.0, 5.0, 6.0, 8.0, 10.0], [0.0, -0.4, -0.7, -0.7, 0.0, 0.0])
+    eta = np.where((t >= 2.5) & (t < 6.5), 0.6, -q_t * 0.5)
+    rate = np.where((t >= 3.0) & (t < 6.5), 1e-4, 0.0)
+    cumulative = np.concatenate([[0.0], np.cumsum(rate[1:] * 1e-3)])
+    phase = np.select([t < 2.0, t < 6.0], [1, 3], 2)
+    series = RunSeries(
+        joint_names=['arm_joint_1', 'arm_joint_2', 'tank_joint'], t=t,
+        q=np.stack([np.ones(n), -np.ones(n), q_t], axis=1), effort=np.zeros((n, 3)),
+        status_t=t, phase=phase, phase_time=t, tank_reference=q_t,
+        tracking_error=np.zeros((n, 3)), generalized_force=np.ones((n, 3)),
+        saturated=np.zeros((n, 3), bool), liquid_t=t, liquid_angle=eta + q_t, eta=eta,
+        spilling=np.zeros(n, bool), spill_episodes=np.zeros(n, int), joint_state_messages=n,
+        volume=2.744e-3 - cumulative, head=np.where(rate > 0, 0.004, 0.0),
+        outflow_rate=rate, poured_volume=cumulative)
+    records = [SimpleNamespace(name='forward', plant_start=0.0),
+               SimpleNamespace(name='pour', plant_start=2.0),
+               SimpleNamespace(name='backward', plant_start=6.0)]
+    return series, records
+
+
+def test_phase_two_windows_check_the_backward_tilt_once_the_stream_stopped(tmp_path) -> None:
+    from slosh_analysis.figures import write_figures
+    from slosh_analysis.outpour import outpour_metrics
+    series, records = _poured_series()
+    out = outpour_metrics(series.liquid_t, series.outflow_rate, series.poured_volume, 3.5e-4,
+                          2.0, 6.0)
+    assert out['flow_end'] == pytest.approx(6.5) and out['dribbles'] == 0
+    windows = phase_windows(series, records, 0.404, out['flow_end'])
+    assert [(w.name, w.start) for w in windows] == [('forward', 0.0), ('pour', 2.0),
+                                                    ('backward', 6.0)]
+    limits = (10.0, 10.0, 10.0)
+    # Backward: eta_c at the volume left, above the design's (docs/OUTPOURING.md).
+    eta_c = {'forward': 0.404, 'pour': 0.404, 'backward': 0.55}
+    metrics = {w.name: phase_metrics(series, w, eta_c[w.name], limits) for w in windows}
+    # Phase II is meant to pass the rim: only the torque limits are checked there.
+    assert metrics['pour']['constraints_held'] and not metrics['pour']['spilled']
+    assert metrics['pour']['max_abs_eta'] == pytest.approx(0.6)
+    # Backward: the tail of the stream (6-6.5 s) is the pour's; after it, the bounds hold.
+    assert metrics['backward']['constraints_held'] and not metrics['backward']['spilled']
+    assert metrics['backward']['spilled_volume'] == 0.0
+    assert metrics['forward']['constraints_held']
+    # Without the stream's end the backward tilt would have failed (8) and spilled.
+    early = phase_windows(series, records, 0.404)[2]
+    late = phase_metrics(series, early, eta_c['backward'], limits)
+    assert late['spilled'] and late['spilled_volume'] > 0.0 and not late['constraints_held']
+    paths = write_figures(series, windows, tmp_path, 0.404, limits, (1.0, 1.0), 3.5e-4)
+    assert [p.name for p in paths][-2:] == ['outpour.png', 'overview.png']
+    assert len(paths) == 22 and all(p.stat().st_size > 10_000 for p in paths)

@@ -12,7 +12,7 @@ from PIL import Image
 
 from slosh_analysis.animation import FRAME_RATE, PourFigure, write_animation
 from slosh_analysis.live import LiveView
-from slosh_analysis.pour_geometry import SPILL_RGB, margin_color, pose
+from slosh_analysis.pour_geometry import SPILL_RGB, STREAM_DROP, margin_color, pose, stream
 from slosh_analysis.scene import (
     SCENE_RATE,
     SCENE_TOPIC,
@@ -64,13 +64,60 @@ def test_geometry_surface_reaches_the_rim_at_eta_c():
     for eta, reaches in ((0.98 * ETA_C, False), (ETA_C, True), (-ETA_C, True)):
         at = pose(START[0], START[1], tilted, eta, SYSTEM)
         rim_height = [np.dot(at.tank[k] - at.tank[1], at.up) for k in (0, 3)]
-        surface_height = [np.dot(at.liquid[k] - at.liquid[0], at.up) for k in (3, 2)]
+        surface_height = [np.dot(at.liquid[k] - at.liquid[0], at.up) for k in (-1, 2)]
         touches = any(abs(s - r) < 1e-4 for s, r in zip(surface_height, rim_height))
         assert touches == reaches, eta
         # The surface is at eta to the bottom and q_p = q_t + eta to the horizontal.
-        direction = at.liquid[2] - at.liquid[3]
+        direction = at.liquid[2] - at.liquid[-1]
         if not reaches:
             assert math.atan2(direction[1], direction[0]) == pytest.approx(tilted + eta)
+
+
+def _area(points: np.ndarray) -> float:
+    x, y = points[:, 0], points[:, 1]
+    return 0.5 * abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+
+
+@pytest.mark.parametrize(('fraction', 'eta'), [(1.0, 0.2), (0.6, -0.5), (0.3, 0.9),
+                                               (0.1, -1.2)])
+def test_geometry_liquid_holds_the_volume(fraction, eta):
+    """Below the rim, the drawn section times the depth W is the volume.
+
+    Both cases of docs/OUTPOURING.md: walls wet, and the bottom exposed (a small volume at a
+    steep eta).
+    """
+    from slosh_model.outpouring import head, rest_volume
+    volume = fraction * rest_volume(SYSTEM)
+    assert head(volume, eta, SYSTEM) == 0.0
+    at = pose(START[0], START[1], -0.3, eta, SYSTEM, volume)
+    assert _area(at.liquid) * SYSTEM.tank_depth == pytest.approx(volume, rel=1e-9)
+    # Inside the walls and above the bottom.
+    local = (at.liquid - at.tank[1]) @ np.stack([at.across, at.up], axis=1)
+    assert np.all(local[:, 0] >= -1e-12) and np.all(local[:, 0] <= SYSTEM.R + 1e-12)
+    assert np.all(local[:, 1] >= -1e-12) and np.all(local[:, 1] <= SYSTEM.h_t + 1e-12)
+
+
+def test_geometry_level_falls_with_the_volume():
+    from slosh_model.outpouring import rest_volume
+    full = pose(START[0], START[1], 0.0, 0.0, SYSTEM)
+    half = pose(START[0], START[1], 0.0, 0.0, SYSTEM, 0.5 * rest_volume(SYSTEM))
+    assert full.liquid[2, 1] - half.liquid[2, 1] == pytest.approx(SYSTEM.h_s / 2)
+    np.testing.assert_allclose(full.tank, half.tank)  # the tank stays where it is
+
+
+def test_stream_leaves_over_the_lip_while_there_is_head():
+    for eta in (0.6, -0.6):  # the tank tilted toward the wall it pours over
+        at = pose(START[0], START[1], -np.sign(eta) * 0.5, eta, SYSTEM, 2.0e-3)
+        assert len(stream(at, 0.0, SYSTEM.g)) == 0
+        assert len(stream(at, math.nan, SYSTEM.g)) == 0
+        jet = stream(at, 0.005, SYSTEM.g)
+        np.testing.assert_allclose(jet[0], at.lip)
+        # The lip is the rim of the wall the surface rises to (tank[3] right, tank[0] left).
+        np.testing.assert_allclose(at.lip, at.tank[3] if eta > 0 else at.tank[0])
+        assert jet[-1, 1] == pytest.approx(at.lip[1] - STREAM_DROP)
+        assert np.all(np.diff(jet[:, 1]) < 0.0)  # it falls
+        # It leaves outward, away from the tank's axis.
+        assert np.dot(jet[1] - jet[0], at.outward) > 0.0
 
 
 def test_margin_color_turns_red_at_eta_c():

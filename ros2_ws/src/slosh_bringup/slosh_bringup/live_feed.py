@@ -39,17 +39,19 @@ def sample_of(joint_state: bytes, liquid_state: bytes | None, status: bytes | No
         return None
     q = generalized_arm_tank(np.asarray(joints.position, dtype=float))
     nan = float('nan')
-    liquid_angle = eta = nan
+    liquid_angle = eta = volume = head = outflow_rate = nan
     if liquid_state is not None:
         liquid = deserialize_message(liquid_state, LiquidState)
         liquid_angle, eta = liquid.liquid_angle, liquid.eta
+        volume, head, outflow_rate = liquid.volume, liquid.head, liquid.outflow_rate
     phase, reference, force = 0, nan, np.full(3, nan)
     if status is not None:
         state = deserialize_message(status, ControllerStatus)
         phase, reference = int(state.phase), state.tank_reference
         force = np.asarray(state.generalized_force, dtype=float)
     return Sample(t=_stamp(joints.header), q=q, liquid_angle=liquid_angle, eta=eta,
-                  phase=phase, tank_reference=reference, generalized_force=force)
+                  phase=phase, tank_reference=reference, generalized_force=force,
+                  volume=volume, head=head, outflow_rate=outflow_rate)
 
 
 class LiveFeed:

@@ -3,23 +3,28 @@
 It starts ``slosh-plant-sim``, ``slosh-controller`` and ``slosh-tuner``, each in its own
 process group, with one parameter YAML, DDS on loopback only and a ROS domain ID unique to the
 run; waits until each is reachable; then tunes the gains (or sets ``--gains``), resets the
-plant to the Section IV initial values, tilts forward, holds at -eta_c for ``--hold-time`` s
-of plant time, and tilts back. Every topic goes to ``recording.mcap``, with the 3D scene
-(``/slosh/scene``) and signals drawn from it; the paper's Figs. 3-14 and the animation
-``pour.gif`` go to ``figures/``; ``summary.json`` and a table give the verdict. With
+plant to the Section IV initial values, tilts forward to the lip, pours (phase II: the
+controller's Pour action for ``--volume`` m^3 or ``--fraction`` of the contents, 20 % by
+default), and tilts back; ``--no-outpour`` holds at -eta_c for ``--hold-time`` s of plant
+time instead (the paper's phases I and III only). Every topic goes to ``recording.mcap``,
+with the 3D scene (``/slosh/scene``) and signals drawn from it; the paper's Figs. 3-14,
+``outpour.png`` and the animation ``pour.gif`` go to ``figures/``; ``summary.json`` and a
+table give the verdict, and the pour error is the last line. With
 ``--live`` a Foxglove WebSocket server in this process streams the scene and signals while
 the pour runs (loopback unless ``--live-host`` says otherwise).
 
-Exit status: 0 when nothing spilled and every constraint held, 1 when a constraint failed or
-something spilled, 2 when the run failed (a node did not come up, a step failed or timed
-out), 128 + N on signal N (SIGINT: 130, SIGTERM: 143). Every child process group is stopped
-in every case, and the Fast DDS shared-memory files of the run are removed.
+Exit status: 0 when nothing spilled (no liquid left in the tilting phases either) and every
+constraint held, 1 when a constraint failed or something spilled, 2 when the run failed (a
+node did not come up, a step failed or timed out), 128 + N on signal N (SIGINT: 130,
+SIGTERM: 143). Every child process group is stopped in every case, and the Fast DDS
+shared-memory files of the run are removed.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import re
 import signal
@@ -42,9 +47,11 @@ from slosh_testing.processes import (
     ros_environment,
 )
 
-__all__ = ['Interrupted', 'build_parser', 'main']
+__all__ = ['Interrupted', 'build_parser', 'commanded_volume', 'load_pour_description', 'main']
 
 EXIT_PASS, EXIT_CONSTRAINTS, EXIT_ERROR = 0, 1, 2
+DEFAULT_FRACTION = 0.2
+"""Share of the contents a pour pours unless ``--volume`` or ``--fraction`` says otherwise."""
 PAPER_GAINS_TIMEOUT = 300.0
 """s to wait at the end for the offline paper-gains run."""
 STATE_TIMEOUT_MAX = 60.0
@@ -80,8 +87,21 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--tank-reference', choices=TANK_REFERENCES, default='zvd',
                         help="tank reference of the tuning and the tilts: 'step' (the "
                              "paper's) or 'zvd' (model-designed, docs/CONVENTIONS.md)")
+    amount = parser.add_mutually_exclusive_group()
+    amount.add_argument('--volume', type=float, default=None, metavar='V',
+                        help='m^3 to pour in phase II (default: --fraction of the contents)')
+    amount.add_argument('--fraction', type=float, default=None, metavar='F',
+                        help='share of the contents to pour, in (0, 1) (default '
+                             f'{DEFAULT_FRACTION:g})')
+    amount.add_argument('--no-outpour', action='store_true',
+                        help="no phase II: the paper's scenario, phases I and III with a hold "
+                             'at -eta_c between them')
+    parser.add_argument('--flow-rate', type=float, default=0.0, metavar='Q',
+                        help="m^3/s of the pour (0: the controller's pour.flow_rate)")
+    parser.add_argument('--pour-timeout', type=float, default=0.0, metavar='S',
+                        help="s of the Pour goal (0: the controller's pour.timeout)")
     parser.add_argument('--hold-time', type=float, default=3.0,
-                        help='s of plant time at -eta_c between the tilts')
+                        help='s of plant time at -eta_c between the tilts (--no-outpour)')
     mode = parser.add_mutually_exclusive_group()
     mode.add_argument('--lockstep', dest='clock_mode', action='store_const', const='lockstep',
                       help='the plant steps when the controller answers (default)')
@@ -117,6 +137,40 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--live-port', type=int, default=8765, metavar='PORT',
                         help='TCP port of the live server (0: any free port)')
     return parser
+
+
+def load_pour_description(model_file: str) -> tuple[Path | None, Any]:
+    """Return (the resolved ``--model-file`` or None, its loaded description)."""
+    from slosh_model.description import load_description
+    from slosh_model.parameters import parameter_file_path, system_file_path
+    path = system_file_path(model_file).resolve() if model_file else None
+    return path, load_description(path or parameter_file_path())
+
+
+def commanded_volume(args: argparse.Namespace, system: Any) -> float | None:
+    """Return the m^3 phase II pours: ``--volume``, or ``--fraction`` (default 20 %) of R W h_s.
+
+    None with ``--no-outpour``.
+
+    Raises
+    ------
+    ValueError
+        If the volume is not finite, not positive, or not less than the contents.
+    """
+    from slosh_model.outpouring import rest_volume
+    if args.no_outpour:
+        return None
+    contents = rest_volume(system)
+    if args.volume is not None:
+        volume = float(args.volume)
+        if not (math.isfinite(volume) and 0.0 < volume < contents):
+            raise ValueError(f'--volume must lie in (0, {contents:.6g}) m^3 (the contents, '
+                             f'R W h_s), got {args.volume!r}')
+        return volume
+    fraction = DEFAULT_FRACTION if args.fraction is None else float(args.fraction)
+    if not (math.isfinite(fraction) and 0.0 < fraction < 1.0):
+        raise ValueError(f'--fraction must lie in (0, 1), got {args.fraction!r}')
+    return fraction * contents
 
 
 def _default_out() -> Path:
@@ -195,6 +249,14 @@ class Pour:
         self.mcap_written = False
         self.description: Any = None
         self.live: Any = None
+        self.volume: float | None = None
+        """m^3 the pour commands (None: --no-outpour)."""
+
+    @property
+    def contents(self) -> float:
+        """m^3 of liquid in the tank at the reset: the description's R W h_s."""
+        from slosh_model.outpouring import rest_volume
+        return rest_volume(self.description.config.system)
 
     # -- set-up ------------------------------------------------------------------------------
     def start(self) -> None:
@@ -218,11 +280,12 @@ class Pour:
         if not params_file.is_file():
             raise RuntimeError(f'parameter file {params_file} not found')
         self.params_file = params_file
-        from slosh_model.description import load_description
-        from slosh_model.parameters import parameter_file_path, system_file_path
-        model_file = system_file_path(args.model_file).resolve() if args.model_file else None
-        self.description = load_description(model_file or parameter_file_path())
+        model_file, self.description = load_pour_description(args.model_file)
         model_args = ['-p', f'model_file:={model_file}'] if model_file else []
+        self.volume = commanded_volume(args, self.description.config.system)
+        if self.volume is not None:
+            step_line(f'phase II: pouring {self.volume:.4e} m^3 of '
+                      f'{self.contents:.4e} m^3 ({100.0 * self.volume / self.contents:.1f} %)')
         step_line(f'description {self.description.source} (model_id '
                   f'{self.description.model_id})')
         launcher = 'ros2 run' if ros2cli_works() else 'console scripts'
@@ -290,6 +353,9 @@ class Pour:
             Requirement('slosh_tuner', 'service /slosh_tuner/tune_pid',
                         self.clients.tune.service_is_ready),
         ]
+        if self.volume is not None:
+            requirements.append(Requirement('slosh_controller', 'action /slosh_controller/pour',
+                                            self.clients.pour.server_is_ready))
 
         def ready(requirement: Any, elapsed: float) -> None:
             if requirement.what.startswith(('service', 'action')):
@@ -348,7 +414,8 @@ class Pour:
             hold_time=args.hold_time, tune_max_evaluations=args.tune_max_evaluations,
             tune_time_budget=args.tune_time_budget, tune_timeout=args.tune_timeout,
             tilt_timeout=args.tilt_timeout, stall_timeout=args.stall_timeout,
-            tank_reference=args.tank_reference)
+            tank_reference=args.tank_reference, volume=self.volume,
+            flow_rate=args.flow_rate, pour_timeout=args.pour_timeout)
         self.records = run_scenario(self.clients, self.recorder, Watchdog(self.processes),
                                     options)
 
@@ -358,7 +425,8 @@ class Pour:
         self.mcap_written = True
         return counts
 
-    def _write_animation(self, series: Any, config: Any) -> dict[str, Any] | None:
+    def _write_animation(self, series: Any, config: Any,
+                         pour_window: tuple[float, float] | None) -> dict[str, Any] | None:
         """Write ``figures/pour.gif`` (an MP4 too with ffmpeg); return what the summary says."""
         from slosh_analysis.animation import FRAME_RATE, write_animation
         from slosh_analysis.track import track_of_series
@@ -369,7 +437,7 @@ class Pour:
         step_line(f'drawing the animation ({len(track)} frames)')
         began = time.monotonic()
         paths = write_animation(track, config.system, config.design.critical_angle,
-                                self.figures_dir / 'pour.gif')
+                                self.figures_dir / 'pour.gif', pour_window)
         return {'files': [p.name for p in paths], 'frames': len(track),
                 'frame_rate': FRAME_RATE, 'plant_start': float(track.t[0]),
                 'plant_end': float(track.t[-1]), 'seconds': time.monotonic() - began,
@@ -380,7 +448,7 @@ class Pour:
         from slosh_analysis.analysis import phase_metrics, phase_windows, series_from_recorder
         from slosh_analysis.figures import write_figures
         from slosh_analysis.scene import SCENE_RATE, recorded_channels
-        from slosh_analysis.summary import format_table, write_summary
+        from slosh_analysis.summary import format_pour_error, format_table, write_summary
         from slosh_analysis.track import track_of_series
 
         config = self.description.config
@@ -395,19 +463,28 @@ class Pour:
         scene = recorded_channels(track_of_series(series, SCENE_RATE), config.system, eta_c,
                                   limits, self.recorder.wall_time_ns)
         counts = self.write_recording(scene)
-        windows = phase_windows(series, self.records, eta_c)
-        phases = {w.name: phase_metrics(series, w, eta_c, limits,
+        outpour = self._outpour(series, by_name)
+        windows = phase_windows(series, self.records, eta_c,
+                                outpour['flow_end'] if outpour else None)
+        phases = {w.name: phase_metrics(series, w, self._critical_angle_after(w, series),
+                                        limits,
                                         by_name[w.name].details if w.name in by_name else None)
                   for w in windows}
         step_line('drawing the figures')
         figures = write_figures(series, windows, self.figures_dir, eta_c, limits,
-                                (config.system.l1, config.system.l2))
-        animation = None if self.args.no_animation else self._write_animation(series, config)
+                                (config.system.l1, config.system.l2), self.volume)
+        pour_window = ((by_name['pour'].plant_start, outpour['flow_end'])
+                       if outpour and outpour['flow_end'] is not None else None)
+        animation = (None if self.args.no_animation
+                     else self._write_animation(series, config, pour_window))
         paper = self._paper_gains()
-        spilled = any(p['spilled'] for p in phases.values())
+        spilled_volume = outpour['spilled_volume_tilting'] if outpour else sum(
+            p['spilled_volume'] for p in phases.values())
+        spilled = any(p['spilled'] for p in phases.values()) or spilled_volume > 0.0
         held = all(p['constraints_held'] for p in phases.values())
-        actions_ok = all(by_name[n].details.get('success', False) for n in ('forward',
-                                                                          'backward'))
+        steps = ('forward', 'pour', 'backward') if 'pour' in by_name else ('forward',
+                                                                          'backward')
+        actions_ok = all(by_name[n].details.get('success', False) for n in steps)
         tuning = None
         if 'tune' in by_name:
             details = dict(by_name['tune'].details)
@@ -422,7 +499,10 @@ class Pour:
             'tuning': tuning,
             'forward': phases['forward'],
             'backward': phases['backward'],
+            'pour': phases.get('pour'),
+            'outpour': outpour,
             'spilled': spilled,
+            'spilled_volume': spilled_volume,
             'constraints_held': held,
             'paper_gains': paper,
             'passed': (not spilled) and held and actions_ok,
@@ -432,13 +512,14 @@ class Pour:
             'model_file': self.description.source,
             'torque_limits': limits,
             'tracking_rms': {w: phases[w]['tracking_rms'] for w in phases},
-            'actions': {n: by_name[n].details for n in ('forward', 'backward')},
+            'actions': {n: by_name[n].details for n in steps},
             'steps': [{'name': r.name, 'wall_elapsed': r.wall_elapsed,
                        'plant_start': r.plant_start, 'plant_end': r.plant_end,
                        'details': r.details} for r in self.records],
             'mode': self.args.clock_mode,
             'seed': self.args.seed,
-            'hold_time': self.args.hold_time,
+            'hold_time': None if outpour else self.args.hold_time,
+            'cycle_time': _cycle_time(phases),
             'domain_id': self.domain_id,
             'params_file': str(self.params_file),
             'recording': {'file': 'recording.mcap', 'messages': counts,
@@ -455,7 +536,30 @@ class Pour:
         print(format_table(json.loads(path.read_text())))
         print(f'outputs: {self.out} (summary.json, recording.mcap, {len(figures)} figures'
               f'{", pour.gif" if animation else ""}, logs/)')
+        if outpour:
+            print(format_pour_error(outpour))
         return EXIT_PASS if summary['passed'] else EXIT_CONSTRAINTS
+
+    def _outpour(self, series: Any, by_name: dict[str, Any]) -> dict[str, Any] | None:
+        """Return the ``outpour`` block (plant truth, :mod:`slosh_analysis.outpour`) or None."""
+        from slosh_analysis.outpour import outpour_metrics
+        pour = by_name.get('pour')
+        if pour is None or self.volume is None:
+            return None
+        backward = by_name.get('backward')
+        backward_start = (backward.plant_start if backward is not None
+                          and backward.plant_start is not None else math.inf)
+        return outpour_metrics(series.liquid_t, series.outflow_rate, series.poured_volume,
+                               self.volume, float(pour.plant_start), float(backward_start))
+
+    def _critical_angle_after(self, window: Any, series: Any) -> float:
+        """Return eta_c of a window: after phase II, at the volume left (docs/OUTPOURING.md)."""
+        from slosh_model.outpouring import critical_angle_at_volume
+        config = self.description.config
+        eta_c = float(config.design.critical_angle)
+        if self.volume is None or window.name != 'backward' or not len(series.volume):
+            return eta_c
+        return float(critical_angle_at_volume(config.system, eta_c, float(series.volume[-1])))
 
     def _paper_gains(self) -> dict[str, Any] | None:
         process = self.paper_process
@@ -502,6 +606,15 @@ class Pour:
                 release_domain_id(self.domain_id)
 
 
+def _cycle_time(phases: dict[str, dict[str, Any]]) -> float | None:
+    """Return the plant seconds from the forward tilt's start to the backward one's settling."""
+    backward = phases.get('backward') or {}
+    forward = phases.get('forward') or {}
+    if backward.get('settling_time') is None or forward.get('start') is None:
+        return None
+    return backward['start'] + backward['settling_time'] - forward['start']
+
+
 def run(args: argparse.Namespace) -> int:
     """Run one pour and return its exit status (see the module docstring)."""
     previous = {sig: signal.signal(sig, _raise_interrupted)
@@ -541,6 +654,15 @@ def main(argv: list[str] | None = None) -> int:
         build_parser().error('--hold-time must be >= 0')
     if not 0 <= args.live_port <= 65535:
         build_parser().error('--live-port must lie in [0, 65535]')
+    if not (math.isfinite(args.flow_rate) and args.flow_rate >= 0.0):
+        build_parser().error('--flow-rate must be finite and >= 0 m^3/s')
+    if not (math.isfinite(args.pour_timeout) and args.pour_timeout >= 0.0):
+        build_parser().error('--pour-timeout must be finite and >= 0 s')
+    if not args.no_outpour:
+        try:
+            commanded_volume(args, load_pour_description(args.model_file)[1].config.system)
+        except (ValueError, OSError) as error:
+            build_parser().error(str(error))
     return run(args)
 
 

@@ -1,4 +1,8 @@
-"""The pour's scenario as ROS calls: tune (or set gains), reset, tilt forward, hold, tilt back.
+"""The pour's scenario as ROS calls: tune (or set gains), reset, tilt forward, pour, tilt back.
+
+Phase II is the controller's Pour action (``/slosh_controller/pour``) for a volume; with
+``volume`` None the scenario is the paper's, phases I and III only, with a hold at -eta_c
+between them instead.
 
 Every step prints a progress line and returns its numbers. Waits poll with wall-clock
 deadlines and watch the node processes; a plant time that stops advancing is reported as a
@@ -18,7 +22,7 @@ from rclpy.parameter_client import AsyncParameterClient
 
 from slosh_analysis.recorder import Recorder
 from slosh_bringup.progress import ProgressBar, step_line
-from slosh_msgs.action import Tilt
+from slosh_msgs.action import Pour, Tilt
 from slosh_msgs.msg import TuneProgress
 from slosh_msgs.srv import ResetPlant, TunePID
 from slosh_testing.ros_session import RosSession, Watchdog
@@ -47,6 +51,12 @@ class ScenarioOptions:
     """Wall seconds without plant-time progress before a step fails as stalled."""
     tank_reference: str = 'zvd'
     """Tank reference of the tuning and both tilts ('step': the paper's)."""
+    volume: float | None = None
+    """m^3 to pour in phase II (the Pour goal); None: no phase II, hold instead."""
+    flow_rate: float = 0.0
+    """m^3/s of the Pour goal; 0 = the controller's pour.flow_rate."""
+    pour_timeout: float = 0.0
+    """s of the Pour goal's own timeout; 0 = the controller's pour.timeout."""
 
 
 @dataclass
@@ -76,6 +86,7 @@ class PourClients:
         self.tune = node.create_client(TunePID, '/slosh_tuner/tune_pid')
         self.reset = node.create_client(ResetPlant, '/slosh_plant_sim/reset')
         self.tilt = ActionClient(node, Tilt, f'{CONTROLLER}/tilt')
+        self.pour = ActionClient(node, Pour, f'{CONTROLLER}/pour')
         self.controller_parameters = AsyncParameterClient(node, CONTROLLER)
         self.latest_progress: TuneProgress | None = None
         self._progress_sub = node.create_subscription(
@@ -88,6 +99,7 @@ class PourClients:
         shared-memory files, alive.
         """
         self.tilt.destroy()
+        self.pour.destroy()
 
     def _on_progress(self, msg: TuneProgress) -> None:
         self.latest_progress = msg
@@ -222,50 +234,64 @@ def _reset(clients: PourClients, options: ScenarioOptions, watchdog: Watchdog,
     step_line(f'    {response.message}')
 
 
-def _tilt(clients: PourClients, direction: int, number: int, options: ScenarioOptions,
-          recorder: Recorder, watchdog: Watchdog, record: StepRecord) -> None:
-    name = DIRECTION_NAMES[direction]
-    step_line(f'{number}/5 tilting {name} (/slosh_controller/tilt, default goal, tank_reference '
-              f"'{options.tank_reference}')")
-    check = _plant_clock(recorder, watchdog, options.stall_timeout, f'tilt {name}')
+def _run_goal(client: ActionClient, goal: Any, what: str, clients: PourClients,
+              options: ScenarioOptions, recorder: Recorder, watchdog: Watchdog,
+              record: StepRecord, show: Any) -> Any:
+    """Send an action goal, wait for its result and return the wrapped result.
+
+    ``show(bar, feedback, force)`` draws the latest feedback on the progress bar. The wait
+    fails when a node dies, the plant time stalls or ``options.tilt_timeout`` passes.
+    """
+    check = _plant_clock(recorder, watchdog, options.stall_timeout, what)
     latest: dict[str, Any] = {}
-    goal = Tilt.Goal(direction=direction, tank_reference=options.tank_reference)
-    send = clients.tilt.send_goal_async(
+    send = client.send_goal_async(
         goal, feedback_callback=lambda message: latest.__setitem__('feedback', message.feedback))
     handle = clients.session.result(send, options.service_timeout,
-                                    f'the {name} tilt goal to be accepted', check)
+                                    f'the {what} goal to be accepted', check)
     if not handle.accepted:
-        raise RuntimeError(f'slosh_controller rejected the {name} tilt goal')
+        raise RuntimeError(f'slosh_controller rejected the {what} goal')
     record.plant_start = recorder.plant_time
     result_future = handle.get_result_async()
-    bar = ProgressBar(f'tilt {name}')
-    first_error: float | None = None
+    bar = ProgressBar(what)
     deadline = time.monotonic() + options.tilt_timeout
     try:
         while not result_future.done():
             check()
             clients.session.check()
             if time.monotonic() > deadline:
-                raise TimeoutError(f'slosh_controller: the {name} tilt gave no result within '
+                raise TimeoutError(f'slosh_controller: the {what} gave no result within '
                                    f'{options.tilt_timeout:g} s')
-            feedback = latest.get('feedback')
-            if feedback is not None:
-                if first_error is None and abs(feedback.tank_error) > 0.0:
-                    first_error = abs(feedback.tank_error)
-                fraction = 1.0 - abs(feedback.tank_error) / first_error if first_error else 0.0
-                bar.update(fraction, f't = {feedback.phase_time:6.3f} s  q_t = '
-                           f'{feedback.tank_angle:+.4f} rad  error {feedback.tank_error:+.2e}')
+            if 'feedback' in latest:
+                show(bar, latest['feedback'], False)
             time.sleep(0.01)
-        feedback = latest.get('feedback')
-        if feedback is not None:
-            bar.update(1.0 - abs(feedback.tank_error) / first_error if first_error else 1.0,
-                       f't = {feedback.phase_time:6.3f} s  q_t = {feedback.tank_angle:+.4f} '
-                       f'rad  error {feedback.tank_error:+.2e}', force=True)
+        if 'feedback' in latest:
+            show(bar, latest['feedback'], True)
     finally:
         bar.close()
-    wrapped = result_future.result()
-    result = wrapped.result
     record.plant_end = recorder.plant_time
+    return result_future.result()
+
+
+def _tilt(clients: PourClients, direction: int, number: int, options: ScenarioOptions,
+          recorder: Recorder, watchdog: Watchdog, record: StepRecord) -> None:
+    name = DIRECTION_NAMES[direction]
+    step_line(f'{number}/5 tilting {name} (/slosh_controller/tilt, default goal, tank_reference '
+              f"'{options.tank_reference}')")
+    first_error: list[float] = []
+
+    def show(bar: ProgressBar, feedback: Any, force: bool) -> None:
+        if not first_error and abs(feedback.tank_error) > 0.0:
+            first_error.append(abs(feedback.tank_error))
+        fraction = (1.0 - abs(feedback.tank_error) / first_error[0] if first_error
+                    else float(force))
+        bar.update(fraction, f't = {feedback.phase_time:6.3f} s  q_t = '
+                   f'{feedback.tank_angle:+.4f} rad  error {feedback.tank_error:+.2e}',
+                   force=force)
+
+    goal = Tilt.Goal(direction=direction, tank_reference=options.tank_reference)
+    wrapped = _run_goal(clients.tilt, goal, f'tilt {name}', clients, options, recorder,
+                        watchdog, record, show)
+    result = wrapped.result
     record.details.update({
         'status': int(wrapped.status), 'success': bool(result.success),
         'message': result.message, 'max_abs_tank_angle': result.max_abs_tank_angle,
@@ -277,6 +303,36 @@ def _tilt(clients: PourClients, direction: int, number: int, options: ScenarioOp
     step_line(f'    {name}: success {result.success}, settle time {result.settle_time:.3f} s, '
               f'final tank error {result.final_tank_error:+.2e} rad, max |q_t| '
               f'{result.max_abs_tank_angle:.4f} rad: {result.message}')
+
+
+def _pour(clients: PourClients, options: ScenarioOptions, recorder: Recorder,
+          watchdog: Watchdog, record: StepRecord) -> None:
+    """Phase II: the Pour goal for ``options.volume``; its result in the record."""
+    rate = f'{options.flow_rate:g} m^3/s' if options.flow_rate else "the controller's default"
+    step_line(f'4/5 pouring {options.volume:.4e} m^3 (/slosh_controller/pour, flow rate '
+              f'{rate})')
+
+    def show(bar: ProgressBar, feedback: Any, force: bool) -> None:
+        bar.update(feedback.estimated_poured_volume / options.volume,
+                   f'{feedback.estimated_poured_volume:.3e} m^3 at '
+                   f'{feedback.estimated_flow_rate:.2e} m^3/s, q_t = '
+                   f'{feedback.tank_angle:+.4f} rad', force=force)
+
+    goal = Pour.Goal(volume=float(options.volume), flow_rate=float(options.flow_rate),
+                     timeout=float(options.pour_timeout))
+    wrapped = _run_goal(clients.pour, goal, 'pour', clients, options, recorder, watchdog,
+                        record, show)
+    result = wrapped.result
+    record.details.update({
+        'status': int(wrapped.status), 'success': bool(result.success),
+        'message': result.message, 'volume': float(options.volume),
+        'flow_rate': float(options.flow_rate),
+        'estimated_poured_volume': float(result.estimated_poured_volume),
+        'duration': float(result.duration),
+    })
+    step_line(f'    pour: success {result.success}, estimated '
+              f'{result.estimated_poured_volume:.4e} m^3 in {result.duration:.3f} s: '
+              f'{result.message}')
 
 
 def _hold(options: ScenarioOptions, recorder: Recorder, watchdog: Watchdog,
@@ -327,7 +383,8 @@ def run_scenario(clients: PourClients, recorder: Recorder, watchdog: Watchdog,
     Returns
     -------
     list of StepRecord
-        ``tune`` (or ``set_gains``), ``reset``, ``forward``, ``hold``, ``backward``.
+        ``tune`` (or ``set_gains``), ``reset``, ``forward``, ``pour`` (``hold`` without a
+        volume), ``backward``.
     """
     records: list[StepRecord] = []
 
@@ -362,7 +419,10 @@ def run_scenario(clients: PourClients, recorder: Recorder, watchdog: Watchdog,
     _reset(clients, options, watchdog, record)
     end(record)
     for direction, number in ((Tilt.Goal.FORWARD, 3), (None, 4), (Tilt.Goal.BACKWARD, 5)):
-        if direction is None:
+        if direction is None and options.volume is not None:
+            record = begin('pour')
+            _pour(clients, options, recorder, watchdog, record)
+        elif direction is None:
             record = begin('hold')
             _hold(options, recorder, watchdog, record)
         else:

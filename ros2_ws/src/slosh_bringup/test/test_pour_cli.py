@@ -32,3 +32,33 @@ def test_lockstep_gives_the_controller_the_stall_timeout_as_state_timeout() -> N
     assert controller_args() == ['-p', 'state_timeout:=20.0']
     assert controller_args('--stall-timeout', '300') == ['-p', 'state_timeout:=60.0']
     assert controller_args('--realtime') == []
+
+
+def test_the_commanded_volume_of_phase_two() -> None:
+    from slosh_bringup.pour import commanded_volume
+    from slosh_model.parameters import load_config
+    system = load_config().system
+    contents = system.R * system.tank_depth * system.h_s
+
+    def volume(*argv: str):
+        return commanded_volume(build_parser().parse_args(list(argv)), system)
+    assert volume() == pytest.approx(0.2 * contents)  # the default pours 20 %
+    assert volume('--fraction', '0.4') == pytest.approx(0.4 * contents)
+    assert volume('--volume', '5e-4') == 5e-4
+    assert volume('--no-outpour') is None
+    for bad in ('--fraction=0', '--fraction=1', '--fraction=nan', '--volume=0',
+                '--volume=-1e-4', f'--volume={contents}', '--volume=inf'):
+        with pytest.raises(ValueError, match=bad.partition('=')[0]):
+            volume(bad)
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(['--volume', '1e-4', '--fraction', '0.1'])
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(['--no-outpour', '--fraction', '0.1'])
+
+
+def test_a_bad_volume_is_refused_before_anything_starts(capsys) -> None:
+    from slosh_bringup.pour import main
+    with pytest.raises(SystemExit) as exit_info:
+        main(['--volume', '1.0'])
+    assert exit_info.value.code == 2
+    assert '--volume must lie in (0, 0.002744) m^3' in capsys.readouterr().err
