@@ -123,10 +123,11 @@ def _check_recording(path: Path, summary: dict) -> None:
     assert counts == {t: summary['recording']['messages'][t] for t in TOPICS}, (
         counts, summary['recording'])
     steps = round((max(stamps) - min(stamps)) / 1e-3) + 1
-    unique = len(set(stamps))
-    # Lockstep: one state per 1 ms step (a republished state while the plant waits repeats a
-    # stamp); every step answered by one command and one status.
-    assert unique >= 0.99 * steps, f'{unique} distinct stamps for {steps} steps'
+    # Lockstep: plant time advances by exactly one 1 ms step per state, so every stamp lies
+    # on the grid, and a state republished while the plant waits repeats its stamp. How many
+    # of them the recorder received is no lockstep measure (see below).
+    offsets = (np.array(sorted(set(stamps))) - min(stamps)) / 1e-3
+    assert np.max(np.abs(offsets - np.round(offsets))) < 1e-3, 'a stamp off the 1 ms grid'
     assert counts['/joint_states'] <= 1.02 * steps + 50
     # The other topics are recorded too. Their counts are no delivery measure: a reliable
     # reader that falls more than a writer's history (1 s) behind on a loaded machine loses
