@@ -43,7 +43,8 @@ from slosh_controller.closed_loop import backward_tilt, forward_tilt, simulate_t
 from slosh_controller.closed_loop.scenarios import DEFAULT_HORIZON, TiltScenario
 from slosh_controller.law import PidGains
 from slosh_model.detuning import detuned_plant
-from slosh_model.parameters import ModelConfig, PouringSystem, critical_angle, load_config
+from slosh_model.outpouring import critical_angle_at_volume, rest_volume
+from slosh_model.parameters import ModelConfig, PouringSystem, load_config
 
 ScenarioName = Literal['forward', 'backward']
 SCENARIOS: tuple[str, ...] = ('forward', 'backward')
@@ -280,9 +281,8 @@ def level_critical_angle(plants: tuple[PouringSystem, ...],
         (runs,) rad.
     """
     config = config or load_config()
-    nominal = config.system
-    offset = config.design.critical_angle - critical_angle(nominal.h_t, nominal.h_s, nominal.R)
-    return np.array([critical_angle(p.h_t, p.h_s, p.R) + offset for p in plants])
+    return np.array([critical_angle_at_volume(config.system, config.design.critical_angle,
+                                              rest_volume(plant)) for plant in plants])
 
 
 def _scenario(name: ScenarioName, q0: np.ndarray, q_dot0: np.ndarray, config: ModelConfig,

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from slosh_model.outpouring import critical_angle_at_volume
 from slosh_model.parameters import (
     DesignConstants,
     GraspPath,
@@ -349,9 +350,8 @@ def at_liquid_level(config: ModelConfig, liquid_level: float) -> ModelConfig:
                                f'got {liquid_level!r}')
     if liquid_level == system.h_s:
         return config
-    shift = (critical_angle(system.h_t, liquid_level, system.R)
-             - critical_angle(system.h_t, system.h_s, system.R))
-    eta_c = config.design.critical_angle + shift
+    eta_c = critical_angle_at_volume(system, config.design.critical_angle,
+                                     system.R * system.tank_depth * liquid_level)
     if eta_c <= 0.0:
         raise DescriptionError('liquid_level', f'{liquid_level!r} m leaves eta_c = '
                                f'{eta_c:.4g} rad: no margin to the rim')
