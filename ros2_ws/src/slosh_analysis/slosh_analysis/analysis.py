@@ -7,7 +7,10 @@ the liquid's ground truth (``q_p``, ``eta``, spill flags). :func:`phase_metrics`
 phase what ``summary.json`` reports, with the conventions of docs/CONVENTIONS.md: settling
 time of eta is the last time ``|eta - eta(inf)| > 0.02 eta_c``; constraint (8) is
 ``|eta| <= eta_c``, (9) is ``|q_t| <= eta_c``, and the torque limits
-``|u_i| <= u_p,i`` hold for ``u`` as demanded, i.e. no saturation happened.
+``|u_i| <= u_p,i`` hold for ``u`` as demanded, i.e. no saturation happened. With phase II
+(docs/OUTPOURING.md) the pour itself passes the rim by design; the backward tilt starts at
+the pouring angle and checks (8) from the stream's stop on, (9) once the tank is within
+eta_c (at the volume left), and any outflow after the stream is a spilled volume.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from slosh_analysis.recorder import Recorder
-from slosh_model.constraints import SETTLING_BAND_FRACTION, settling_time
+from slosh_model.constraints import SETTLING_BAND_FRACTION, max_abs_once_within, settling_time
 
 __all__ = ['PhaseWindow', 'RunSeries', 'phase_metrics', 'phase_windows', 'series_from_recorder']
 
@@ -280,7 +283,9 @@ def phase_metrics(series: RunSeries, window: PhaseWindow, critical_angle: float,
     bounded_eta = np.abs(series.eta[bounded])
     bounded_tank = np.abs(series.q[checked(series.t), 2])
     checked_eta = float(np.max(bounded_eta)) if len(bounded_eta) else 0.0
-    checked_tank = float(np.max(bounded_tank)) if len(bounded_tank) else 0.0
+    # (9) once the tank came within eta_c (the backward tilt starts at the pouring angle).
+    checked_tank = (float(max_abs_once_within(bounded_tank, critical_angle))
+                    if len(bounded_tank) else 0.0)
     episodes = series.spill_episodes[bounded]
     spilled_volume = _outflow_within(series, bounded)
     spilled = bool(np.any(series.spilling[bounded])

@@ -35,6 +35,21 @@ def is_spilling(q: np.ndarray, critical_angle: float) -> np.ndarray:
     return eta_margin(q, critical_angle) < 0.0
 
 
+def max_abs_once_within(signal: np.ndarray, bound: float) -> np.ndarray:
+    """Max ``|signal|`` from its first sample with ``|signal| <= bound`` on, along the last axis.
+
+    A phase that starts past a bound (the backward tilt from the pouring angle, where the
+    liquid is still at the rim, docs/OUTPOURING.md) holds it once it came within: this is
+    the figure to compare with the bound. A signal never within gives its max ``|signal|``.
+    """
+    magnitude = np.abs(np.asarray(signal, dtype=float))
+    within = magnitude <= bound
+    first = np.argmax(within, axis=-1)
+    after = np.arange(magnitude.shape[-1]) >= first[..., None]
+    return np.where(within.any(axis=-1), np.max(np.where(after, magnitude, 0.0), axis=-1),
+                    np.max(magnitude, axis=-1))
+
+
 def settling_time(t: np.ndarray, signal: np.ndarray, final_value: np.ndarray | float,
                   band: float) -> np.ndarray:
     """Settling time: the last time that ``|signal(t) - final_value| > band`` (CONVENTIONS.md).
