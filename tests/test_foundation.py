@@ -314,6 +314,8 @@ CONTRACT = {
         bool skip_nonlinear_verification
         bool strict
         string apply_to
+        + float64[] volume
+        + float64[] backward_start_angle
     """,
     'srv/TunePID.Response': """
         bool success

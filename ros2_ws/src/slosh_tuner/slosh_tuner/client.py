@@ -18,6 +18,7 @@ examples:
   slosh-tune --seed 2 --lower -1 -0.5 -1 --upper 1 0.5 1 --max-evaluations 4000 --strict
   slosh-tune --model-file compact_arm --liquid-level 0.10 --apply /slosh_controller
   slosh-tune --seed 1 --plot tuning.png
+  slosh-tune --volume 2.2e-3 --backward-start-angle -0.75   # after pouring 20 %
 '''
 
 REPORTS = (('linear', 'paper_linear', 'linear (Section III run)'),
@@ -59,8 +60,15 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--model-file', default='', metavar='FILE',
                         help='description the tuner must run (YAML or shipped name): its '
                              'model_id is checked first, and its paper_gains are shown')
-    parser.add_argument('--liquid-level', type=float, metavar='H',
-                        help="h_s in m to tune at (default: the tuner's liquid_level)")
+    fill = parser.add_mutually_exclusive_group()
+    fill.add_argument('--liquid-level', type=float, metavar='H',
+                      help="h_s in m to tune at (default: the tuner's liquid_level)")
+    fill.add_argument('--volume', type=float, metavar='V',
+                      help="m^3 of liquid to tune at: the pour's end state, whose m_p, l_p, "
+                           'pivot and eta_c follow the volume (docs/OUTPOURING.md)')
+    parser.add_argument('--backward-start-angle', type=float, metavar='Q_T',
+                        help='q_t in rad at which the backward tilt starts, e.g. the pouring '
+                             'angle (default -eta_c)')
     parser.add_argument('--plot', type=Path, metavar='FILE',
                         help='write a PNG of the search: candidates in (f1, f2, f3) '
                              'projections, best settling time against evaluations')
@@ -88,6 +96,9 @@ def make_request(args: argparse.Namespace):
     request.skip_refinement = args.skip_refinement
     request.apply_to = args.apply
     request.liquid_level = [] if args.liquid_level is None else [args.liquid_level]
+    request.volume = [] if args.volume is None else [args.volume]
+    request.backward_start_angle = ([] if args.backward_start_angle is None
+                                    else [args.backward_start_angle])
     request.return_candidates = args.plot is not None
     return request
 

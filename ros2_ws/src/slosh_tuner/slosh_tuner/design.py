@@ -23,12 +23,18 @@ model-designed reference) steps 2-4 are the joint search of :mod:`slosh_tuner.sh
 instead: the gains and the reference's free parameters together, with the same nonlinear
 constraints and detuned corners; step 5 stays the paper's gains with the step.
 
+For the pour's end state (docs/OUTPOURING.md) the node tunes at a reduced volume (its
+``config`` then has the liquid parameters and eta_c at that volume) and the request's
+``backward_start_angle`` starts the backward tilt at the pouring angle, past eta_c, where
+(8) and (9) count from the stream's stop on (:mod:`slosh_tuner.verification`).
+
 With ``strict`` the search also rejects gains whose slowest tank/liquid/integral mode
 oscillates, and the nonlinear checks run even if ``skip_nonlinear_verification`` is set.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -37,6 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from slosh_controller.closed_loop.linear import LINEAR_MODELS
+from slosh_model.outpouring import critical_angle_at_volume, system_at_volume
 from slosh_model.parameters import ModelConfig, load_config
 from slosh_model.tank_reference import TANK_REFERENCES, ShapingParameters
 from slosh_tuner.evaluation import LinearEvaluation, evaluate_linear, make_problem
@@ -47,6 +54,7 @@ from slosh_tuner.verification import (
     ScenarioReport,
     VerificationSettings,
     verify_nonlinear,
+    with_backward_start,
     with_torque_limits,
 )
 
@@ -90,6 +98,26 @@ class TuneRequest:
     """Keep every linear candidate in :attr:`TuneResult.search` (for plots)."""
     tank_reference: str = ''
     """'' = DEFAULT_TANK_REFERENCE, or one of TANK_REFERENCES."""
+    backward_start_angle: float | None = None
+    """rad: q_t at which the backward tilt starts (the pouring angle); None = -eta_c."""
+
+
+def config_at_volume(config: ModelConfig, volume: float) -> ModelConfig:
+    """``config`` with its liquid at volume V: m_p, l_p, the pivot and eta_c follow V.
+
+    docs/OUTPOURING.md: :func:`slosh_model.outpouring.system_at_volume` and
+    :func:`~slosh_model.outpouring.critical_angle_at_volume`; the robot's torque limits,
+    gains and paths stay.
+
+    Raises
+    ------
+    ValueError
+        If V is not in (0, R W h_t).
+    """
+    system = system_at_volume(config.system, volume)
+    eta_c = critical_angle_at_volume(config.system, config.design.critical_angle, volume)
+    return dataclasses.replace(config, system=system, design=dataclasses.replace(
+        config.design, critical_angle=eta_c))
 
 
 def initial_box(config: ModelConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -128,14 +156,16 @@ def check_request(request: TuneRequest) -> str:
                 f'{list(request.lower_bounds)} and {list(request.upper_bounds)}')
     if request.torque_limits is not None and min(request.torque_limits) <= 0.0:
         return f'torque_limits must be > 0, got {list(request.torque_limits)}'
-    for name in ('operating_point', 'max_imag'):
+    for name in ('operating_point', 'max_imag', 'backward_start_angle'):
         value = getattr(request, name)
         if value is not None and not finite([value]):
             return f'{name} must be finite, got {value}'
     if request.max_imag is not None and request.max_imag <= 0.0:
         return f'max_imag must be > 0, got {request.max_imag}'
-    if request.operating_point is not None and not -math.pi / 2 < request.operating_point < 0.0:
-        return f'operating_point must lie in (-pi/2, 0) rad, got {request.operating_point}'
+    for name in ('operating_point', 'backward_start_angle'):
+        value = getattr(request, name)
+        if value is not None and not -math.pi / 2 < value < 0.0:
+            return f'{name} must lie in (-pi/2, 0) rad, got {value}'
     if request.tank_reference and request.tank_reference not in TANK_REFERENCES:
         return (f'tank_reference must be one of {list(TANK_REFERENCES)} (or empty), '
                 f'got {request.tank_reference!r}')
@@ -286,6 +316,7 @@ def tune(request: TuneRequest, config: ModelConfig | None = None, *,
     limits = (config.design.torque_limit_array if request.torque_limits is None
               else np.asarray(request.torque_limits, dtype=float))
     config = with_torque_limits(config, limits)
+    verification = with_backward_start(verification, request.backward_start_angle)
     problem = make_problem(config, model=request.linear_model,
                            operating_point=request.operating_point, max_imag=request.max_imag,
                            torque_limits=limits, strict=request.strict)
@@ -385,7 +416,10 @@ def tune(request: TuneRequest, config: ModelConfig | None = None, *,
         began = time.perf_counter()
         refinement = refine(problem, config, best, np.random.default_rng(request.seed),
                             RefinementSettings(evaluations=request.refine_evaluations
-                                               or RefinementSettings.evaluations),
+                                               or RefinementSettings.evaluations,
+                                               screening=with_backward_start(
+                                                   RefinementSettings.screening,
+                                                   request.backward_start_angle)),
                             verification)
         timings['refinement'] = time.perf_counter() - began
         if (refinement is not None
@@ -412,7 +446,9 @@ def _tune_shaped(request: TuneRequest, problem, config: ModelConfig,
                  should_stop: Callable[[], bool] | None) -> TuneResult:
     """Answer a ``"zvd"`` request: the joint search of :mod:`slosh_tuner.shaped`, then reports."""
     settings = ShapedSettings(evaluations=request.max_evaluations
-                              or ShapedSettings.evaluations)
+                              or ShapedSettings.evaluations,
+                              screening=with_backward_start(ShapedSettings.screening,
+                                                            request.backward_start_angle))
     began = time.perf_counter()
     design = search_shaped(problem, config, np.random.default_rng(request.seed), settings,
                            verification, progress=progress, should_stop=should_stop)

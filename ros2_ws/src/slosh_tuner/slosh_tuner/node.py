@@ -10,7 +10,10 @@
   iteration, plus the log lines.
 - parameters ``gains.p``, ``gains.i``, ``gains.d``: the last result (the description's
   paper_gains until then); ``model_file``, ``liquid_level`` (the default of a request's
-  ``liquid_level[]``) and ``model_id`` (slosh_common.model_parameters). With ``apply_to``
+  ``liquid_level[]``) and ``model_id`` (slosh_common.model_parameters). A request's
+  ``volume[]`` tunes for the pour's end state instead: the liquid parameters and eta_c at that
+  volume (docs/OUTPOURING.md), and ``backward_start_angle[]`` starts its backward tilt at
+  the pouring angle. With ``apply_to``
   the gains are set on that node with ``set_parameters_atomically`` and its verdict
   (``successful``, ``reason``) is returned. The node named by ``apply_to`` may take up to
   ``DISCOVERY_TIMEOUT`` s to appear in the graph (discovery takes seconds on a loaded
@@ -47,7 +50,7 @@ from slosh_model.description import DescriptionError, at_liquid_level
 from slosh_model.parameters import ModelConfig
 from slosh_msgs.msg import ConstraintReport, TuneProgress
 from slosh_msgs.srv import TunePID
-from slosh_tuner.design import Report, TuneRequest, check_request
+from slosh_tuner.design import Report, TuneRequest, check_request, config_at_volume
 from slosh_tuner.worker import TuneWorker
 
 NODE_NAME = 'slosh_tuner'
@@ -85,7 +88,7 @@ def request_from_msg(msg: TunePID.Request) -> tuple[TuneRequest | None, str]:
 
     fields: dict[str, Any] = {}
     for name, length in (('lower_bounds', 3), ('upper_bounds', 3), ('torque_limits', 3),
-                         ('operating_point', 1), ('max_imag', 1)):
+                         ('operating_point', 1), ('max_imag', 1), ('backward_start_angle', 1)):
         value, reason = optional(getattr(msg, name), name, length)
         if reason:
             return None, reason
@@ -156,14 +159,8 @@ class TunerNode(Node):
         except Exception as error:  # a malformed request must not kill the node
             request, reason = None, f'malformed request: {error!r}'
         config = self._model.config
-        if not reason and len(msg.liquid_level) > 1:
-            reason = f'liquid_level must have 1 element or none, got {len(msg.liquid_level)}'
-        elif not reason and len(msg.liquid_level) == 1:
-            try:
-                config = at_liquid_level(self._model.description.config,
-                                         float(msg.liquid_level[0]))
-            except DescriptionError as error:
-                reason = str(error)
+        if not reason:
+            config, reason = self._request_config(msg)
         if reason:
             return self._refuse(response, reason)
         if not self._busy.acquire(blocking=False):
@@ -185,6 +182,27 @@ class TunerNode(Node):
                 _destroy_parameter_client(self, target)
             self._busy.release()
 
+    def _request_config(self, msg: TunePID.Request) -> tuple[ModelConfig, str]:
+        """Return the description a request tunes: at its ``liquid_level`` or its ``volume``.
+
+        Returns (config, '') or (the node's config, the reason for a refusal).
+        """
+        config = self._model.config
+        for name in ('liquid_level', 'volume'):
+            if len(getattr(msg, name)) > 1:
+                return config, f'{name} must have 1 element or none, got {len(getattr(msg, name))}'
+        if msg.liquid_level and msg.volume:
+            return config, 'give liquid_level or volume, not both'
+        try:
+            if msg.liquid_level:
+                return at_liquid_level(self._model.description.config,
+                                       float(msg.liquid_level[0])), ''
+            if msg.volume:
+                return config_at_volume(config, float(msg.volume[0])), ''
+        except (DescriptionError, ValueError) as error:
+            return config, str(error)
+        return config, ''
+
     def _refuse(self, response: TunePID.Response, reason: str) -> TunePID.Response:
         response.message = f'refused: {reason}'
         self.get_logger().warning(response.message)
@@ -194,7 +212,8 @@ class TunerNode(Node):
              target: AsyncParameterClient | None,
              response: TunePID.Response) -> TunePID.Response:
         logger = self.get_logger()
-        logger.info(f'tuning: {request} at liquid_level {config.system.h_s:g} m')
+        logger.info(f'tuning: {request} at liquid_level {config.system.h_s:g} m (eta_c '
+                    f'{config.design.critical_angle:.4f} rad)')
 
         def progress(entry) -> None:
             self._progress.publish(TuneProgress(

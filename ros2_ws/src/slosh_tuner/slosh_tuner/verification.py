@@ -13,6 +13,13 @@ scenario: the plant step is sub-linear in the batch, so verifying 16 candidates 
 more than verifying one. The horizons are the cost: they are chosen to cover the forward
 arm motion (2 s) plus the settling of fast gains, and the backward return; the settling times
 the reports give are those within the horizon (inf if not settled by then).
+
+For the pour's end state (docs/OUTPOURING.md) the backward tilt may start from the pouring
+angle (``backward_start_angle``), beyond eta_c: the liquid is still at the rim there and
+leaves as the pour's last stream. There (8) holds from the first step at which
+``|eta| <= eta_c`` (the stream has stopped) on: liquid that leaves again after that would be
+a dribble and a spill; and (9) from the first step with ``|q_t| <= eta_c`` on, the tank
+never tilting beyond its start.
 """
 
 from __future__ import annotations
@@ -26,7 +33,7 @@ import numpy as np
 from slosh_controller.closed_loop import backward_tilt, forward_tilt, simulate_tilt
 from slosh_controller.closed_loop.scenarios import TiltScenario
 from slosh_controller.law import PidGains
-from slosh_model.constraints import ConstraintMargins
+from slosh_model.constraints import ConstraintMargins, max_abs_once_within
 from slosh_model.detuning import detuned_plant
 from slosh_model.parameters import ModelConfig
 from slosh_model.tank_reference import ShapingParameters, TankLoop, design_tilt_reference
@@ -48,6 +55,16 @@ class VerificationSettings:
     """Detuned plants a candidate must pass too, as relative (liquid level, viscosity, tank
     mass) offsets (:func:`slosh_model.detuning.detuned_plant`): the corner of the
     Monte Carlo's nominal detuning range that lowers the forward eta margin on all three."""
+    backward_start_angle: float | None = None
+    """rad: q_t at which the backward tilt starts (the pouring angle); None = -eta_c."""
+
+
+def with_backward_start(settings: VerificationSettings, angle: float | None
+                        ) -> VerificationSettings:
+    """Return ``settings`` whose backward tilt starts at q_t = ``angle`` (None: unchanged)."""
+    if angle is None:
+        return settings
+    return dataclasses.replace(settings, backward_start_angle=float(angle))
 
 
 @dataclass(frozen=True)
@@ -138,7 +155,7 @@ def verify_nonlinear(config: ModelConfig, f: np.ndarray,
     plants = (config.system, *(detuned_plant(config.system, *corner)
                                for corner in settings.robust_corners))
     scenarios = (forward_tilt(config, horizon=settings.forward_horizon),
-                 backward_tilt(config, horizon=settings.backward_horizon))
+                 _backward_scenario(config, settings))
     if shaping is None:
         return tuple(_scenario_report(config, f, plants, scenario, settings)
                      for scenario in scenarios)
@@ -156,23 +173,63 @@ def verify_nonlinear(config: ModelConfig, f: np.ndarray,
     return tuple(ScenarioReport.concatenate(parts) for parts in reports)
 
 
+def _backward_scenario(config: ModelConfig, settings: VerificationSettings) -> TiltScenario:
+    """Phase III from rest at the forward end pose, the tank at ``backward_start_angle``."""
+    scenario = backward_tilt(config, horizon=settings.backward_horizon)
+    if settings.backward_start_angle is None:
+        return scenario
+    q0 = np.array(scenario.q0, dtype=float)
+    q0[..., 2] = settings.backward_start_angle
+    return dataclasses.replace(scenario, q0=q0)
+
+
+def _beyond_the_rim(scenario: TiltScenario, critical_angle: float) -> bool:
+    """Tell whether the scenario starts with the liquid past the rim (|eta| > eta_c)."""
+    eta0 = np.asarray(scenario.q0, dtype=float)[..., 3] - np.asarray(scenario.q0)[..., 2]
+    return bool(np.any(np.abs(eta0) > critical_angle))
+
+
+def after_the_stream(eta: np.ndarray, q_t: np.ndarray, q_t0: float, critical_angle: float
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """Return the figures of (8) and (9) for a backward tilt that starts past the rim.
+
+    Per run (``eta``, ``q_t`` (runs, n)): max |eta| from the stream's stop (the first step
+    with |eta| <= eta_c) on, and max |q_t| from the first step with |q_t| <= eta_c on; a
+    tank that tilts beyond its start ``q_t0`` reports its max |q_t| (infeasible).
+    """
+    max_tank = max_abs_once_within(q_t, critical_angle)
+    overall = np.max(np.abs(q_t), axis=-1)
+    return (max_abs_once_within(eta, critical_angle),
+            np.where(overall > abs(q_t0), overall, max_tank))
+
+
 def _scenario_report(config: ModelConfig, f: np.ndarray, plants: tuple, scenario: TiltScenario,
                      settings: VerificationSettings) -> ScenarioReport:
     """Run one scenario for candidates ``f`` on every plant (one batch), report them."""
     # One batch: every candidate on every plant, plant-major per candidate.
     batch = np.repeat(f, len(plants), axis=0)
     gains = PidGains.from_paper(batch[:, 0], batch[:, 1], batch[:, 2])
+    eta_c = config.design.critical_angle
+    beyond = _beyond_the_rim(scenario, eta_c)
+    # From beyond the rim the bounds hold after the stream: every step is needed for that.
     result = simulate_tilt(gains, scenario, config=config, plant=plants * len(f),
-                           dt=settings.dt, record_every=settings.record_every)
+                           dt=settings.dt, record_every=1 if beyond else settings.record_every)
 
     def nominal(values: np.ndarray) -> np.ndarray:
         return np.asarray(values, dtype=float).reshape(len(f), len(plants),
                                                        *np.shape(values)[1:])[:, 0]
 
-    held = np.asarray(result.constraints_held).reshape(len(f), len(plants))
+    max_eta, max_tank = result.max_abs_eta, result.max_abs_tank_angle
+    held = np.asarray(result.constraints_held)
+    if beyond:
+        max_eta, max_tank = after_the_stream(result.eta, result.q[..., 2],
+                                             float(np.ravel(scenario.q0)[2]), eta_c)
+        held = ((max_eta <= eta_c) & (max_tank <= eta_c)
+                & np.all(result.torque_margin >= 0.0, axis=-1))
+    held = held.reshape(len(f), len(plants))
     return ScenarioReport(
-        scenario=scenario.name, max_abs_eta=nominal(result.max_abs_eta),
-        max_abs_tank_angle=nominal(result.max_abs_tank_angle),
+        scenario=scenario.name, max_abs_eta=nominal(max_eta),
+        max_abs_tank_angle=nominal(max_tank),
         max_abs_generalized_force=nominal(result.max_abs_generalized_force),
         settling_time=nominal(result.settling_time),
         critical_angle=config.design.critical_angle,

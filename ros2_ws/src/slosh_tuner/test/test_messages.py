@@ -43,6 +43,9 @@ def message(**fields) -> TunePID.Request:
     ({'max_imag': [-1.0]}, 'max_imag must be > 0'),
     ({'linear_model': 'rigid'}, 'linear_model'),
     ({'refine_evaluations': 10 ** 6}, 'refine_evaluations'),
+    ({'backward_start_angle': [-0.7, -0.6]}, 'backward_start_angle'),
+    ({'backward_start_angle': [0.7]}, 'backward_start_angle must lie in'),
+    ({'backward_start_angle': [math.nan]}, 'backward_start_angle'),
 ])
 def test_bad_requests_are_refused_with_the_field_named(fields, match):
     request, reason = request_from_msg(message(**fields))
@@ -54,13 +57,15 @@ def test_a_valid_request_translates_field_by_field():
         seed=7, max_evaluations=300, time_budget=2.0, lower_bounds=[-1.0, -0.5, -1.0],
         upper_bounds=[1.0, 0.5, 1.0], operating_point=[-0.3], max_imag=[5.0],
         torque_limits=[10.0, 20.0, 30.0], linear_model='full', strict=True,
-        skip_nonlinear_verification=True, refine_evaluations=8, skip_refinement=True))
+        skip_nonlinear_verification=True, refine_evaluations=8, skip_refinement=True,
+        backward_start_angle=[-0.75]))
     assert reason == ''
     assert request == TuneRequest(
         seed=7, max_evaluations=300, time_budget=2.0, lower_bounds=(-1.0, -0.5, -1.0),
         upper_bounds=(1.0, 0.5, 1.0), operating_point=-0.3, max_imag=5.0,
         torque_limits=(10.0, 20.0, 30.0), linear_model='full', strict=True,
-        skip_nonlinear_verification=True, refine_evaluations=8, skip_refinement=True)
+        skip_nonlinear_verification=True, refine_evaluations=8, skip_refinement=True,
+        backward_start_angle=-0.75)
     # Empty fields are the defaults; an empty linear_model is 'locked'.
     assert request_from_msg(message()) == (TuneRequest(), '')
 
@@ -96,6 +101,13 @@ def test_the_cli_builds_the_request_and_prints_the_table():
         1, 400, '/slosh_controller')
     assert request.skip_nonlinear_verification and list(request.lower_bounds) == [-1, -0.5, -1]
     assert list(request.operating_point) == [] and list(request.max_imag) == []
+    assert list(request.volume) == [] and list(request.backward_start_angle) == []
+    # The pour's end state.
+    end = make_request(build_parser().parse_args(['--volume', '2.2e-3',
+                                                  '--backward-start-angle', '-0.75']))
+    assert list(end.volume) == [2.2e-3] and list(end.backward_start_angle) == [-0.75]
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(['--volume', '2.2e-3', '--liquid-level', '0.1'])
 
     response = TunePID.Response()
     _blank(response)

@@ -224,6 +224,8 @@ BAD_REQUESTS = [
     ({'torque_limits': [1.0, math.inf, 1.0]}, 'torque_limits'),
     ({'max_imag': [math.nan]}, 'max_imag'),
     ({'apply_to': '/no_such_node'}, 'does not exist'),
+    ({'volume': [1.0]}, 'volume must lie in'),
+    ({'volume': [2e-3], 'liquid_level': [0.1]}, 'not both'),
 ]
 """Over the wire, one per kind of check; every rule is unit-tested in test_messages.py."""
 
