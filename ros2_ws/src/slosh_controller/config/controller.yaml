@@ -24,3 +24,9 @@ slosh_controller:
       backward: [-0.06, 0.4, 0.0] # the same, backward (delay < 0: a lead)
     state_queue_depth: 1          # /joint_states reader depth (read-only)
     executor: events              # 'events' | 'multi_threaded' (read-only)
+    volume_feedback: model        # 'model' | 'load_cell': a Pour goal's volume estimate
+    load_cell:
+      noise: 0.005                # load-cell sample sd / full-tank weight (the filter's)
+    pour:
+      flow_rate: 0.00014          # m^3/s, hold flow rate of a Pour goal with flow_rate 0
+      timeout: 30.0               # s of phase time, for a Pour goal with timeout 0

@@ -11,11 +11,13 @@ law the offline closed loop runs). Interfaces (docs/INTERFACES.md):
   read. pub ``/effort_controller/commands`` ``[tau1, tau2, tau3]`` N m, one per valid state,
   in its callback. pub ``~/status`` every ``status_decimation`` cycles (default 100; 1 for
   a recording), at the first cycle after stale state and from the watchdog while stale.
-  Action ``~/tilt``, feedback every ``feedback_period`` wall s. ``/diagnostics`` at 1 Hz.
+  Actions ``~/tilt`` and ``~/pour`` (``pour_server``, with the load cell), feedback every
+  ``feedback_period`` wall s. ``/diagnostics`` at 1 Hz.
 - Phase time is the state's stamp minus the phase's first stamp; the integral advances by the
   interval of the last two stamps, so lockstep repeats ``closed_loop.simulate_tilt``. A *late
   answer* is a cycle whose own cost (state taken to command sent) exceeded the state period.
-- The hot path allocates no numpy array and formats no log line. With no valid state for
+- The hot path allocates no numpy array (except a running pour's estimate) and formats no
+  log line. With no valid state for
   ``state_timeout`` wall s the node stops commanding, aborts a goal, reports ``state_stale``
   and resumes at the next valid state, whatever its stamp. A torque that is not finite or
   beyond the limits is never published. The post-set parameter callback swaps the settings
@@ -55,6 +57,7 @@ from slosh_common.ros_parameters import declare_parameters, parameter_changes
 from slosh_common.spin import events_executor, run_nodes
 from slosh_controller.law import ControlCycle
 from slosh_controller.parameters import PARAMETERS, ControllerSettings, validate
+from slosh_controller.pour_server import PourServer
 from slosh_controller.state_input import StateInput
 from slosh_controller.supervisor import TiltSupervisor
 from slosh_controller.tilt_server import TiltServer
@@ -115,6 +118,9 @@ class ControllerNode(Node):
                                  callback_group=control)
         self._tilt_server = TiltServer(self, self._supervisor, self._config,
                                        lambda: self._settings, lambda: self._stale)
+        self._pour_server = PourServer(self, self._supervisor, self._config,
+                                       lambda: self._settings, lambda: self._stale,
+                                       self._input, control, self._use_model)
         self.create_timer(WATCHDOG_PERIOD, self._on_watchdog, callback_group=control,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._command = Float64MultiArray(data=[0.0, 0.0, 0.0])
@@ -135,14 +141,16 @@ class ControllerNode(Node):
 
     # -- parameters --------------------------------------------------------------------------
     def _level_refusal(self) -> str:
-        """Refuse a new liquid_level during a Tilt goal (the reason, or '')."""
-        return 'a Tilt goal is running; set it between goals' if self._supervisor.busy else ''
+        """Refuse a new liquid_level during a Tilt or Pour goal (the reason, or '')."""
+        return 'a goal is running; set it between goals' if self._supervisor.busy else ''
 
     def _use_model(self, config: ModelConfig) -> None:
-        """Take a new liquid level: the law's m_p, l_p and the forward default -eta_c."""
+        """Take a new liquid level or, after a pour, the volume left: m_p, l_p, l_t, eta_c."""
         self._law.use_system(config.system)
         self._supervisor.config = self._tilt_server.config = self._config = config
-        self.get_logger().info(f'liquid_level set: {describe(self._model)}')
+        self._pour_server.config = config
+        self.get_logger().info(f'model: h_s = {config.system.h_s:.5g} m, eta_c = '
+                               f'{config.design.critical_angle:.5g} rad')
 
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         """Validate only (the proposed set merged over the current one)."""
@@ -188,7 +196,7 @@ class ControllerNode(Node):
         if state.period is not None and cost > state.period * 1e9:
             self._late += 1
         self._cycles += 1
-        self._supervisor.end_cycle(phase_time, state.q_bar[2], state.q_bar_dot[2])
+        self._supervisor.end_cycle(phase_time, state.q_bar, state.q_bar_dot, state.dt)
         if resumed or self._cycles % self._settings.status_decimation == 0:
             self._publish_status(stamp, phase_time)
         self._cycle_ns[self._cycles % CYCLE_WINDOW] = cost

@@ -25,6 +25,7 @@ import numpy as np
 from slosh_common.parameter_spec import ParameterSpec, check_all
 from slosh_controller.law import ANTIWINDUP_STRATEGIES, LawSettings, PidGains
 from slosh_model.parameters import ModelConfig, load_config
+from slosh_model.pour_design import DEFAULT_FLOW_RATE
 from slosh_model.tank_reference import (
     BACKWARD_SHAPING,
     FORWARD_SHAPING,
@@ -37,6 +38,7 @@ _DESIGN = load_config().design
 _F1, _F2, _F3 = _DESIGN.paper_gains
 
 EXECUTORS: tuple[str, ...] = ('events', 'multi_threaded')
+VOLUME_FEEDBACKS: tuple[str, ...] = ('model', 'load_cell')
 
 PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec('gains.p', float, float(_F1),
@@ -128,6 +130,22 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec('executor', str, 'events',
                   'Executor of the node process: the EventsExecutor (one thread) or a '
                   'two-thread MultiThreadedExecutor.', choices=EXECUTORS, read_only=True),
+    ParameterSpec('volume_feedback', str, 'model',
+                  "A Pour goal's volume estimate: 'model' (the flow model along the observed "
+                  "pendulum) or 'load_cell' (corrected by /slosh_plant_sim/load_cell). Live: "
+                  'next goal.', choices=VOLUME_FEEDBACKS),
+    ParameterSpec('load_cell.noise', float, 0.005,
+                  "Standard deviation of a load-cell sample as a fraction of the full tank's "
+                  "weight, the filter's measurement noise (volume_feedback = load_cell). "
+                  'Live: next goal.', unit='1', minimum=1e-6, maximum=1.0),
+    ParameterSpec('pour.flow_rate', float, DEFAULT_FLOW_RATE,
+                  "Hold flow rate of a Pour goal whose flow_rate is 0 (the profile rises to "
+                  'it, holds it, and cuts off). Live: next goal.', unit='m^3/s',
+                  minimum=1e-7, maximum=1e-2),
+    ParameterSpec('pour.timeout', float, 30.0,
+                  'Phase-time (plant s) limit of a Pour goal whose timeout is 0: the cut-off '
+                  'starts at the latest then. Live: next goal.', unit='s', minimum=1.0,
+                  maximum=3600.0),
 )
 """The controller's parameters (names of docs/INTERFACES.md plus the node's own)."""
 
@@ -163,6 +181,10 @@ class ControllerSettings:
     zvd_backward: tuple[float, float, float]
     state_queue_depth: int
     executor: str
+    volume_feedback: str
+    load_cell_noise: float
+    pour_flow_rate: float
+    pour_timeout: float
 
     @classmethod
     def from_values(cls, values: Mapping[str, Any]) -> ControllerSettings:
@@ -205,12 +227,21 @@ class ControllerSettings:
                            derivative_on_measurement=self.derivative_on_measurement)
 
 
+_PREFIXES = (('gains.', 'gain_'), ('zvd.', 'zvd_'), ('pour.', 'pour_'),
+             ('load_cell.', 'load_cell_'))
+
+
 def _field_name(parameter: str) -> str:
-    return parameter.replace('gains.', 'gain_').replace('zvd.', 'zvd_')
+    for dotted, field_prefix in _PREFIXES:
+        parameter = parameter.replace(dotted, field_prefix)
+    return parameter
 
 
 def _parameter_name(field_name: str) -> str:
-    return field_name.replace('gain_', 'gains.').replace('zvd_', 'zvd.')
+    for dotted, field_prefix in _PREFIXES:
+        if field_name.startswith(field_prefix):
+            return dotted + field_name[len(field_prefix):]
+    return field_name
 
 
 @lru_cache(maxsize=32)
@@ -266,5 +297,5 @@ def validate(changes: Mapping[str, Any], current: ControllerSettings,
     return ''
 
 
-__all__ = ['EXECUTORS', 'GAIN_NAMES', 'PARAMETERS', 'ControllerSettings', 'unstable_reason',
-           'validate']
+__all__ = ['EXECUTORS', 'GAIN_NAMES', 'PARAMETERS', 'VOLUME_FEEDBACKS', 'ControllerSettings',
+           'unstable_reason', 'validate']

@@ -20,6 +20,13 @@ after it. The supervisor owns what the law runs (:class:`~slosh_controller.law.C
   on (same references and integral term), so q_t keeps converging to the target.
 - Each cycle of a running job goes to its :class:`~slosh_controller.tilt_action.TiltPhase`
   (settle rule, timeout, in phase time); feedback every ``feedback_period`` wall s.
+- A Pour job arrives with its :class:`~slosh_controller.pour_action.PourPhase` designed (the
+  action side designs it). It starts like a tilt but keeps the integral term (the pour's
+  command is the increment over the forward tilt's settled state); the law's model follows
+  the estimated volume (every ``MODEL_REFRESH`` s); its cut-off replaces the
+  law's table (same phase time, integral kept). A cancel starts the cut-off; the job ends
+  when the flow has stopped, and ``on_volume`` then receives the estimated volume left (the
+  node switches its model to it). While a pour waits or runs, :attr:`pouring` is True.
 """
 
 from __future__ import annotations
@@ -33,10 +40,10 @@ from typing import Any, Protocol
 
 from slosh_controller.law import ControlCycle
 from slosh_controller.parameters import ControllerSettings
+from slosh_controller.pour_action import PourOutcome, PourPhase
 from slosh_controller.tilt_action import (
     TiltOutcome,
     TiltPhase,
-    TiltRequest,
     fast_hold_reference,
 )
 from slosh_model.parameters import ModelConfig
@@ -49,23 +56,29 @@ class Feedback(Protocol):
 
     def __call__(self, phase_time: float, tank_angle: float, tank_error: float,
                  max_abs_force: list[float]) -> None:
-        """Publish one feedback message."""
+        """Publish one feedback message (a Pour job's: poured, flow rate, tank angle)."""
+
+
+Outcome = TiltOutcome | PourOutcome
 
 
 @dataclass
 class Job:
-    """A checked Tilt goal: ``finish`` receives (status, outcome) once."""
+    """A checked Tilt goal, or a designed pour: ``finish`` receives (status, outcome) once."""
 
-    request: TiltRequest
+    request: Any
+    """TiltRequest, or the PourRequest of ``pour``."""
     label: str
-    finish_callback: Callable[[str, TiltOutcome], None]
+    finish_callback: Callable[[str, Outcome], None]
     feedback: Feedback
     key: Any = None
     """What the action side names the goal by (its goal handle)."""
     cancel_requested: bool = False
+    pour: PourPhase | None = None
+    """The designed pour phase of a Pour job."""
     done: bool = field(default=False, init=False)
 
-    def finish(self, status: str, outcome: TiltOutcome) -> None:
+    def finish(self, status: str, outcome: Outcome) -> None:
         """Hand the outcome over, once."""
         if not self.done:
             self.done = True
@@ -85,14 +98,17 @@ class TiltSupervisor:
     def __init__(self, law: ControlCycle, config: ModelConfig,
                  settings: Callable[[], ControllerSettings],
                  log: Callable[[str], None] = lambda message: None,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic,
+                 on_volume: Callable[[float], None] = lambda volume: None) -> None:
         self._law, self.config, self._settings = law, config, settings
-        self._log, self._clock = log, clock
+        self._log, self._clock, self.on_volume = log, clock, on_volume
+        """Receives the estimated volume left when a pour ends."""
+        self._grid = 1e-3
         self._lock = threading.Lock()
         self._pending: Job | None = None
         self.job: Job | None = None
         """The running job."""
-        self.phase: TiltPhase | None = None
+        self.phase: TiltPhase | PourPhase | None = None
         self._holding = False
         self._time_base_ns = 0
         self._last_feedback = -math.inf
@@ -101,6 +117,12 @@ class TiltSupervisor:
     def busy(self) -> bool:
         """True while a goal waits or runs."""
         return self._pending is not None or self.job is not None
+
+    @property
+    def pouring(self) -> bool:
+        """True while a Pour goal waits or runs."""
+        return any(job is not None and job.pour is not None
+                   for job in (self._pending, self.job))
 
     # -- action side -------------------------------------------------------------------------
     def submit(self, job: Job) -> None:
@@ -126,20 +148,27 @@ class TiltSupervisor:
             self._start_pending(stamp_ns, q_bar, period)
         job = self.job
         if job is not None and job.cancel_requested:
-            self._end(CANCELED, self.phase.outcome(False, 'canceled: holding the pose'))
+            if job.pour is not None:
+                job.pour.cancel()
+            else:
+                self._end(CANCELED, self.phase.outcome(False, 'canceled: holding the pose'))
         if self.job is None and not self._holding:
             self._law.start(fast_hold_reference(q_bar), 1.0, 0.0, reset=False)
             self._holding, self._time_base_ns = True, stamp_ns
         return (stamp_ns - self._time_base_ns) * 1e-9
 
-    def end_cycle(self, phase_time: float, tank_angle: float, tank_rate: float) -> None:
+    def end_cycle(self, phase_time: float, q_bar: tuple[float, float, float],
+                  q_bar_dot: tuple[float, float, float], dt: float) -> None:
         """Account the law's output of this cycle to the running job, if any."""
         phase = self.phase
         if phase is None:
             return
+        if isinstance(phase, PourPhase):
+            self._pour_cycle(phase, phase_time, q_bar, q_bar_dot, dt)
+            return
         law = self._law
         tank_error = float(law.tracking_error[2])
-        outcome = phase.update(phase_time, tank_angle, tank_rate, tank_error,
+        outcome = phase.update(phase_time, q_bar[2], q_bar_dot[2], tank_error,
                                law.demanded_force, law.saturated)
         if outcome is not None:
             self._end(SUCCEEDED if outcome.success else ABORTED, outcome)
@@ -149,6 +178,30 @@ class TiltSupervisor:
             self._last_feedback = now
             self.job.feedback(phase_time, phase.tank_angle, tank_error,
                               list(phase.max_abs_force))
+
+    def _pour_cycle(self, phase: PourPhase, phase_time: float,
+                    q_bar: tuple[float, float, float], q_bar_dot: tuple[float, float, float],
+                    dt: float) -> None:
+        outcome = phase.update(phase_time, q_bar, q_bar_dot, dt)
+        if phase.estimator.model_changed:  # the law's model follows the volume left
+            phase.estimator.model_changed = False
+            self._law.use_system(phase.estimator.coefficients)
+        if phase.reference_changed:
+            phase.reference_changed = False
+            reference = phase.reference()
+            self._law.start(reference, self._grid, reference.tank.horizon, reset=False)
+            self._log(f'{self.job.label}: cut-off at {phase_time:.3f} s, '
+                      f'{phase.estimator.poured:.6g} m^3 poured (estimate)'
+                      + (f': {phase.reason}' if phase.reason else ''))
+        if outcome is not None:
+            self._end(CANCELED if phase.canceled else
+                      SUCCEEDED if outcome.success else ABORTED, outcome)
+            return
+        now = self._clock()
+        if now - self._last_feedback >= self._settings().feedback_period:
+            self._last_feedback = now
+            estimator = phase.estimator
+            self.job.feedback(estimator.poured, estimator.flow_rate, phase.tank_angle)
 
     def abort(self, message: str) -> None:
         """End the running job (stale state); the next cycle captures a new hold."""
@@ -167,7 +220,15 @@ class TiltSupervisor:
             return
         if self.job is not None:
             self._end(ABORTED, self.phase.outcome(False, f'preempted by {job.label}'))
-        grid = round(period * 1e9) * 1e-9
+        grid = self._grid = round(period * 1e9) * 1e-9
+        if job.pour is not None:
+            reference = job.pour.reference()
+            self._law.start(reference, grid, reference.tank.horizon, reset=False)
+            self.job, self.phase, self._holding = job, job.pour, False
+            self._time_base_ns, self._last_feedback = stamp_ns, -math.inf
+            self._log(f'{job.label}: pour of {job.request.volume:.6g} m^3 at '
+                      f'{job.request.flow_rate:.4g} m^3/s started at stamp {stamp_ns} ns')
+            return
         s = self._settings()
         try:
             reference = job.request.start(q_bar, self.config, grid, s.tank_loop())
@@ -183,12 +244,14 @@ class TiltSupervisor:
         self._log(f'{job.label}: {job.request.name} tilt to q_t = {job.request.target:.4f} '
                   f'rad ({job.request.tank_reference} reference) started at stamp {stamp_ns} ns')
 
-    def _end(self, status: str, outcome: TiltOutcome) -> None:
-        """End the running job; after a success its law runs on as the hold."""
+    def _end(self, status: str, outcome: Outcome) -> None:
+        """End the running job; after a success (or any pour) its law runs on as the hold."""
         job = self.job
-        self._holding = status == SUCCEEDED
+        self._holding = status == SUCCEEDED or job.pour is not None
         self.job = self.phase = None
         self._log(f'{job.label} {status}: {outcome.message}')
+        if job.pour is not None:
+            self.on_volume(job.pour.estimator.remaining)
         job.finish(status, outcome)
 
 

@@ -71,6 +71,9 @@ class TiltServer:
             self._node.get_logger().warn(f'{label} aborted: invalid goal: {error}')
             goal_handle.abort()
             return _result(no_phase_outcome(f'invalid goal: {error}'))
+        if self._supervisor.pouring:
+            goal_handle.abort()
+            return _result(no_phase_outcome('a Pour goal is running: tilt after it ends'))
         if self._stale():
             goal_handle.abort()
             return _result(no_phase_outcome('no valid joint state within state_timeout: '

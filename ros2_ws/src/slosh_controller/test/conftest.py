@@ -66,7 +66,7 @@ class Loop:
         state = self.input
         phase_time = self.supervisor.begin_cycle(state.stamp_ns, state.q_bar, state.dt)
         assert self.law(state.q_bar, state.q_bar_dot, phase_time, state.dt)
-        self.supervisor.end_cycle(phase_time, state.q_bar[2], state.q_bar_dot[2])
+        self.supervisor.end_cycle(phase_time, state.q_bar, state.q_bar_dot, state.dt)
         u = joint_space.generalized_forces(np.array(self.law.effort))
         step = self.period * (1.0 + self.jitter * self.rng.uniform(-1.0, 1.0))
         step_ns = round(step * 1e9)
