@@ -54,6 +54,8 @@ class PourRun:
     """s from the start to the forward tilt's success."""
     pour_time: float
     """s of the Pour goal."""
+    cutoff_time: float
+    """s from the pour's start to its cut-off."""
     cycle_time: float
     """s from the start to the backward tilt's settling (inf if a goal failed)."""
     succeeded: bool
@@ -201,6 +203,7 @@ def _run(command: float, poured: float, phase: PourPhase | None, spilled: float,
                                             else 0.0),
                    spilled_tilting=spilled, dribbles=dribbles, peak_flow_rate=peak,
                    forward_time=forward, pour_time=marks.get('pour', math.inf) - forward,
+                   cutoff_time=phase.cutoff if phase is not None else math.inf,
                    cycle_time=settled, succeeded=succeeded, message=message,
                    t=series[:, 0], tank_angle=series[:, 1], liquid_angle=series[:, 2],
                    flow_rate=series[:, 3], volume=series[:, 4])
