@@ -40,7 +40,7 @@ DISCHARGE_RANGE = 0.10
 
 
 def settings(feedback: str) -> ControllerSettings:
-    """The controller's parameters of the bench (volume_feedback ``feedback``)."""
+    """Return the bench's controller parameters (volume_feedback ``feedback``)."""
     return ControllerSettings.from_values({**GAINS, 'tank_reference': 'zvd',
                                            'volume_feedback': feedback})
 
