@@ -24,7 +24,8 @@ instead: the gains and the reference's free parameters together, with the same n
 constraints and detuned corners; step 5 stays the paper's gains with the step.
 
 For the pour's end state (docs/OUTPOURING.md) the node tunes at a reduced volume (its
-``config`` then has the liquid parameters and eta_c at that volume) and the request's
+``config`` then has the liquid parameters and eta_c at that volume, the controller's
+:func:`slosh_controller.pour_action.config_at_volume`) and the request's
 ``backward_start_angle`` starts the backward tilt at the pouring angle, past eta_c, where
 (8) and (9) count from the stream's stop on (:mod:`slosh_tuner.verification`).
 
@@ -34,7 +35,6 @@ oscillates, and the nonlinear checks run even if ``skip_nonlinear_verification``
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -43,7 +43,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from slosh_controller.closed_loop.linear import LINEAR_MODELS
-from slosh_model.outpouring import critical_angle_at_volume, system_at_volume
 from slosh_model.parameters import ModelConfig, load_config
 from slosh_model.tank_reference import TANK_REFERENCES, ShapingParameters
 from slosh_tuner.evaluation import LinearEvaluation, evaluate_linear, make_problem
@@ -100,24 +99,6 @@ class TuneRequest:
     """'' = DEFAULT_TANK_REFERENCE, or one of TANK_REFERENCES."""
     backward_start_angle: float | None = None
     """rad: q_t at which the backward tilt starts (the pouring angle); None = -eta_c."""
-
-
-def config_at_volume(config: ModelConfig, volume: float) -> ModelConfig:
-    """``config`` with its liquid at volume V: m_p, l_p, the pivot and eta_c follow V.
-
-    docs/OUTPOURING.md: :func:`slosh_model.outpouring.system_at_volume` and
-    :func:`~slosh_model.outpouring.critical_angle_at_volume`; the robot's torque limits,
-    gains and paths stay.
-
-    Raises
-    ------
-    ValueError
-        If V is not in (0, R W h_t).
-    """
-    system = system_at_volume(config.system, volume)
-    eta_c = critical_angle_at_volume(config.system, config.design.critical_angle, volume)
-    return dataclasses.replace(config, system=system, design=dataclasses.replace(
-        config.design, critical_angle=eta_c))
 
 
 def initial_box(config: ModelConfig) -> tuple[np.ndarray, np.ndarray]:

@@ -46,11 +46,12 @@ from slosh_common.model_parameters import (
 from slosh_common.parameter_spec import ParameterSpec
 from slosh_common.ros_parameters import declare_parameters
 from slosh_common.spin import run_nodes
+from slosh_controller.pour_action import config_at_volume
 from slosh_model.description import DescriptionError, at_liquid_level
 from slosh_model.parameters import ModelConfig
 from slosh_msgs.msg import ConstraintReport, TuneProgress
 from slosh_msgs.srv import TunePID
-from slosh_tuner.design import Report, TuneRequest, check_request, config_at_volume
+from slosh_tuner.design import Report, TuneRequest, check_request
 from slosh_tuner.worker import TuneWorker
 
 NODE_NAME = 'slosh_tuner'

@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from slosh_controller.pour_action import config_at_volume
 from slosh_model.outpouring import critical_angle_at_volume, rest_volume, system_at_volume
 from slosh_model.parameters import load_config
-from slosh_tuner.design import TuneRequest, config_at_volume, tune
+from slosh_tuner.design import TuneRequest, tune
 from slosh_tuner.verification import VerificationSettings, after_the_stream, verify_nonlinear
 
 CONFIG = load_config()
