@@ -1,5 +1,6 @@
 # slosh: sloshing control in the tilting phases of pouring, on ROS 2 Jazzy.
-#   make demo   set up, then run the full simulated pour (with tuning)
+#   make demo   set up, then tune and pour 20 % (forward tilt, Pour, backward tilt); prints the
+#               pour error
 #   make test   set up, then lint and run every test (.ci/run: this on 3.12, a smoke set on others)
 #   make setup  venv (Python 3.12 preferred; SLOSH_PYTHON=3.11|3.12|3.13 chooses), pinned wheels,
 #               CMake fix, colcon build (idempotent, quick when unchanged)
