@@ -554,12 +554,18 @@ class Pour:
 
     def _critical_angle_after(self, window: Any, series: Any) -> float:
         """Return eta_c of a window: after phase II, at the volume left (docs/OUTPOURING.md)."""
-        from slosh_model.outpouring import critical_angle_at_volume
+        from slosh_model.outpouring import check_volume, critical_angle_at_volume
         config = self.description.config
         eta_c = float(config.design.critical_angle)
         if self.volume is None or window.name != 'backward' or not len(series.volume):
             return eta_c
-        return float(critical_angle_at_volume(config.system, eta_c, float(series.volume[-1])))
+        left = float(series.volume[-1])
+        try:
+            check_volume(left, config.system)
+        except ValueError as error:
+            step_line(f'the recorded volume is no volume ({error}): eta_c of the description')
+            return eta_c
+        return float(critical_angle_at_volume(config.system, eta_c, left))
 
     def _paper_gains(self) -> dict[str, Any] | None:
         process = self.paper_process

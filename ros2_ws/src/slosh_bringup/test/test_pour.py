@@ -39,6 +39,9 @@ TOPICS = ('/joint_states', '/effort_controller/commands', '/slosh_plant_sim/liqu
 CONTRACT_PHASE_KEYS = {'max_abs_eta', 'min_tank_angle', 'max_tank_angle',
                        'max_abs_generalized_force', 'settling_time', 'spilled'}
 EXPECTED_FIGURES = 21  # 10 per phase (Figs. 3-12 or 3-7, 10-14) and the overview
+OUTPOUR_FIGURES = EXPECTED_FIGURES + 1  # and outpour.png
+POUR_ERROR_GOAL = 0.02
+"""|pour error| of a model-only pour on the nominal plant (issue 15's table)."""
 POUR_TIMEOUT = 900.0
 
 
@@ -178,9 +181,29 @@ def _check_animation(out: Path, summary: dict, span: float) -> None:
     assert np.abs(first.astype(int) - middle).max() > 100, 'the animation does not move'
 
 
-def _check_summary(summary: dict, tuned: bool, eta_c: float = 0.404) -> None:
+def _check_outpour(summary: dict) -> None:
+    """Phase II by the plant's truth: the pour error within the goal, no dribble, no spill."""
+    out = summary['outpour']
+    assert out is not None and set(out) >= {
+        'commanded_volume', 'poured_volume', 'pour_error', 'duration', 'peak_flow_rate',
+        'dribbles', 'spilled_volume_tilting'}
+    assert out['commanded_volume'] == pytest.approx(0.2 * 2.744e-3)
+    assert abs(out['pour_error']) <= POUR_ERROR_GOAL, out
+    assert out['dribbles'] == 0 and out['spilled_volume_tilting'] == 0.0, out
+    assert out['flow_stopped'] and out['peak_flow_rate'] > 0.0 and out['duration'] > 0.0
+    assert summary['actions']['pour']['success'] is True, summary['actions']['pour']
+    # The backward tilt starts at the pouring angle, past eta_c, and holds (8) and (9)
+    # against eta_c at the volume left once the stream has stopped.
+    backward = summary['backward']
+    assert backward['min_tank_angle'] < -summary['eta_c']
+    assert backward['critical_angle'] > summary['eta_c']
+    assert backward['eta_margin'] >= 0.0 and backward['tank_margin'] >= 0.0
+
+
+def _check_summary(summary: dict, tuned: bool, eta_c: float = 0.404,
+                   outpour: bool = False) -> None:
     assert set(summary) >= {'gains', 'tuning', 'forward', 'backward', 'spilled',
-                            'constraints_held', 'paper_gains'}
+                            'constraints_held', 'paper_gains', 'outpour'}
     assert set(summary['gains']) == {'p', 'i', 'd'}
     if tuned:
         assert summary['tuning']['elapsed'] >= 0.0
@@ -194,13 +217,19 @@ def _check_summary(summary: dict, tuned: bool, eta_c: float = 0.404) -> None:
         assert [summary['gains'][k] for k in 'pid'] == pytest.approx(
             [float(v) for v in PAPER_PID])
     assert summary['eta_c'] == pytest.approx(eta_c)
+    if outpour:
+        _check_outpour(summary)
+    else:
+        assert summary['outpour'] is None
     for phase in ('forward', 'backward'):
         data = summary[phase]
         assert set(data) >= CONTRACT_PHASE_KEYS, phase
         assert len(data['max_abs_generalized_force']) == 3
-        assert data['spilled'] is False
-        assert 0.0 < data['max_abs_eta'] <= eta_c
-        assert -eta_c <= data['min_tank_angle'] <= data['max_tank_angle'] <= eta_c
+        assert data['spilled'] is False and data['spilled_volume'] == 0.0
+        assert data['constraints_held'] is True, phase
+        if phase == 'forward' or not outpour:
+            assert 0.0 < data['max_abs_eta'] <= eta_c
+            assert -eta_c <= data['min_tank_angle'] <= data['max_tank_angle'] <= eta_c
         assert all(u <= limit for u, limit in zip(data['max_abs_generalized_force'],
                                                   summary['torque_limits']))
         assert summary['actions'][phase]['success'] is True
@@ -213,12 +242,14 @@ def _check_summary(summary: dict, tuned: bool, eta_c: float = 0.404) -> None:
     assert paper['constraints_held'] is True
 
 
-def _check_run(out: Path, code: int, log: str, tuned: bool, eta_c: float = 0.404) -> dict:
+def _check_run(out: Path, code: int, log: str, tuned: bool, eta_c: float = 0.404,
+               outpour: bool = False) -> dict:
     assert code == 0, f'exit status {code}:\n{log[-4000:]}'
     summary = json.loads((out / 'summary.json').read_text())
-    _check_summary(summary, tuned, eta_c)
+    _check_summary(summary, tuned, eta_c, outpour)
     figures = sorted((out / 'figures').glob('*.png'))
-    assert len(figures) == EXPECTED_FIGURES, [f.name for f in figures]
+    assert len(figures) == (OUTPOUR_FIGURES if outpour else EXPECTED_FIGURES), [
+        f.name for f in figures]
     assert sorted(summary['figures']) == [f.name for f in figures]
     for figure in figures:
         _check_png(figure)
@@ -231,6 +262,7 @@ def _check_run(out: Path, code: int, log: str, tuned: bool, eta_c: float = 0.404
     for node in ('slosh_plant_sim', 'slosh_controller', 'slosh_tuner'):
         assert (out / 'logs' / f'{node}.log').is_file(), node
     assert 'verdict' in log and 'PASS' in log
+    assert bool(re.search(r'^pour error [+-]\d+\.\d+ %', log, re.MULTILINE)) == outpour
     assert not _port_files_of(_domain(log)), 'Fast DDS port files of the run remain'
     return summary
 
@@ -277,8 +309,8 @@ def test_pour_with_paper_gains(tmp_path: Path) -> None:
     start = time.monotonic()
     params = _params_file(tmp_path, **OTHER_GAINS)
     process = _start(_pour_argv(out, '--gains', *PAPER_PID, '--params-file', str(params),
-                                '--hold-time', SETTLING_HOLD, '--live', '--live-port', '0',
-                                '--tank-reference', 'step'),
+                                '--no-outpour', '--hold-time', SETTLING_HOLD, '--live',
+                                '--live-port', '0', '--tank-reference', 'step'),
                      tmp_path, token)
     live = _watch_live(process)
     code = _finish(process, token, POUR_TIMEOUT)
@@ -300,13 +332,16 @@ def test_pour_with_paper_gains(tmp_path: Path) -> None:
 
 
 def test_pour_with_tuning(tmp_path: Path) -> None:
+    """What `make demo` runs: tune, then pour 20 % (forward tilt, Pour, backward tilt)."""
     token = uuid.uuid4().hex
     out = tmp_path / 'run'
     process = _start(_pour_argv(out, '--seed', '1', '--no-animation'), tmp_path, token)
     code = _finish(process, token, POUR_TIMEOUT)
-    summary = _check_run(out, code, process.log_text(), tuned=True)
+    summary = _check_run(out, code, process.log_text(), tuned=True, outpour=True)
     assert summary['tuning']['applied'] is True
     assert summary['animation'] is None
+    print(f"pour of 20 %: error {100 * summary['outpour']['pour_error']:+.2f} %, cycle "
+          f"{summary['cycle_time']} s of plant time")
 
 
 def _start_until_forward_tilt(tmp_path: Path, token: str) -> ManagedProcess:
@@ -384,7 +419,8 @@ def test_realtime_pour_with_tilt_timeouts_fails_with_exit_1(tmp_path: Path) -> N
     out = tmp_path / 'run'
     params = _params_file(tmp_path, default_tilt_timeout='2.5')
     process = _start(_pour_argv(out, '--realtime', '--gains', *PAPER_PID, '--params-file',
-                                str(params), '--hold-time', '0.5'), tmp_path, token)
+                                str(params), '--no-outpour', '--hold-time', '0.5'), tmp_path,
+                     token)
     code = _finish(process, token, POUR_TIMEOUT)
     log = process.log_text()
     assert code == 1, f'exit status {code}:\n{log[-4000:]}'
@@ -427,8 +463,8 @@ def test_pour_of_the_second_system(tmp_path: Path) -> None:
     token = uuid.uuid4().hex
     out = tmp_path / 'run'
     process = _start(_pour_argv(out, '--model-file', 'compact_arm', '--seed', '1',
-                                  '--tune-max-evaluations', '800', '--hold-time', '1.0'), tmp_path,
-                     token)
+                                '--tune-max-evaluations', '800', '--no-outpour',
+                                '--hold-time', '1.0'), tmp_path, token)
     code = _finish(process, token, POUR_TIMEOUT)
     summary = _check_run(out, code, process.log_text(), tuned=True,
                          eta_c=description.config.design.critical_angle)
