@@ -135,17 +135,23 @@ class _Settings:
         values = {f.name: getattr(self, f.name) for f in fields(self)}
         for name, value in changes.items():
             if name in self.SPECS:
-                values[name] = self.SPECS[name].coerce(value)
+                values[settings_field(name)] = self.SPECS[name].coerce(value)
         return type(self)(**values)
+
+
+def settings_field(parameter: str) -> str:
+    """Name the settings field of a parameter: dots become underscores (``a.b`` -> ``a_b``)."""
+    return parameter.replace('.', '_')
 
 
 def settings_base(name: str, specs: Sequence[ParameterSpec]) -> type:
     """Make a frozen dataclass with one field per spec (its default), plus ``merged(changes)``.
 
     Subclass it to add derived properties; the field list is the table itself, so a new
-    :class:`ParameterSpec` row is a new settings field.
+    :class:`ParameterSpec` row is a new settings field (:func:`settings_field` names it).
     """
     by_name = {spec.name: spec for spec in specs}
     return make_dataclass(
-        name, [(spec.name, spec.type, field(default=spec.default)) for spec in specs],
+        name, [(settings_field(spec.name), spec.type, field(default=spec.default))
+               for spec in specs],
         bases=(_Settings,), namespace={'SPECS': by_name}, frozen=True)

@@ -27,11 +27,15 @@ from functools import lru_cache
 
 import numpy as np
 
+from slosh_model import kernels
 from slosh_model.kernels import (
     arm_tank_inverse_dynamics_kernel,
     forward_dynamics_kernel,
+    liquid_chain_row,
     plant_rk4_kernel,
+    volume_plant_rk4_kernel,
 )
+from slosh_model.outpouring import rest_volume
 from slosh_model.parameters import PouringSystem
 
 SEGMENT_MAP = np.array([[1.0, 0.0, 0.0, 0.0],
@@ -42,8 +46,6 @@ SEGMENT_MAP = np.array([[1.0, 0.0, 0.0, 0.0],
 
 SEGMENT_OFFSET = np.array([0.0, 0.0, -0.5 * np.pi, -0.5 * np.pi])
 """phi_0: the tank axis and the pendulum hang along -y when q_t = q_p = 0."""
-
-
 
 
 @dataclass(frozen=True)
@@ -112,6 +114,71 @@ def _build_coefficients(system: PouringSystem | tuple[PouringSystem, ...]) -> Ch
         viscous_coefficient=squeeze(np.array([s.c * s.l_p ** 2 for s in systems])),
     )
     return coefficients
+
+
+@dataclass(frozen=True)
+class VolumeCoefficients:
+    """The closed form with the liquid volume V as a state (docs/OUTPOURING.md).
+
+    Only the pendulum depends on V: ``dry`` holds P, g w and J of the links and the tank (the
+    pendulum's mass and damping set to 0), and ``liquid`` the constants from which the
+    kernels add the pendulum at V (columns of :mod:`slosh_model.kernels`, ``LINK_1`` ...).
+    A batch adds a leading axis to every field.
+    """
+
+    dry: ChainCoefficients
+    """P, g w, J of links 1, 2 and the tank; viscous coefficient 0."""
+    liquid: np.ndarray
+    """(..., LIQUID_SIZE): l1, l2, V0, m_p, l_p, l_t at V0, R, W, h_t, C_d, g, c."""
+
+    kernel_arguments: tuple[np.ndarray, ...] = dataclasses.field(init=False, repr=False)
+    """dry P, dry g w, J and ``liquid``, with an explicit plant axis, for the kernels."""
+
+    def __post_init__(self) -> None:
+        """Freeze ``liquid`` and lay the arrays out for the kernels once."""
+        liquid = self.liquid.reshape(-1, kernels.LIQUID_SIZE)
+        liquid.setflags(write=False)
+        object.__setattr__(self, 'kernel_arguments', self.dry.kernel_arguments[:3] + (liquid,))
+
+    def at_volume(self, volume: float) -> ChainCoefficients:
+        """Return the coefficients of one plant with its liquid at volume V (m^3)."""
+        dry_products, dry_gravity_torques, rotational_inertia, liquid = (
+            argument[0] for argument in self.kernel_arguments)
+        products, gravity_torques = np.empty((4, 4)), np.empty(4)
+        viscous = liquid_chain_row(float(volume), dry_products, dry_gravity_torques, liquid,
+                                   products, gravity_torques)
+        return ChainCoefficients(inertia_products=products, gravity_torques=gravity_torques,
+                                 rotational_inertia=rotational_inertia.copy(),
+                                 viscous_coefficient=np.array(viscous))
+
+
+VolumeSystemLike = PouringSystem | tuple[PouringSystem, ...] | VolumeCoefficients
+"""One parameter set (its liquid at the description's volume V0), a tuple for a batch, or
+their precomputed :class:`VolumeCoefficients`."""
+
+
+def _liquid_constants(s: PouringSystem) -> list[float]:
+    # The order of the LINK_1 ... DAMPING columns of slosh_model.kernels.
+    return [s.l1, s.l2, rest_volume(s), s.m_p, s.l_p, s.l_t, s.R, s.tank_depth, s.h_t,
+            s.discharge_coefficient, s.g, s.c]
+
+
+def volume_coefficients(system: VolumeSystemLike) -> VolumeCoefficients:
+    """Return the dry part and the liquid's constants of one plant, a tuple, or as given."""
+    if isinstance(system, VolumeCoefficients):
+        return system
+    return _build_volume_coefficients(system)
+
+
+@lru_cache(maxsize=64)
+def _build_volume_coefficients(
+        system: PouringSystem | tuple[PouringSystem, ...]) -> VolumeCoefficients:
+    systems = system if isinstance(system, tuple) else (system,)
+    dry = tuple(s.replace(m_p=0.0, c=0.0) for s in systems)
+    liquid = np.array([_liquid_constants(s) for s in systems])
+    batch = isinstance(system, tuple)
+    return VolumeCoefficients(dry=chain_coefficients(dry if batch else dry[0]),
+                              liquid=liquid if batch else liquid[0])
 
 
 def segment_angles(q: np.ndarray) -> np.ndarray:
@@ -341,3 +408,39 @@ def plant_step(x: np.ndarray, u: np.ndarray, dt: float, system: SystemLike, *,
     out = np.empty((count, 8))
     plant_rk4_kernel(x, u, float(dt), int(substeps), *k.kernel_arguments, out)
     return out.reshape(batch + (8,))
+
+
+def volume_plant_step(x: np.ndarray, u: np.ndarray, dt: float, system: VolumeSystemLike, *,
+                      substeps: int = 1, braked: bool = False) -> np.ndarray:
+    """Advance x = [q, dq, V] by ``dt`` with u held: compiled RK4 with the volume as a state.
+
+    D, C, G of eq. (1) are evaluated at every RK4 stage at (m_p, l_t, l_p)(V) and
+    ``dV/dt = -Q(V, q_p - q_t)`` (docs/OUTPOURING.md). With V at V0 and no outflow it is
+    :func:`plant_step` up to rounding. A state whose volume would leave (0, inf) comes back
+    NaN (an empty tank is outside the model).
+
+    Parameters
+    ----------
+    x : (..., 9) array — [q, dq, V], V in m^3.
+    u : (..., 3) array — generalized forces, N m.
+    dt : float, s.
+    system : VolumeSystemLike — V0 and the parameters at V0 (the description).
+    substeps : int, keyword-only — RK4 substeps of dt / substeps.
+    braked : bool, keyword-only — the actuated joints held (their rates in x must be 0):
+        :func:`braked_vector_field` at V, u ignored.
+
+    Returns
+    -------
+    (..., 9) array.
+    """
+    k = volume_coefficients(system)
+    batch = x.shape[:-1]
+    if u.shape[:-1] != batch:
+        batch = np.broadcast_shapes(batch, u.shape[:-1])
+        x, u = np.broadcast_to(x, batch + (9,)), np.broadcast_to(u, batch + (3,))
+    count = x.size // 9
+    x, u = x.reshape(count, 9), u.reshape(count, 3)
+    out = np.empty((count, 9))
+    volume_plant_rk4_kernel(x, u, float(dt), int(substeps), *k.kernel_arguments, bool(braked),
+                            out)
+    return out.reshape(batch + (9,))

@@ -6,6 +6,13 @@ building blocks of the batch kernels here and of the controller's compiled close
 Coefficient arrays are those of ``ChainCoefficients.kernel_arguments``: ``products`` P
 (M, 4, 4), ``gravity_torques`` g w (M, 4), ``rotational_inertia`` diag J (M, 4, 4) and
 ``viscous`` c l_p^2 (M,), with M = 1 (one plant for every state) or N. Inputs are trusted.
+
+Phase II (docs/OUTPOURING.md): the ``volume_*`` kernels integrate x = [q, dq, V] (9,). Only
+the pendulum depends on V, so P and g w are the dry part (links and tank, ``dry_products``,
+``dry_gravity_torques``) plus the pendulum's ``m_p a a^T`` and ``g m_p a`` with
+``a = (l1, l2, l_t(V), l_p(V))``, and the viscous coefficient is ``c l_p(V)^2``, rebuilt at
+every RK4 stage; ``liquid`` (M, LIQUID_SIZE) holds the constants, indexed as below
+(``VolumeCoefficients.kernel_arguments`` of :mod:`slosh_model.dynamics`).
 """
 
 from __future__ import annotations
@@ -14,6 +21,35 @@ import math
 
 import numpy as np
 from numba import njit
+
+from slosh_model.outpouring import liquid_segment, outflow_rate_scalar
+
+# Columns of the ``liquid`` array of the volume kernels.
+LINK_1 = 0
+"""l1, m."""
+LINK_2 = 1
+"""l2, m."""
+REST_VOLUME = 2
+"""V0 = R W h_s, m^3: the volume at which m_p, l_t, l_p are the description's."""
+REST_MASS = 3
+"""m_p at V0, kg."""
+REST_PENDULUM_LENGTH = 4
+"""l_p at V0, m."""
+REST_PIVOT = 5
+"""l_t at V0, m."""
+WALL_DISTANCE = 6
+"""R, m."""
+DEPTH = 7
+"""W (tank_depth), m."""
+RIM_HEIGHT = 8
+"""h_t, m."""
+DISCHARGE_COEFFICIENT = 9
+"""C_d."""
+GRAVITY = 10
+"""g, m/s^2."""
+DAMPING = 11
+"""c of the viscous torque (c l_p^2 is the coefficient), N s/m."""
+LIQUID_SIZE = 12
 
 
 @njit(cache=True)
@@ -97,6 +133,108 @@ def plant_rk4_kernel(x: np.ndarray, u: np.ndarray, dt: float, substeps: int,
         out[row] = x[row]
         plant_rk4_row(out[row], u[row], dt, substeps, products[m], gravity_torques[m],
                       rotational_inertia[m], viscous[m])
+
+
+@njit(cache=True)
+def liquid_chain_row(volume: float, dry_products: np.ndarray,
+                     dry_gravity_torques: np.ndarray, liquid: np.ndarray,
+                     products: np.ndarray, gravity_torques: np.ndarray) -> float:
+    """Write P and g w at the volume V into ``products`` (4, 4), ``gravity_torques`` (4,).
+
+    ``P = P_dry + m_p a a^T``, ``g w = g w_dry + g m_p a`` with ``a = (l1, l2, l_t, l_p)`` and
+    ``(m_p, l_t, l_p)`` of :func:`slosh_model.outpouring.liquid_segment` at V. Returns the
+    viscous coefficient ``c l_p^2``.
+    """
+    mass, pivot, length = liquid_segment(volume, liquid[REST_VOLUME], liquid[REST_MASS],
+                                         liquid[REST_PENDULUM_LENGTH], liquid[REST_PIVOT],
+                                         liquid[WALL_DISTANCE], liquid[DEPTH])
+    arm = (liquid[LINK_1], liquid[LINK_2], pivot, length)
+    for j in range(4):
+        gravity_torques[j] = dry_gravity_torques[j] + liquid[GRAVITY] * mass * arm[j]
+        for k in range(4):
+            products[j, k] = dry_products[j, k] + mass * arm[j] * arm[k]
+    return liquid[DAMPING] * length * length
+
+
+@njit(cache=True)
+def volume_derivative_row(trial: np.ndarray, u: np.ndarray, dry_products: np.ndarray,
+                          dry_gravity_torques: np.ndarray, rotational_inertia: np.ndarray,
+                          liquid: np.ndarray, braked: bool, products: np.ndarray,
+                          gravity_torques: np.ndarray, matrix: np.ndarray,
+                          out: np.ndarray) -> None:
+    """Write dx/dt of x = [q, dq, V] (9,) into ``out`` (9,); the other arrays are scratch.
+
+    ``dV/dt = -Q(V, q_p - q_t)`` (:func:`slosh_model.outpouring.outflow_rate_scalar`) and eq.
+    (1) at (m_p, l_t, l_p)(V). ``braked``: the actuated joints stand still (their rates in
+    ``trial`` must be 0) and only the liquid moves,
+    ``P_44 d2q_p = -c l_p^2 cos^2(q_t) dq_p - g w_4 sin(q_p)``.
+    """
+    volume = trial[8]
+    viscous = liquid_chain_row(volume, dry_products, dry_gravity_torques, liquid, products,
+                               gravity_torques)
+    out[8] = -outflow_rate_scalar(volume, trial[3] - trial[2], liquid[WALL_DISTANCE],
+                                  liquid[DEPTH], liquid[RIM_HEIGHT],
+                                  liquid[DISCHARGE_COEFFICIENT], liquid[GRAVITY])
+    if braked:
+        tank_cos = math.cos(trial[2])
+        out[:7] = 0.0
+        out[3] = trial[7]
+        out[7] = ((-viscous * tank_cos * tank_cos * (trial[7] - trial[6])
+                   - gravity_torques[3] * math.sin(trial[3])) / products[3, 3])
+        return
+    out[:4] = trial[4:8]
+    accelerations_row(trial[:4], trial[4:8], u, products, gravity_torques, rotational_inertia,
+                      viscous, matrix, out[4:8])
+
+
+@njit(cache=True)
+def volume_plant_rk4_row(state: np.ndarray, u: np.ndarray, dt: float, substeps: int,
+                         dry_products: np.ndarray, dry_gravity_torques: np.ndarray,
+                         rotational_inertia: np.ndarray, liquid: np.ndarray,
+                         braked: bool) -> None:
+    """Advance x = [q, dq, V] (9,) in place by classical RK4 over ``dt``, u held.
+
+    D, C, G and dV/dt are evaluated at every stage's volume (:func:`volume_derivative_row`).
+    A stage whose volume is not > 0 (an empty tank, outside the model) makes the whole state
+    NaN, for the caller's divergence check.
+    """
+    matrix = np.empty((4, 4))
+    products = np.empty((4, 4))
+    gravity_torques = np.empty(4)
+    stages = np.empty((4, 9))
+    trial = np.empty(9)
+    h = dt / substeps
+    for _ in range(substeps):
+        for stage in range(4):
+            if stage == 0:
+                trial[:] = state
+            else:
+                weight = h if stage == 3 else 0.5 * h
+                for index in range(9):
+                    trial[index] = state[index] + weight * stages[stage - 1, index]
+            if not trial[8] > 0.0:
+                state[:] = np.nan
+                return
+            volume_derivative_row(trial, u, dry_products, dry_gravity_torques,
+                                  rotational_inertia, liquid, braked, products,
+                                  gravity_torques, matrix, stages[stage])
+        for index in range(9):
+            state[index] += (h / 6.0) * (stages[0, index] + 2.0 * stages[1, index]
+                                         + 2.0 * stages[2, index] + stages[3, index])
+
+
+@njit(cache=True)
+def volume_plant_rk4_kernel(x: np.ndarray, u: np.ndarray, dt: float, substeps: int,
+                            dry_products: np.ndarray, dry_gravity_torques: np.ndarray,
+                            rotational_inertia: np.ndarray, liquid: np.ndarray, braked: bool,
+                            out: np.ndarray) -> None:
+    """RK4 of x = [q, dq, V] over ``dt`` with u held, for N states x (N, 9); into ``out``."""
+    shared = dry_products.shape[0] == 1
+    for row in range(x.shape[0]):
+        m = 0 if shared else row
+        out[row] = x[row]
+        volume_plant_rk4_row(out[row], u[row], dt, substeps, dry_products[m],
+                             dry_gravity_torques[m], rotational_inertia[m], liquid[m], braked)
 
 
 @njit(cache=True)

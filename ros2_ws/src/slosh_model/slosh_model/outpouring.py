@@ -42,9 +42,16 @@ def rim_surface_height(volume: float, abs_eta: float, wall_distance: float,
 @njit(cache=True)
 def head_over_rim(volume: float, eta: float, wall_distance: float, depth: float,
                   rim_height: float) -> float:
-    """Return h = max(0, s_lip - h_t) cos(eta), the head above the rim normal to the surface."""
+    """Return h = max(0, s_lip - h_t) cos(eta), the head above the rim normal to the surface.
+
+    The normal head falls to 0 as |eta| -> pi/2; past it (a tumbling tank, outside the weir
+    model) the head stays 0 instead of turning negative.
+    """
+    normal = math.cos(eta)
+    if normal <= 0.0:
+        return 0.0
     excess = rim_surface_height(volume, abs(eta), wall_distance, depth) - rim_height
-    return max(0.0, excess) * math.cos(eta)
+    return max(0.0, excess) * normal
 
 
 @njit(cache=True)

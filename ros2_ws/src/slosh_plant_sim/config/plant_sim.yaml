@@ -14,3 +14,6 @@ slosh_plant_sim:
     busy_wait: 0.0                # s of the sleep to each deadline spent spinning (read-only)
     initial_preset: section_iv    # 'section_iv' | 'rest' (read-only)
     model_file: ''                # shared YAML with Table I; '' = slosh_model's packaged file
+    load_cell.enabled: false      # publish ~/load_cell, the weight of tank plus liquid (read-only)
+    load_cell.noise: 0.005        # noise std as a fraction of the full-tank weight
+    load_cell.seed: 0             # seed of the load cell's noise (read-only)

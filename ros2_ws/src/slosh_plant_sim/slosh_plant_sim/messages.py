@@ -12,6 +12,7 @@ from typing import Any
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import WrenchStamped
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
@@ -53,6 +54,28 @@ def fill_liquid_state(msg: LiquidState, liquid: LiquidSample) -> LiquidState:
     msg.spilling = liquid.spilling
     msg.spill_episodes = liquid.spill_episodes
     msg.spill_duration = liquid.spill_duration
+    msg.volume = liquid.volume
+    msg.head = liquid.head
+    msg.outflow_rate = liquid.outflow_rate
+    msg.poured_volume = liquid.poured_volume
+    return msg
+
+
+LOAD_CELL_FRAME = 'load_cell'
+"""frame_id of ~/load_cell: the cell under the tank, its z axis along gravity (down)."""
+
+
+def load_cell_message() -> WrenchStamped:
+    """Make the WrenchStamped of ~/load_cell, to be filled by :func:`fill_load_cell`."""
+    msg = WrenchStamped()
+    msg.header.frame_id = LOAD_CELL_FRAME
+    return msg
+
+
+def fill_load_cell(msg: WrenchStamped, time: float, weight: float) -> WrenchStamped:
+    """Write a reading into ``msg``: stamp = plant time, force.z = the weight (N)."""
+    msg.header.stamp.sec, msg.header.stamp.nanosec = split_time(time)
+    msg.wrench.force.z = weight
     return msg
 
 

@@ -1,12 +1,14 @@
 """``/slosh_plant_sim``: the pouring system as a 1 kHz node that stands in for a robot driver.
 
 A thin adapter around :class:`slosh_plant_sim.plant.PlantSimulator`; its decisions live in
-plain modules (``realtime``, ``supervision``, ``messages``, ``loop_stats``). Topics, service
-and QoS are in docs/INTERFACES.md: it publishes
-``/joint_states`` (stamp = plant time; the liquid is never a joint), ``~/liquid_state`` every
-``liquid_state_decimation`` steps, ``/clock`` in lockstep and ``/diagnostics`` at 2 Hz, holds
-the latest valid ``/effort_controller/commands``, and serves ``~/reset``. State writers are
-``slosh_common.qos.STREAM_WRITER``, the command reader ``STREAM_READER``.
+plain modules (``realtime``, ``supervision``, ``messages``, ``state_topics``, ``load_cell``,
+``loop_stats``). Topics, service and QoS are in docs/INTERFACES.md: it publishes
+``/joint_states`` (stamp = plant time; the liquid is never a joint), ``~/load_cell`` with each
+of them when ``load_cell.enabled``, ``~/liquid_state`` (volume, head, outflow and poured
+volume included) every ``liquid_state_decimation`` steps, ``/clock`` in lockstep and
+``/diagnostics`` at 2 Hz, holds the latest valid ``/effort_controller/commands``, and serves
+``~/reset`` (state and liquid volume). State writers are ``slosh_common.qos.STREAM_WRITER``,
+the command reader ``STREAM_READER``.
 
 ``realtime``: a loop on absolute deadlines ``t0 + k dt`` owns the executor (the node's spin
 hook for ``run_nodes``). Between deadlines the executor runs callbacks, blocked in its wait,
@@ -42,8 +44,6 @@ from rclpy.clock import Clock, ClockType
 from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rosgraph_msgs.msg import Clock as ClockMsg
-from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from slosh_common.gc_policy import GcPolicy
@@ -52,18 +52,10 @@ from slosh_common.qos import STREAM_READER, STREAM_WRITER
 from slosh_common.ros_parameters import declare_parameters, parameter_changes
 from slosh_common.spin import SPIN_TIMEOUT, run_nodes, spin_until_shutdown
 from slosh_model.parameters import initial_state
-from slosh_msgs.msg import LiquidState
 from slosh_msgs.srv import ResetPlant
+from slosh_plant_sim.load_cell import LoadCell
 from slosh_plant_sim.loop_stats import LoopStats
-from slosh_plant_sim.messages import (
-    diagnostic_array,
-    diagnostic_values,
-    fill_clock,
-    fill_joint_state,
-    fill_liquid_state,
-    joint_state_message,
-    plant_condition,
-)
+from slosh_plant_sim.messages import diagnostic_array, diagnostic_values, plant_condition
 from slosh_plant_sim.parameters import PARAMETERS, PlantSimSettings, validate
 from slosh_plant_sim.plant import PlantSimulator, warm_up
 from slosh_plant_sim.realtime import (
@@ -72,6 +64,7 @@ from slosh_plant_sim.realtime import (
     set_fifo_priority,
     set_timer_slack,
 )
+from slosh_plant_sim.state_topics import StateTopics
 from slosh_plant_sim.supervision import (
     BrakeWatch,
     LockstepAction,
@@ -82,7 +75,7 @@ from slosh_plant_sim.supervision import (
 
 NODE_NAME = 'slosh_plant_sim'
 STATE_QOS = STREAM_WRITER
-"""/joint_states, ~/liquid_state and /clock: RELIABLE, KEEP_LAST 1000, VOLATILE."""
+"""/joint_states, ~/liquid_state, ~/load_cell and /clock: RELIABLE, KEEP_LAST 1000, VOLATILE."""
 COMMAND_QOS = STREAM_READER
 """/effort_controller/commands: BEST_EFFORT, KEEP_LAST 10, VOLATILE."""
 DIAGNOSTICS_PERIOD = 0.5
@@ -122,18 +115,16 @@ class PlantSimNode(Node):
         self._brakes = BrakeWatch()
         self._scheduling = 'lockstep (no loop)' if self._lockstep else 'starting'
         self._lockstep_timeout_steps = self._lockstep_republishes = 0
-        self._pending = self._plant.joint_sample()
-        self._pending_liquid = self._plant.liquid_sample()
+        self._sample(liquid=True)
         self._last_publish_wall = 0.0
         self._diagnostics_due = False
         self._schedule: DeadlineSchedule | None = None
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._post_set_parameters)
 
-        self._joint_pub = self.create_publisher(JointState, '/joint_states', STATE_QOS)
-        self._liquid_pub = self.create_publisher(LiquidState, '~/liquid_state', STATE_QOS)
-        self._clock_pub = (self.create_publisher(ClockMsg, '/clock', STATE_QOS)
-                           if self._lockstep else None)
+        self._topics = StateTopics(self, self._lockstep, LoadCell(
+            config.system, settings.load_cell_noise, settings.load_cell_seed)
+            if settings.load_cell_enabled else None, self._stats)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(Float64MultiArray, '/effort_controller/commands',
                                  self._on_command, COMMAND_QOS)
@@ -141,9 +132,6 @@ class PlantSimNode(Node):
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(DIAGNOSTICS_PERIOD, self._on_diagnostics_timer, clock=self._steady)
         self._lockstep_timer = self._create_lockstep_timer()
-        self._joint_msg = joint_state_message()
-        self._liquid_msg = LiquidState()
-        self._clock_msg = ClockMsg()
         self.get_logger().info(
             f'{settings.clock_mode} at {settings.rate:g} Hz, command_timeout '
             f'{settings.command_timeout:g} s, substeps {settings.substeps}, initial preset '
@@ -171,6 +159,8 @@ class PlantSimNode(Node):
             parameter_changes(parameters))
         self._plant.substeps = self._settings.substeps
         self._plant.command_timeout = self._settings.command_timeout
+        if self._topics.load_cell is not None:
+            self._topics.load_cell.noise = self._settings.load_cell_noise
         if self._schedule is not None:
             self._schedule.max_catch_up_ns = round(self._settings.max_catch_up * 1e9)
         if self._lockstep and self._settings.lockstep_timeout != old.lockstep_timeout:
@@ -212,19 +202,22 @@ class PlantSimNode(Node):
     def _on_reset(self, request: ResetPlant.Request,
                   response: ResetPlant.Response) -> ResetPlant.Response:
         try:
-            self._plant.reset(request.q, request.q_dot, config=self._model.config)
+            self._plant.reset(request.q, request.q_dot, config=self._model.config,
+                              volume=request.volume)
         except ValueError as error:
             response.success = False
             response.message = f'reset rejected: {error}; nothing changed'
             return response
+        if self._topics.load_cell is not None:
+            self._topics.load_cell.use(self._model.config.system)
         self._brakes.update(False)
-        self._pending = self._plant.joint_sample()
-        self._pending_liquid = self._plant.liquid_sample()
+        self._sample(liquid=True)
         if self._lockstep:
             self._publish_current()
         response.success = True
         response.message = (f'reset at t = {self._pending.time:.6f} s to q = '
-                            f'{np.round(self._plant.state[:4], 6).tolist()}')
+                            f'{np.round(self._plant.state[:4], 6).tolist()}, V = '
+                            f'{self._plant.volume:.6g} m^3')
         self.get_logger().info(response.message)
         return response
 
@@ -238,25 +231,22 @@ class PlantSimNode(Node):
         """One period under the held command; sample the new state, log a brake engagement."""
         plant = self._plant
         plant.step()
-        self._pending = plant.joint_sample()
-        self._pending_liquid = (plant.liquid_sample() if is_due(
-            plant.steps, self._settings.liquid_state_decimation) else None)
+        self._sample(is_due(plant.steps, self._settings.liquid_state_decimation))
         if self._brakes.update(plant.brake_engaged) == 'engaged':
             self.get_logger().warn(
                 f'no valid command for {plant.command_timeout:g} s (plant time): brakes '
                 f'engaged at t = {plant.time:.3f} s')
 
+    def _sample(self, liquid: bool) -> None:
+        """Take the plant's state to publish at the next deadline (the liquid's if ``liquid``)."""
+        plant = self._plant
+        self._pending = plant.joint_sample()
+        self._pending_volume = plant.volume
+        self._pending_liquid = plant.liquid_sample() if liquid else None
+
     def _publish_state(self) -> None:
-        """/joint_states of the pending sample first; lockstep: /clock; a due ~/liquid_state."""
-        begin = time.monotonic_ns()
-        self._joint_pub.publish(fill_joint_state(self._joint_msg, self._pending))
-        end = time.monotonic_ns()
-        self._stats.joint_publish.add(end - begin)
-        if self._clock_pub is not None:
-            self._clock_pub.publish(fill_clock(self._clock_msg, self._pending.time))
-            self._stats.clock_publish.add(time.monotonic_ns() - end)
-        if self._pending_liquid is not None:
-            self._liquid_pub.publish(fill_liquid_state(self._liquid_msg, self._pending_liquid))
+        """/joint_states of the pending sample first, then the other state topics."""
+        self._topics.publish(self._pending, self._pending_volume, self._pending_liquid)
 
     def _publish_current(self) -> None:
         """Lockstep: publish the current state and note when (for ``lockstep_timeout``)."""

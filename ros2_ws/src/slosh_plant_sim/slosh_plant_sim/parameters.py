@@ -83,6 +83,21 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         "Pouring-system description (YAML of slosh_model's schema, or a shipped name such as "
         "'compact_arm'); '' = the packaged Table I. See also liquid_level and model_id.",
         read_only=True),
+    ParameterSpec(
+        'load_cell.enabled', bool, False,
+        'Publish ~/load_cell (geometry_msgs/WrenchStamped) with every /joint_states: force.z is '
+        'the static weight of tank plus liquid along gravity, (m_t + rho V) g, plus noise '
+        '(the dynamic forces are neglected).',
+        read_only=True),
+    ParameterSpec(
+        'load_cell.noise', float, 0.005,
+        'Standard deviation of the load cell\'s Gaussian noise, as a fraction of the '
+        'full-tank weight (m_t + rho R W h_t) g.',
+        minimum=0.0, maximum=1.0),
+    ParameterSpec(
+        'load_cell.seed', int, 0,
+        'Seed of the load cell\'s noise generator (a run is reproducible).',
+        minimum=0, read_only=True),
 )
 """Every parameter of ``/slosh_plant_sim``, in declaration order."""
 

@@ -14,9 +14,14 @@ what a robot driver would be, minus the transport:
   ``dynamics.braked_vector_field``, so only the liquid moves. The reported effort is then the
   brake's holding torque, ``motor_torques(holding_forces(q, dq))``. The next valid command
   releases the brakes; the arm starts from rest under that command.
-- **Spill bookkeeping.** After every step, ``|eta| > eta_c`` (constraint (8)) is checked on the
-  new state; an entry into spilling counts one episode, and every step that ends spilling adds
-  ``dt`` to the spill duration.
+- **The liquid volume** (docs/OUTPOURING.md) is a state: the RK4 step integrates
+  ``x = [q, dq, V]`` with ``dV/dt = -Q(V, eta)`` and D, C, G at (m_p, l_t, l_p)(V)
+  (``dynamics.volume_plant_step``, braked or not). The poured volume is what left since the
+  last reset, ``V_reset - V``.
+- **Spill bookkeeping.** After every step, ``|eta| > eta_c(V)`` (constraint (8), eta_c
+  following the volume: ``outpouring.critical_angle_at_volume``) is checked on the new state;
+  an entry into spilling counts one episode, and every step that ends spilling adds ``dt`` to
+  the spill duration.
 - **Time.** Plant time is ``steps * dt`` (no accumulated rounding) and never goes back: a reset
   replaces the state and advances the time by one period without integrating, so every
   published stamp is strictly later than the one before.
@@ -35,8 +40,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from slosh_model import constraints, dynamics, integrator, joint_space
-from slosh_model.parameters import ModelConfig
+from slosh_model import constraints, dynamics, joint_space, outpouring
+from slosh_model.parameters import ModelConfig, PouringSystem
 
 JOINT_NAMES = ('arm_joint_1', 'arm_joint_2', 'tank_joint')
 """Physical joints of the robot, in command and JointState order. The liquid is not one."""
@@ -78,6 +83,14 @@ class LiquidSample:
     """Entries into spilling since start-up or the last reset."""
     spill_duration: float
     """Total time spent spilling since start-up or the last reset, s."""
+    volume: float
+    """V, m^3: the liquid in the tank."""
+    head: float
+    """m above the rim, perpendicular to the free surface (0: no outflow)."""
+    outflow_rate: float
+    """Q(V, eta), m^3/s."""
+    poured_volume: float
+    """m^3 that left since start-up or the last reset."""
 
 
 @dataclass(frozen=True)
@@ -128,6 +141,34 @@ def validate_command(data: Sequence[float] | np.ndarray,
     return tau, ''
 
 
+def validate_volume(values: Sequence[float] | np.ndarray, system: PouringSystem,
+                    step: float) -> float | None:
+    """Check a reset's volume: empty (None is returned: use the default) or one volume V.
+
+    Besides ``0 < V < R W h_t`` (:func:`slosh_model.outpouring.check_volume`), V must be at
+    least ``c h / rho`` for the RK4 step h: the liquid's damping rate ``c / m_p(V)`` grows
+    without bound as the tank empties, and beyond ``1/h`` (RK4 is stable to 2.78/h) the
+    explicit step would blow up.
+
+    Raises
+    ------
+    ValueError
+        Naming the rule and the value.
+    """
+    array = np.array(values, dtype=float).reshape(-1)
+    if array.size == 0:
+        return None
+    if array.size != 1:
+        raise ValueError(f'volume must be empty or have 1 element [V], got {array.size}')
+    volume = float(array[0])
+    outpouring.check_volume(volume, system)
+    least = system.c * step / system.liquid_density
+    if volume < least:
+        raise ValueError(f'volume must be at least c h / rho = {least:.3g} m^3 to be '
+                         f'integrated with steps of h = {step:g} s, got {volume!r}')
+    return volume
+
+
 def validate_state_vector(name: str, values: Sequence[float] | np.ndarray) -> np.ndarray | None:
     """Check a reset argument: empty (None is returned: use the default) or 4 finite numbers.
 
@@ -152,8 +193,8 @@ class PlantSimulator:
 
     Parameters
     ----------
-    config : ModelConfig — Table I (``config.system``) and eta_c
-        (``config.design.critical_angle``).
+    config : ModelConfig — Table I (``config.system``, its liquid volume ``R W h_s`` the initial
+        one) and eta_c (``config.design.critical_angle``, at that volume).
     dt : float, s — the fixed step (1 / rate).
     q0, q_dot0 : (4,) arrays — initial ``[q1, q2, q_t, q_p]`` (rad) and rates (rad/s); these
         are also what a reset with empty arrays restores.
@@ -166,8 +207,7 @@ class PlantSimulator:
                  substeps: int = 1, command_timeout: float = 0.05) -> None:
         if not (math.isfinite(dt) and dt > 0.0):
             raise ValueError(f'dt must be a finite number > 0, got {dt!r}')
-        self._coefficients = dynamics.chain_coefficients(config.system)
-        self._critical_angle = float(config.design.critical_angle)
+        self._use(config)
         self._drive_limits = drive_limits(config.design.torque_limits)
         self._diverged = 0
         self._dt = float(dt)
@@ -183,10 +223,18 @@ class PlantSimulator:
         self._brake_engagements = 0
         self._resets = 0
         self._last_rejection = ''
-        self._x = np.empty(8)
+        self._x = np.empty(9)
         self._command = np.zeros(3)
         self._generalized_command = np.zeros(3)
-        self._restart(self._default_q, self._default_q_dot)
+        self._restart(self._default_q, self._default_q_dot, self._rest_volume)
+
+    def _use(self, config: ModelConfig) -> None:
+        """Take the tank and liquid of ``config`` (its volume is the default of a reset)."""
+        self._system = config.system
+        self._coefficients = dynamics.volume_coefficients(config.system)
+        self._design_critical_angle = float(config.design.critical_angle)
+        self._rest_volume = outpouring.rest_volume(config.system)
+        self._critical_angle_volume = math.nan  # eta_c(V) is recomputed when V changes
 
     # -- configuration -----------------------------------------------------------------------
     @property
@@ -220,7 +268,12 @@ class PlantSimulator:
 
     @property
     def critical_angle(self) -> float:
-        """eta_c, rad."""
+        """eta_c(V) at the current volume, rad."""
+        volume = self._x[8]
+        if volume != self._critical_angle_volume:
+            self._critical_angle = outpouring.critical_angle_at_volume(
+                self._system, self._design_critical_angle, volume)
+            self._critical_angle_volume = volume
         return self._critical_angle
 
     # -- state -------------------------------------------------------------------------------
@@ -242,7 +295,17 @@ class PlantSimulator:
     @property
     def state(self) -> np.ndarray:
         """A copy of ``x = [q1, q2, q_t, q_p, dq1, dq2, dq_t, dq_p]``."""
-        return self._x.copy()
+        return self._x[:8].copy()
+
+    @property
+    def volume(self) -> float:
+        """V, m^3: the liquid in the tank."""
+        return float(self._x[8])
+
+    @property
+    def poured_volume(self) -> float:
+        """m^3 that left since start-up or the last reset."""
+        return self._reset_volume - float(self._x[8])
 
     @property
     def command(self) -> np.ndarray:
@@ -300,8 +363,9 @@ class PlantSimulator:
 
     def reset(self, q: Sequence[float] | np.ndarray | None = None,
               q_dot: Sequence[float] | np.ndarray | None = None,
-              config: ModelConfig | None = None) -> None:
-        """Set a new state; clear the brakes, the held command and the spill statistics.
+              config: ModelConfig | None = None,
+              volume: Sequence[float] | np.ndarray | None = None) -> None:
+        """Set a new state; clear the brakes, the held command, the spill and pour statistics.
 
         Plant time advances by one period (no integration), so it stays strictly monotonic.
 
@@ -312,6 +376,9 @@ class PlantSimulator:
         config : ModelConfig, optional — from now on, this tank and liquid (e.g. another
             ``liquid_level``: m_p, l_p and eta_c of
             :func:`slosh_model.description.at_liquid_level`).
+        volume : None, empty, or [V] — the liquid volume, m^3, in (0, R W h_t) and not below
+            :func:`validate_volume`'s least; None or empty restores the description's
+            ``R W h_s`` (of ``config`` when given).
 
         Raises
         ------
@@ -320,24 +387,29 @@ class PlantSimulator:
         """
         new_q = validate_state_vector('q', [] if q is None else q)
         new_q_dot = validate_state_vector('q_dot', [] if q_dot is None else q_dot)
+        new_volume = validate_volume([] if volume is None else volume,
+                                     self._system if config is None else config.system,
+                                     self._dt / self._substeps)
         if config is not None:
-            self._coefficients = dynamics.chain_coefficients(config.system)
-            self._critical_angle = float(config.design.critical_angle)
+            self._use(config)
         self._steps += 1
         self._resets += 1
         self._restart(self._default_q if new_q is None else new_q,
-                      self._default_q_dot if new_q_dot is None else new_q_dot)
+                      self._default_q_dot if new_q_dot is None else new_q_dot,
+                      self._rest_volume if new_volume is None else new_volume)
 
-    def _restart(self, q: np.ndarray, q_dot: np.ndarray) -> None:
+    def _restart(self, q: np.ndarray, q_dot: np.ndarray, volume: float) -> None:
         self._x[:4] = q
-        self._x[4:] = q_dot
+        self._x[4:8] = q_dot
+        self._x[8] = volume
+        self._reset_volume = volume
         self._command = np.zeros(3)
         self._generalized_command = np.zeros(3)
         self._has_command = False
         self._last_command_step = self._steps
         self._brake = False
         self._holding_torque = np.zeros(3)
-        self._spilling = bool(constraints.is_spilling(self._x[:4], self._critical_angle))
+        self._spilling = bool(constraints.is_spilling(self._x[:4], self.critical_angle))
         self._spill_episodes = 1 if self._spilling else 0
         self._spill_steps = 0
 
@@ -348,13 +420,9 @@ class PlantSimulator:
             self._brake = True
             self._brake_engagements += 1
             self._x[4:7] = 0.0
-        if self._brake:
-            stepped = integrator.rk4_step(dynamics.braked_vector_field, self.time, self._x,
-                                          self._generalized_command, self._dt,
-                                          self._coefficients, substeps=self._substeps)
-        else:
-            stepped = dynamics.plant_step(self._x, self._generalized_command, self._dt,
-                                          self._coefficients, substeps=self._substeps)
+        stepped = dynamics.volume_plant_step(self._x, self._generalized_command, self._dt,
+                                             self._coefficients, substeps=self._substeps,
+                                             braked=self._brake)
         if np.all(np.isfinite(stepped)):
             self._x = stepped
         else:
@@ -362,14 +430,14 @@ class PlantSimulator:
             # rate and brake, as a drive that faults would; counted as diverged steps.
             self._diverged += 1
             self._brake = True
-            self._x[4:] = 0.0
+            self._x[4:8] = 0.0
         if self._brake:
             # An ideal brake: the actuated joints stay exactly where they are.
             self._x[4:7] = 0.0
-            self._holding_torque = joint_space.motor_torques(
-                dynamics.holding_forces(self._x[:4], self._x[4:], self._coefficients))
+            self._holding_torque = joint_space.motor_torques(dynamics.holding_forces(
+                self._x[:4], self._x[4:8], self._coefficients.at_volume(self._x[8])))
         self._steps += 1
-        spilling = bool(constraints.is_spilling(self._x[:4], self._critical_angle))
+        spilling = bool(constraints.is_spilling(self._x[:4], self.critical_angle))
         if spilling:
             self._spill_steps += 1
             if not self._spilling:
@@ -383,22 +451,29 @@ class PlantSimulator:
         effort = self._holding_torque if self._brake else self._command
         return JointSample(time=self.time,
                            position=joint_space.joint_positions(x[:4]),
-                           velocity=joint_space.joint_positions(x[4:]),
+                           velocity=joint_space.joint_positions(x[4:8]),
                            effort=effort.copy())
 
     def liquid_sample(self) -> LiquidSample:
         """Ground truth of the liquid now."""
         q = self._x[:4]
+        volume = float(self._x[8])
+        eta = float(constraints.surface_tank_angle(q))
+        critical_angle = self.critical_angle
         return LiquidSample(
             time=self.time,
             liquid_angle=float(q[3]),
             liquid_rate=float(self._x[7]),
-            eta=float(constraints.surface_tank_angle(q)),
-            eta_margin=float(constraints.eta_margin(q, self._critical_angle)),
-            tank_margin=float(constraints.tank_margin(q, self._critical_angle)),
+            eta=eta,
+            eta_margin=float(constraints.eta_margin(q, critical_angle)),
+            tank_margin=float(constraints.tank_margin(q, critical_angle)),
             spilling=self._spilling,
             spill_episodes=self._spill_episodes,
             spill_duration=self._spill_steps * self._dt,
+            volume=volume,
+            head=outpouring.head(volume, eta, self._system),
+            outflow_rate=outpouring.outflow_rate(volume, eta, self._system),
+            poured_volume=self.poured_volume,
         )
 
 

@@ -15,7 +15,9 @@ from slosh_plant_sim.messages import (
     fill_clock,
     fill_joint_state,
     fill_liquid_state,
+    fill_load_cell,
     joint_state_message,
+    load_cell_message,
     plant_condition,
     split_time,
 )
@@ -53,11 +55,23 @@ def test_joint_state_carries_names_stamp_and_the_sample(plant):
 
 
 def test_liquid_state_copies_every_field(plant):
+    plant.reset(q=[1.0, -1.0, -0.6, 0.0], volume=[2.5e-3])  # past the onset: it pours
+    plant.step()
     liquid = plant.liquid_sample()
+    assert liquid.outflow_rate > 0.0 and liquid.poured_volume > 0.0
     msg = fill_liquid_state(LiquidState(), liquid)
     for name in ('liquid_angle', 'liquid_rate', 'eta', 'eta_margin', 'tank_margin',
-                 'spilling', 'spill_episodes', 'spill_duration'):
+                 'spilling', 'spill_episodes', 'spill_duration', 'volume', 'head',
+                 'outflow_rate', 'poured_volume'):
         assert getattr(msg, name) == getattr(liquid, name), name
+
+
+def test_load_cell_is_a_force_along_gravity_at_plant_time():
+    msg = load_cell_message()
+    assert fill_load_cell(msg, 1.25, 43.3) is msg
+    assert msg.header.frame_id == 'load_cell'
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (1, 250 * MS)
+    assert (msg.wrench.force.x, msg.wrench.force.y, msg.wrench.force.z) == (0.0, 0.0, 43.3)
 
 
 def test_clock_is_plant_time():

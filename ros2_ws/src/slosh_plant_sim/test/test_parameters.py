@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from slosh_common.parameter_spec import ParameterSpec
+from slosh_common.parameter_spec import ParameterSpec, settings_field
 from slosh_plant_sim.parameters import (
     PARAMETERS,
     SPECS,
@@ -22,6 +22,9 @@ def test_the_contract_parameters_are_declared_with_their_defaults():
     assert SPECS['rate'].default == 1000.0 and SPECS['rate'].type is float
     assert SPECS['substeps'].type is int and SPECS['substeps'].minimum == 1
     assert SPECS['command_timeout'].type is float
+    assert SPECS['load_cell.enabled'].default is False and SPECS['load_cell.enabled'].read_only
+    assert SPECS['load_cell.noise'].default == 0.005 and SPECS['load_cell.seed'].type is int
+    assert PlantSimSettings().merged({'load_cell.noise': 0}).load_cell_noise == 0.0
     for spec in PARAMETERS:
         assert spec.check(spec.default) == ''
         assert spec.description
@@ -30,7 +33,7 @@ def test_the_contract_parameters_are_declared_with_their_defaults():
 def test_settings_defaults_come_from_the_table():
     settings = PlantSimSettings()
     for spec in PARAMETERS:
-        assert getattr(settings, spec.name) == spec.default
+        assert getattr(settings, settings_field(spec.name)) == spec.default
     assert settings.dt == pytest.approx(1e-3)
 
 

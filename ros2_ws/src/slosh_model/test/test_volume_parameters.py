@@ -1,0 +1,112 @@
+"""The liquid's parameters follow the volume (docs/OUTPOURING.md), and so do D, C, G.
+
+By hand for Table I at V = 0.8 V0 (h_s = 0.112 m, rho = 1000 kg/m^3), and the kernel's
+coefficients at V (dry part plus the pendulum) against Pinocchio's recursive algorithms for
+the chain built from ``system_at_volume``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin  # pinned (requirements/): an ImportError fails the suite, never skips
+import pytest
+
+from slosh_model import dynamics, outpouring
+from slosh_model.parameters import critical_angle, load_config
+
+TOLERANCE = 1e-9
+"""Entries are O(30) kg m^2: this leaves 1e5 eps of margin (as test_pinocchio_reference)."""
+RELATIVE_MAP = np.array([[1.0, 0.0, 0.0, 0.0],
+                         [0.0, 1.0, 0.0, 0.0],
+                         [-1.0, -1.0, 1.0, 0.0],
+                         [0.0, 0.0, -1.0, 1.0]])
+"""A of Pinocchio's relative joint angles theta = A q."""
+
+
+@pytest.fixture(scope='module')
+def config():
+    return load_config()
+
+
+@pytest.mark.parametrize('fraction', [0.8, 0.3])
+def test_parameters_follow_the_volume(config, fraction):
+    """m_p = rho V, l_t = l_t0 + h_s0 - h_s, l_p = l_p0 f(h_s)/f(h_s0), tank CM fixed."""
+    s = config.system
+    volume = fraction * 2.744e-3
+    level = fraction * 0.14
+    at = outpouring.system_at_volume(s, volume)
+    assert at.h_s == pytest.approx(level, rel=1e-12)
+    assert at.m_p == pytest.approx(1000.0 * volume, rel=1e-12)
+    assert at.l_t == pytest.approx(0.033 + 0.14 - level, rel=1e-12)
+    assert at.l_t + at.l_ct == pytest.approx(0.033 + 0.113, rel=1e-12)
+
+    def eq2_length(h: float) -> float:
+        return 0.14 / (math.pi * math.tanh(math.pi * h / 0.14))
+
+    assert at.l_p == pytest.approx(0.0442 * eq2_length(level) / eq2_length(0.14), rel=1e-12)
+    assert at.l_p > s.l_p, 'a shallower liquid is a longer pendulum'
+
+
+def test_the_critical_angle_follows_the_volume(config):
+    """eta_c(V) = eq. (7) at h_s(V) + (0.404 - eq. (7) at 0.14): the design value at V0."""
+    s, design = config.system, config.design.critical_angle
+    assert design == 0.404
+    assert outpouring.critical_angle_at_volume(s, design, 2.744e-3) == pytest.approx(
+        0.404, abs=1e-15)
+    offset = 0.404 - math.atan(2.0 * (0.17 - 0.14) / 0.14)
+    expected = math.atan(2.0 * (0.17 - 0.112) / 0.14) + offset
+    assert outpouring.critical_angle_at_volume(s, design, 0.8 * 2.744e-3) == pytest.approx(
+        expected, rel=1e-12)
+    assert expected == pytest.approx(critical_angle(0.17, 0.112, 0.14) + offset, rel=1e-14)
+
+
+@pytest.mark.parametrize('fraction', [1.0, 0.8, 0.3])
+def test_dry_part_plus_pendulum_is_the_chain_at_the_volume(config, fraction):
+    """The kernel's P, g w, J, c l_p^2 at V equal chain_coefficients(system_at_volume(V))."""
+    s = config.system
+    volume = fraction * outpouring.rest_volume(s)
+    split = dynamics.volume_coefficients(s).at_volume(volume)
+    whole = dynamics.chain_coefficients(outpouring.system_at_volume(s, volume))
+    np.testing.assert_allclose(split.inertia_products, whole.inertia_products, rtol=1e-14,
+                               atol=1e-14)
+    np.testing.assert_allclose(split.gravity_torques, whole.gravity_torques, rtol=1e-14,
+                               atol=1e-13)
+    np.testing.assert_array_equal(split.rotational_inertia, whole.rotational_inertia)
+    assert float(split.viscous_coefficient) == pytest.approx(float(whole.viscous_coefficient),
+                                                             rel=1e-14)
+
+
+@pytest.mark.parametrize('fraction', [0.8, 0.15])
+def test_mass_coriolis_gravity_at_a_reduced_volume_match_pinocchio(config, pinocchio_chain,
+                                                                    random_states, rng,
+                                                                    fraction):
+    """At 0.8 V0 and 0.15 V0 (the pivot below the tank's CM, l_ct < 0): crba, rnea, aba."""
+    s = config.system
+    volume = fraction * outpouring.rest_volume(s)
+    reduced = outpouring.system_at_volume(s, volume)
+    coefficients = dynamics.volume_coefficients(s).at_volume(volume)
+    model = pinocchio_chain(reduced)
+    data = model.createData()
+    a = RELATIVE_MAP
+    q, q_dot = random_states(20, rate=4.0)
+    u = rng.uniform(-100.0, 100.0, (20, 3))
+    for qi, dqi, ui in zip(q, q_dot, u):
+        theta, theta_dot = a @ qi, a @ dqi
+        inertia = np.triu(pin.crba(model, data, theta))
+        inertia = inertia + np.triu(inertia, 1).T
+        gravity = pin.computeGeneralizedGravity(model, data, theta).copy()
+        nonlinear = pin.nonLinearEffects(model, data, theta, theta_dot).copy()
+        np.testing.assert_allclose(dynamics.mass_matrix(qi, coefficients), a.T @ inertia @ a,
+                                   rtol=0, atol=TOLERANCE)
+        np.testing.assert_allclose(dynamics.gravity_vector(qi, coefficients), a.T @ gravity,
+                                   rtol=0, atol=TOLERANCE)
+        np.testing.assert_allclose(dynamics.coriolis_matrix(qi, dqi, coefficients) @ dqi,
+                                   a.T @ (nonlinear - gravity), rtol=0, atol=TOLERANCE)
+        forces = np.append(ui, dynamics.viscous_torque(qi, dqi, coefficients))
+        theta_ddot = pin.aba(model, data, theta, theta_dot, np.linalg.solve(a.T, forces))
+        np.testing.assert_allclose(dynamics.forward_dynamics(qi, dqi, ui, coefficients),
+                                   np.linalg.solve(a, theta_ddot), rtol=TOLERANCE,
+                                   atol=TOLERANCE)
+    assert (reduced.l_ct < 0.0) is (fraction == 0.15)

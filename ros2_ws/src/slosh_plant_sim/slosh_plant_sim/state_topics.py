@@ -1,0 +1,74 @@
+"""The plant's state publishers, each with one preallocated message refilled per publication.
+
+``/joint_states`` first (its stamp is the plant time the others repeat), then ``/clock`` in
+lockstep, ``~/load_cell`` when a :class:`~slosh_plant_sim.load_cell.LoadCell` is given, and a
+due ``~/liquid_state``. QoS: ``slosh_common.qos.STREAM_WRITER`` for all of them.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+from geometry_msgs.msg import WrenchStamped
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+
+from slosh_common.qos import STREAM_WRITER
+from slosh_msgs.msg import LiquidState
+from slosh_plant_sim.load_cell import LoadCell
+from slosh_plant_sim.loop_stats import LoopStats
+from slosh_plant_sim.messages import (
+    fill_clock,
+    fill_joint_state,
+    fill_liquid_state,
+    fill_load_cell,
+    joint_state_message,
+    load_cell_message,
+)
+from slosh_plant_sim.plant import JointSample, LiquidSample
+
+
+class StateTopics:
+    """Publish one plant sample on every state topic of ``node``.
+
+    Parameters
+    ----------
+    node : Node — the plant's node (``~/`` names are its).
+    lockstep : bool — publish ``/clock`` too.
+    load_cell : LoadCell or None — publish ``~/load_cell`` with every joint state.
+    stats : LoopStats — where the publication costs are recorded.
+    """
+
+    def __init__(self, node: Node, lockstep: bool, load_cell: LoadCell | None,
+                 stats: LoopStats) -> None:
+        self.load_cell = load_cell
+        self._stats = stats
+        self._joint_pub = node.create_publisher(JointState, '/joint_states', STREAM_WRITER)
+        self._liquid_pub = node.create_publisher(LiquidState, '~/liquid_state', STREAM_WRITER)
+        self._clock_pub = (node.create_publisher(ClockMsg, '/clock', STREAM_WRITER)
+                           if lockstep else None)
+        self._load_cell_pub = (node.create_publisher(WrenchStamped, '~/load_cell', STREAM_WRITER)
+                               if load_cell is not None else None)
+        self._joint_msg = joint_state_message()
+        self._liquid_msg = LiquidState()
+        self._clock_msg = ClockMsg()
+        self._load_cell_msg = load_cell_message()
+
+    def publish(self, joint: JointSample, volume: float, liquid: LiquidSample | None) -> None:
+        """Publish ``joint`` (and the load cell's reading of ``volume``, m^3) and ``liquid``."""
+        begin = time.monotonic_ns()
+        self._joint_pub.publish(fill_joint_state(self._joint_msg, joint))
+        end = time.monotonic_ns()
+        self._stats.joint_publish.add(end - begin)
+        if self._clock_pub is not None:
+            self._clock_pub.publish(fill_clock(self._clock_msg, joint.time))
+            self._stats.clock_publish.add(time.monotonic_ns() - end)
+        if self._load_cell_pub is not None:
+            weight = self.load_cell.reading(volume)
+            if math.isfinite(weight):
+                self._load_cell_pub.publish(fill_load_cell(self._load_cell_msg, joint.time,
+                                                           weight))
+        if liquid is not None:
+            self._liquid_pub.publish(fill_liquid_state(self._liquid_msg, liquid))
