@@ -100,6 +100,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="m^3/s of the pour (0: the controller's pour.flow_rate)")
     parser.add_argument('--pour-timeout', type=float, default=0.0, metavar='S',
                         help="s of the Pour goal (0: the controller's pour.timeout)")
+    parser.add_argument('--load-cell', action='store_true',
+                        help="the plant's load cell on (load_cell.enabled) and the controller's "
+                             'pour estimate corrected by it (volume_feedback: load_cell)')
     parser.add_argument('--hold-time', type=float, default=3.0,
                         help='s of plant time at -eta_c between the tilts (--no-outpour)')
     mode = parser.add_mutually_exclusive_group()
@@ -300,7 +303,9 @@ class Pour:
                           or args.gains is not None)], name='paper_gains')
         self.processes = start_nodes(
             self.group, env, params_file,
-            extra_args={'slosh_plant_sim': ['-p', f'clock_mode:={args.clock_mode}', *model_args],
+            extra_args={'slosh_plant_sim': ['-p', f'clock_mode:={args.clock_mode}', *model_args,
+                                            *(['-p', 'load_cell.enabled:=true']
+                                              if args.load_cell else [])],
                         'slosh_controller': [*model_args, *self._controller_args()],
                         'slosh_tuner': model_args},
             overrides={'slosh_plant_sim': args.plant_executable,
@@ -313,13 +318,17 @@ class Pour:
     def _controller_args(self) -> list[str]:
         """In lockstep, the controller's state_timeout is the pour's stall timeout.
 
+        With ``--load-cell`` the controller's pour estimate uses the plant's load cell.
+
         A lockstep plant waits for every answer, so a wall-clock pause between two states
         (a loaded machine makes them) is no fault there; a plant that stops is caught by the
         stall check and the process watchdog. In realtime the parameter file's value stands.
         """
+        feedback = ['-p', 'volume_feedback:=load_cell'] if self.args.load_cell else []
         if self.args.clock_mode != 'lockstep':
-            return []
-        return ['-p', f'state_timeout:={float(min(self.args.stall_timeout, STATE_TIMEOUT_MAX))!r}']
+            return feedback
+        return ['-p', f'state_timeout:={float(min(self.args.stall_timeout, STATE_TIMEOUT_MAX))!r}',
+                *feedback]
 
     def connect(self) -> None:
         """Create the ROS session and wait until every node is reachable."""
@@ -519,6 +528,7 @@ class Pour:
             'mode': self.args.clock_mode,
             'seed': self.args.seed,
             'hold_time': None if outpour else self.args.hold_time,
+            'volume_feedback': 'load_cell' if self.args.load_cell else 'model',
             'cycle_time': _cycle_time(phases),
             'domain_id': self.domain_id,
             'params_file': str(self.params_file),

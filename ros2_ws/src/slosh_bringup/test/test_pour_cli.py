@@ -32,6 +32,7 @@ def test_lockstep_gives_the_controller_the_stall_timeout_as_state_timeout() -> N
     assert controller_args() == ['-p', 'state_timeout:=20.0']
     assert controller_args('--stall-timeout', '300') == ['-p', 'state_timeout:=60.0']
     assert controller_args('--realtime') == []
+    assert controller_args('--realtime', '--load-cell') == ['-p', 'volume_feedback:=load_cell']
 
 
 def test_the_commanded_volume_of_phase_two() -> None:
