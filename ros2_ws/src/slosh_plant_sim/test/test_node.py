@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
@@ -22,14 +23,17 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from slosh_common.spin import spin_for, spin_until
-from slosh_model import dynamics, joint_space
+from slosh_model import dynamics, joint_space, outpouring
 from slosh_model.parameters import initial_state, load_config
 from slosh_msgs.msg import LiquidState
 from slosh_msgs.srv import ResetPlant
+from slosh_plant_sim.load_cell import full_tank_weight, static_weight
 
 pytestmark = pytest.mark.ros
 
-SYSTEM = load_config().system
+CONFIG = load_config()
+SYSTEM = CONFIG.system
+V0 = outpouring.rest_volume(SYSTEM)
 JOINTS = ['arm_joint_1', 'arm_joint_2', 'tank_joint']
 LOCKSTEP = ['-p', 'clock_mode:=lockstep']
 
@@ -65,6 +69,9 @@ class Harness:
         node.create_subscription(LiquidState, '/slosh_plant_sim/liquid_state',
                                  self.liquid.append, reliable)
         node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
+        self.load_cell: list[WrenchStamped] = []
+        node.create_subscription(WrenchStamped, '/slosh_plant_sim/load_cell',
+                                 self.load_cell.append, reliable)
         self.clock: list[int] = []
         node.create_subscription(  # reliable and deep: the test checks every sample
             Clock, '/clock', lambda m: self.clock.append(m.clock.sec * 10**9 + m.clock.nanosec),
@@ -120,10 +127,12 @@ class Harness:
         self.spin_until(future.done, timeout, what)
         return future.result()
 
-    def reset(self, q: list[float], q_dot: list[float]) -> ResetPlant.Response:
+    def reset(self, q: list[float], q_dot: list[float],
+              volume: list[float] | None = None) -> ResetPlant.Response:
         self.spin_until(lambda: self.reset_client.wait_for_service(timeout_sec=0.0), 20.0,
                         'the reset service')
-        future = self.reset_client.call_async(ResetPlant.Request(q=q, q_dot=q_dot))
+        future = self.reset_client.call_async(
+            ResetPlant.Request(q=q, q_dot=q_dot, volume=volume or []))
         return self.call(future, 10.0, 'the reset response')
 
     def set_parameter(self, name: str, value: Any) -> Any:
@@ -382,3 +391,114 @@ def test_invalid_start_up_parameters_exit_with_a_reason(launch, wait_for):
     wait_for(lambda: not plant.running(), 20.0, 'the plant to refuse clock_mode:=turbo')
     assert plant.returncode == 2
     assert "'clock_mode' must be one of" in plant.log_text()
+
+
+def liquid_after(harness: Harness, after: int) -> list[LiquidState]:
+    """The liquid states received with a stamp later than ``after``, by stamp, once each."""
+    return sorted({stamp(m): m for m in harness.liquid if stamp(m) > after}.values(), key=stamp)
+
+
+def test_a_tilt_past_the_onset_pours_and_liquid_state_reports_it(launch, harness):
+    """Tank at q_t = -0.6 rad (eq. (7)'s onset is 0.405): V falls, poured rises, eta_c grows."""
+    plant = launch('slosh-plant-sim', ros_args=[
+        *LOCKSTEP, '-p', 'lockstep_timeout:=30.0', '-p', 'liquid_state_decimation:=1',
+        '-p', 'initial_preset:=rest'])
+    harness.wait_ready(plant)
+    q_rest, _ = initial_state('rest')
+    tilted = [q_rest[0], q_rest[1], -0.6, 0.0]
+    assert harness.reset(tilted, [0.0] * 4).success
+    harness.spin_until(lambda: harness.joint_states[-1].position[2] == -0.6 - q_rest[0]
+                       - q_rest[1], 10.0, 'the tilted state')
+    start = stamp(harness.joint_states[-1])
+    states = run_answering(harness, 400, lambda m: gravity_command(m.position))
+    harness.spin_until(lambda: harness.liquid and stamp(harness.liquid[-1]) >= stamp(states[-1]),
+                       10.0, 'the liquid states of the pour')
+    liquid = liquid_after(harness, start - 1)
+    assert len(liquid) > 50
+    volume = np.array([m.volume for m in liquid])
+    poured = np.array([m.poured_volume for m in liquid])
+    rate = np.array([m.outflow_rate for m in liquid])
+    assert np.all(np.isfinite(volume)) and np.all(np.isfinite(poured))
+    np.testing.assert_allclose(volume + poured, V0, rtol=0, atol=1e-15)
+    assert np.all(np.diff(volume) <= 0.0) and np.all(np.diff(poured) >= 0.0)
+    assert poured[-1] > 1e-3 * V0, 'the tilted tank should have poured'
+    assert np.all(rate > 0.0) and all(m.head > 0.0 for m in liquid)
+    # Consistent: the poured volume between two received states is the outflow's integral.
+    times = np.array([stamp(m) for m in liquid]) * 1e-9
+    trapezoid = np.sum(0.5 * (rate[1:] + rate[:-1]) * np.diff(times))
+    assert poured[-1] - poured[0] == pytest.approx(trapezoid, rel=0.02)
+    last = liquid[-1]
+    eta_c = outpouring.critical_angle_at_volume(SYSTEM, CONFIG.design.critical_angle,
+                                                last.volume)
+    assert eta_c > CONFIG.design.critical_angle
+    assert last.eta_margin == pytest.approx(eta_c - abs(last.eta), abs=1e-12)
+    assert last.tank_margin < 0.0 and last.spilling == (last.eta_margin < 0.0)
+
+
+def test_reset_takes_a_volume_and_refuses_a_bad_one(launch, harness):
+    plant = launch('slosh-plant-sim', ros_args=[*LOCKSTEP, '-p', 'lockstep_timeout:=0.1',
+                                                '-p', 'liquid_state_decimation:=1'])
+    harness.wait_ready(plant)
+    response = harness.reset([1.0, -1.0, 0.1, 0.05], [], [0.6 * V0])
+    assert response.success, response.message
+    after = harness.spin_until(
+        lambda: next((m for m in harness.liquid if m.volume == 0.6 * V0), None), 5.0,
+        'a liquid state at the requested volume')
+    assert after.poured_volume == 0.0
+    for volume, fragment in (([0.0], 'volume must lie in'), ([math.nan], 'volume must lie in'),
+                             ([-1e-3], 'volume must lie in'), ([1.0], 'volume must lie in'),
+                             ([1e-3, 1e-3], 'volume must be empty or have 1')):
+        response = harness.reset([0.0, 0.0, 0.0, 0.0], [], volume)
+        assert not response.success
+        assert fragment in response.message and 'nothing changed' in response.message
+    assert all(m.volume == 0.6 * V0 for m in liquid_after(harness, stamp(after)))
+    response = harness.reset([], [])
+    assert response.success, response.message
+    harness.spin_until(lambda: harness.liquid[-1].volume == V0, 5.0,
+                       "the description's volume after an empty reset")
+    # Diagnostics from after the last reset count two resets: the refused ones are not.
+    harness.wait_diagnostics('resets', lambda v: int(v) >= 2, 10.0, 'two resets counted')
+    assert harness.diagnostics['resets'] == '2'
+    assert plant.running()
+
+
+def test_the_load_cell_weighs_tank_and_liquid_when_enabled(launch, harness):
+    plant = launch('slosh-plant-sim', ros_args=[
+        *LOCKSTEP, '-p', 'lockstep_timeout:=30.0', '-p', 'load_cell.enabled:=true',
+        '-p', 'load_cell.noise:=0.0'])
+    harness.wait_ready(plant)
+    states = run_answering(harness, 100, lambda m: gravity_command(m.position))
+    harness.spin_until(lambda: harness.load_cell and stamp(harness.load_cell[-1])
+                       >= stamp(states[-1]), 10.0, 'the load cell readings')
+    topics = dict(harness.node.get_topic_names_and_types())
+    assert topics['/slosh_plant_sim/load_cell'] == ['geometry_msgs/msg/WrenchStamped']
+    state_stamps = {stamp(m) for m in harness.joint_states}
+    for reading in harness.load_cell:
+        assert stamp(reading) in state_stamps, 'published with a joint state, same stamp'
+        assert reading.header.frame_id == 'load_cell'
+        assert reading.wrench.force.z == static_weight(SYSTEM, V0)  # upright: nothing left
+    assert static_weight(SYSTEM, V0) == pytest.approx((1.68 + 2.744) * 9.81, rel=1e-12)
+    # A reset with a volume: the cell weighs the new contents.
+    assert harness.reset([], [], [0.5 * V0]).success
+    harness.spin_until(lambda: harness.load_cell[-1].wrench.force.z
+                       == static_weight(SYSTEM, 0.5 * V0), 5.0, 'the lighter tank')
+    # Noise: 0.5 % of the full-tank weight, from the seed; never NaN.
+    assert harness.set_parameter('load_cell.noise', 0.005).successful
+    assert not harness.set_parameter('load_cell.noise', -1.0).successful
+    seen = len(harness.load_cell)
+    run_answering(harness, 300, lambda m: gravity_command(m.position))
+    harness.spin_for(0.2)
+    noisy = np.array([m.wrench.force.z for m in harness.load_cell[seen + 5:]])
+    assert len(noisy) > 100 and np.all(np.isfinite(noisy))
+    spread = np.std(noisy - static_weight(SYSTEM, 0.5 * V0))
+    assert spread == pytest.approx(0.005 * full_tank_weight(SYSTEM), rel=0.3)
+
+
+def test_the_load_cell_is_silent_by_default(launch, harness):
+    plant = launch('slosh-plant-sim', ros_args=[*LOCKSTEP, '-p', 'lockstep_timeout:=30.0'])
+    harness.wait_ready(plant)
+    run_answering(harness, 100, lambda m: gravity_command(m.position))
+    harness.spin_for(0.3)
+    assert harness.node.count_publishers('/slosh_plant_sim/load_cell') == 0
+    assert harness.load_cell == []
+    assert harness.liquid, 'the plant publishes, only not the load cell'
