@@ -133,6 +133,13 @@ def diagnostic_array(hardware_id: str, values: dict[str, str], level: int, messa
     return array
 
 
+def plant_diagnostics(hardware_id: str, plant: PlantSimulator, stats: LoopStats,
+                      extra: dict[str, Any], stamp: Time) -> DiagnosticArray:
+    """Wrap :func:`diagnostic_values` at :func:`plant_condition`'s level: the /diagnostics."""
+    return diagnostic_array(hardware_id, diagnostic_values(plant, stats, extra),
+                            *plant_condition(plant, stats), stamp)
+
+
 def plant_condition(plant: PlantSimulator, stats: LoopStats) -> tuple[int, str]:
     """(DiagnosticStatus level, message): WARN while braked or once periods were missed."""
     if plant.brake_engaged:

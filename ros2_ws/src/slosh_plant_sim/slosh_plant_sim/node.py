@@ -4,11 +4,10 @@ A thin adapter around :class:`slosh_plant_sim.plant.PlantSimulator`; its decisio
 plain modules (``realtime``, ``supervision``, ``messages``, ``state_topics``, ``load_cell``,
 ``loop_stats``). Topics, service and QoS are in docs/INTERFACES.md: it publishes
 ``/joint_states`` (stamp = plant time; the liquid is never a joint), ``~/load_cell`` with each
-of them when ``load_cell.enabled``, ``~/liquid_state`` (volume, head, outflow and poured
-volume included) every ``liquid_state_decimation`` steps, ``/clock`` in lockstep and
-``/diagnostics`` at 2 Hz, holds the latest valid ``/effort_controller/commands``, and serves
-``~/reset`` (state and liquid volume). State writers are ``slosh_common.qos.STREAM_WRITER``,
-the command reader ``STREAM_READER``.
+when ``load_cell.enabled``, ``~/liquid_state`` (with the volume) every
+``liquid_state_decimation`` steps, ``/clock`` in lockstep and ``/diagnostics`` at 2 Hz, holds
+the latest valid ``/effort_controller/commands``, and serves ``~/reset`` (state, volume).
+State writers are ``slosh_common.qos.STREAM_WRITER``, the command reader ``STREAM_READER``.
 
 ``realtime``: a loop on absolute deadlines ``t0 + k dt`` owns the executor (the node's spin
 hook for ``run_nodes``). Between deadlines the executor runs callbacks, blocked in its wait,
@@ -53,9 +52,8 @@ from slosh_common.ros_parameters import declare_parameters, parameter_changes
 from slosh_common.spin import SPIN_TIMEOUT, run_nodes, spin_until_shutdown
 from slosh_model.parameters import initial_state
 from slosh_msgs.srv import ResetPlant
-from slosh_plant_sim.load_cell import LoadCell
 from slosh_plant_sim.loop_stats import LoopStats
-from slosh_plant_sim.messages import diagnostic_array, diagnostic_values, plant_condition
+from slosh_plant_sim.messages import plant_diagnostics
 from slosh_plant_sim.parameters import PARAMETERS, PlantSimSettings, validate
 from slosh_plant_sim.plant import PlantSimulator, warm_up
 from slosh_plant_sim.realtime import (
@@ -115,16 +113,14 @@ class PlantSimNode(Node):
         self._brakes = BrakeWatch()
         self._scheduling = 'lockstep (no loop)' if self._lockstep else 'starting'
         self._lockstep_timeout_steps = self._lockstep_republishes = 0
-        self._sample(liquid=True)
+        self._topics = StateTopics(self, settings, config.system, self._stats)
+        self._topics.sample(self._plant, liquid=True)
         self._last_publish_wall = 0.0
         self._diagnostics_due = False
         self._schedule: DeadlineSchedule | None = None
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._post_set_parameters)
 
-        self._topics = StateTopics(self, self._lockstep, LoadCell(
-            config.system, settings.load_cell_noise, settings.load_cell_seed)
-            if settings.load_cell_enabled else None, self._stats)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(Float64MultiArray, '/effort_controller/commands',
                                  self._on_command, COMMAND_QOS)
@@ -159,8 +155,7 @@ class PlantSimNode(Node):
             parameter_changes(parameters))
         self._plant.substeps = self._settings.substeps
         self._plant.command_timeout = self._settings.command_timeout
-        if self._topics.load_cell is not None:
-            self._topics.load_cell.noise = self._settings.load_cell_noise
+        self._topics.use(self._settings, self._plant.system)
         if self._schedule is not None:
             self._schedule.max_catch_up_ns = round(self._settings.max_catch_up * 1e9)
         if self._lockstep and self._settings.lockstep_timeout != old.lockstep_timeout:
@@ -208,14 +203,13 @@ class PlantSimNode(Node):
             response.success = False
             response.message = f'reset rejected: {error}; nothing changed'
             return response
-        if self._topics.load_cell is not None:
-            self._topics.load_cell.use(self._model.config.system)
+        self._topics.use(self._settings, self._plant.system)
         self._brakes.update(False)
-        self._sample(liquid=True)
+        self._topics.sample(self._plant, liquid=True)
         if self._lockstep:
             self._publish_current()
         response.success = True
-        response.message = (f'reset at t = {self._pending.time:.6f} s to q = '
+        response.message = (f'reset at t = {self._plant.time:.6f} s to q = '
                             f'{np.round(self._plant.state[:4], 6).tolist()}, V = '
                             f'{self._plant.volume:.6g} m^3')
         self.get_logger().info(response.message)
@@ -231,26 +225,15 @@ class PlantSimNode(Node):
         """One period under the held command; sample the new state, log a brake engagement."""
         plant = self._plant
         plant.step()
-        self._sample(is_due(plant.steps, self._settings.liquid_state_decimation))
+        self._topics.sample(plant, is_due(plant.steps, self._settings.liquid_state_decimation))
         if self._brakes.update(plant.brake_engaged) == 'engaged':
             self.get_logger().warn(
                 f'no valid command for {plant.command_timeout:g} s (plant time): brakes '
                 f'engaged at t = {plant.time:.3f} s')
 
-    def _sample(self, liquid: bool) -> None:
-        """Take the plant's state to publish at the next deadline (the liquid's if ``liquid``)."""
-        plant = self._plant
-        self._pending = plant.joint_sample()
-        self._pending_volume = plant.volume
-        self._pending_liquid = plant.liquid_sample() if liquid else None
-
-    def _publish_state(self) -> None:
-        """/joint_states of the pending sample first, then the other state topics."""
-        self._topics.publish(self._pending, self._pending_volume, self._pending_liquid)
-
     def _publish_current(self) -> None:
         """Lockstep: publish the current state and note when (for ``lockstep_timeout``)."""
-        self._publish_state()
+        self._topics.publish()
         self._last_publish_wall = time.monotonic()
 
     def _spin_realtime(self, executor: Executor) -> None:
@@ -276,7 +259,7 @@ class PlantSimNode(Node):
                                    f'max_catch_up): skipped {skipped} periods',
                                    throttle_duration_sec=1.0)
         stats.record_publication(now, deadline)
-        self._publish_state()
+        self._topics.publish()
         begin = time.monotonic_ns()
         self._step()
         stats.step_cost.add(time.monotonic_ns() - begin)
@@ -286,15 +269,12 @@ class PlantSimNode(Node):
             self._publish_diagnostics()
 
     def _publish_diagnostics(self) -> None:
-        values = diagnostic_values(self._plant, self._stats, {
+        self._diagnostics_pub.publish(plant_diagnostics(NODE_NAME, self._plant, self._stats, {
             'clock_mode': self._settings.clock_mode, 'scheduling': self._scheduling,
             'lockstep_timeout_steps': self._lockstep_timeout_steps,
             'lockstep_republishes': self._lockstep_republishes,
             'gc_collections': self._gc.collections,
-            'gc_max_us': f'{self._gc.max_ns / 1000:.1f}'})
-        self._diagnostics_pub.publish(diagnostic_array(
-            NODE_NAME, values, *plant_condition(self._plant, self._stats),
-            self.get_clock().now().to_msg()))
+            'gc_max_us': f'{self._gc.max_ns / 1000:.1f}'}, self.get_clock().now().to_msg()))
 
 
 def _spin_plant(executor: Executor, nodes: Sequence[PlantSimNode]) -> None:

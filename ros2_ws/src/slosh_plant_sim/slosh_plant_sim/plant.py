@@ -267,6 +267,11 @@ class PlantSimulator:
         return self._dt
 
     @property
+    def system(self) -> PouringSystem:
+        """The tank and liquid simulated (its volume V0 = R W h_s is a reset's default)."""
+        return self._system
+
+    @property
     def critical_angle(self) -> float:
         """eta_c(V) at the current volume, rad."""
         volume = self._x[8]

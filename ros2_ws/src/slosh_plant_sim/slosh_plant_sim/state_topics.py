@@ -1,8 +1,10 @@
 """The plant's state publishers, each with one preallocated message refilled per publication.
 
-``/joint_states`` first (its stamp is the plant time the others repeat), then ``/clock`` in
-lockstep, ``~/load_cell`` when a :class:`~slosh_plant_sim.load_cell.LoadCell` is given, and a
-due ``~/liquid_state``. QoS: ``slosh_common.qos.STREAM_WRITER`` for all of them.
+:meth:`StateTopics.sample` takes the plant's state after a step; :meth:`StateTopics.publish`
+sends it at the next deadline: ``/joint_states`` first (its stamp is the plant time the others
+repeat), then ``/clock`` in lockstep, ``~/load_cell`` when ``load_cell.enabled`` (a
+:class:`~slosh_plant_sim.load_cell.LoadCell` reading of the sampled volume), and a due
+``~/liquid_state``. QoS: ``slosh_common.qos.STREAM_WRITER`` for all of them.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
 from slosh_common.qos import STREAM_WRITER
+from slosh_model.parameters import PouringSystem
 from slosh_msgs.msg import LiquidState
 from slosh_plant_sim.load_cell import LoadCell
 from slosh_plant_sim.loop_stats import LoopStats
@@ -27,22 +30,26 @@ from slosh_plant_sim.messages import (
     joint_state_message,
     load_cell_message,
 )
-from slosh_plant_sim.plant import JointSample, LiquidSample
+from slosh_plant_sim.parameters import PlantSimSettings
+from slosh_plant_sim.plant import PlantSimulator
 
 
 class StateTopics:
-    """Publish one plant sample on every state topic of ``node``.
+    """Publish the plant's sampled state on every state topic of ``node``.
 
     Parameters
     ----------
     node : Node — the plant's node (``~/`` names are its).
-    lockstep : bool — publish ``/clock`` too.
-    load_cell : LoadCell or None — publish ``~/load_cell`` with every joint state.
+    settings : PlantSimSettings — ``clock_mode`` (lockstep: ``/clock`` too) and ``load_cell.*``.
+    system : PouringSystem — the tank and liquid the load cell weighs.
     stats : LoopStats — where the publication costs are recorded.
     """
 
-    def __init__(self, node: Node, lockstep: bool, load_cell: LoadCell | None,
+    def __init__(self, node: Node, settings: PlantSimSettings, system: PouringSystem,
                  stats: LoopStats) -> None:
+        lockstep = settings.clock_mode == 'lockstep'
+        load_cell = (LoadCell(system, settings.load_cell_noise, settings.load_cell_seed)
+                     if settings.load_cell_enabled else None)
         self.load_cell = load_cell
         self._stats = stats
         self._joint_pub = node.create_publisher(JointState, '/joint_states', STREAM_WRITER)
@@ -56,8 +63,21 @@ class StateTopics:
         self._clock_msg = ClockMsg()
         self._load_cell_msg = load_cell_message()
 
-    def publish(self, joint: JointSample, volume: float, liquid: LiquidSample | None) -> None:
-        """Publish ``joint`` (and the load cell's reading of ``volume``, m^3) and ``liquid``."""
+    def use(self, settings: PlantSimSettings, system: PouringSystem) -> None:
+        """Take new ``load_cell.noise`` and the tank and liquid to weigh (after a reset)."""
+        if self.load_cell is not None:
+            self.load_cell.use(system)
+            self.load_cell.noise = settings.load_cell_noise
+
+    def sample(self, plant: PlantSimulator, liquid: bool) -> None:
+        """Take the plant's state to publish next (its liquid state too if ``liquid``)."""
+        self._joint = plant.joint_sample()
+        self._volume = plant.volume
+        self._liquid = plant.liquid_sample() if liquid else None
+
+    def publish(self) -> None:
+        """Publish the last sample: the joint state, then the other topics."""
+        joint, liquid = self._joint, self._liquid
         begin = time.monotonic_ns()
         self._joint_pub.publish(fill_joint_state(self._joint_msg, joint))
         end = time.monotonic_ns()
@@ -66,7 +86,7 @@ class StateTopics:
             self._clock_pub.publish(fill_clock(self._clock_msg, joint.time))
             self._stats.clock_publish.add(time.monotonic_ns() - end)
         if self._load_cell_pub is not None:
-            weight = self.load_cell.reading(volume)
+            weight = self.load_cell.reading(self._volume)
             if math.isfinite(weight):
                 self._load_cell_pub.publish(fill_load_cell(self._load_cell_msg, joint.time,
                                                            weight))
