@@ -17,6 +17,11 @@ Lockstep (``--lockstep-duration``, 0 = skip): the plant steps only when the subs
 answers; prints steps/s and the plant's own per-step cost of publishing /joint_states and
 /clock.
 
+Step cost (``--step-cost-steps``, 0 = skip; no ROS): the compiled RK4 step of today's
+8-state ``dynamics.plant_step`` (the baseline) beside the 9-state ``volume_plant_step`` (the
+volume as a state, issue 15) and ``PlantSimulator.step`` upright, pouring and braked, as
+ratios to the baseline of the same run.
+
 Goals (issue 13): plant period p99 <= 1.05 ms, max <= 2 ms when nothing else runs. This prints
 figures; it is not a test. Every process runs on loopback in its own ROS domain; processes
 and Fast DDS shm files are cleaned up.
@@ -26,17 +31,20 @@ Usage::
     source env.sh
     python bench/bench_plant_sim.py                              # 60 s each + 10 s lockstep
     python bench/bench_plant_sim.py --duration 10 --plant-param realtime_priority:=10
+    python bench/bench_plant_sim.py --duration 0                 # the step cost alone
 """
 
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import os
 import shutil
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -310,7 +318,66 @@ def _print_lockstep(data: dict, duration: float) -> None:
           f"p99 {cost['clock_publish_p99']} us")
 
 
+def _median_cost_us(call: Callable[[], object], steps: int, rounds: int = 7) -> float:
+    """Median over ``rounds`` of the mean cost of ``call`` over ``steps`` calls, us."""
+    gc.disable()
+    try:
+        costs = []
+        for _ in range(rounds):
+            begin = time.perf_counter_ns()
+            for _ in range(steps):
+                call()
+            costs.append((time.perf_counter_ns() - begin) / steps / 1e3)
+    finally:
+        gc.enable()
+    return float(np.median(costs))
+
+
+def _print_step_cost(steps: int) -> None:
+    """Print the plant step's cost (no ROS) as ratios to the 8-state compiled RK4 step."""
+    from slosh_model import dynamics, joint_space, outpouring
+    from slosh_model.parameters import initial_state, load_config
+    from slosh_plant_sim.plant import PlantSimulator
+
+    config = load_config()
+    q0, q_dot0 = initial_state('rest', config)
+    x8 = np.concatenate([q0, q_dot0])
+    x9 = np.append(x8, outpouring.rest_volume(config.system))
+    chain = dynamics.chain_coefficients(config.system)
+    volume = dynamics.volume_coefficients(config.system)
+    u = np.zeros(3)
+
+    def plant(q_t: float, braked: bool) -> Callable[[], None]:
+        q = q0.copy()
+        q[2] = q_t
+        simulator = PlantSimulator(config, 1e-3, q, q_dot0,
+                                   command_timeout=1e-3 if braked else 1e6)
+        simulator.set_command(joint_space.motor_torques(
+            dynamics.gravity_vector(q, config.system)[:3]))
+        for _ in range(10):
+            simulator.step()
+        return simulator.step
+
+    cases = [('8-state plant_step (baseline)', lambda: dynamics.plant_step(x8, u, 1e-3, chain)),
+             ('9-state volume_plant_step', lambda: dynamics.volume_plant_step(x9, u, 1e-3,
+                                                                              volume)),
+             ('PlantSimulator.step upright', plant(0.0, False)),
+             ('PlantSimulator.step pouring', plant(-0.6, False)),
+             ('PlantSimulator.step braked, pouring', plant(-0.6, True))]
+    for _, call in cases:  # compile and warm up
+        call()
+    costs = [(label, _median_cost_us(call, steps)) for label, call in cases]
+    base = costs[0][1]
+    print(f'step cost, median of 7 x {steps} calls (no ROS):')
+    for label, cost in costs:
+        print(f'  {label:<38}{cost:>8.2f} us  {cost / base:>6.2f} x baseline')
+
+
 def _main(args: argparse.Namespace) -> int:
+    if args.step_cost_steps > 0:
+        _print_step_cost(args.step_cost_steps)
+    if args.duration <= 0:
+        return 0
     plant_exe = shutil.which('slosh-plant-sim')
     if plant_exe is None:
         print('slosh-plant-sim is not on PATH: run `make setup` and `source env.sh`',
@@ -340,7 +407,9 @@ def _main(args: argparse.Namespace) -> int:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--duration', type=float, default=60.0,
-                        help='measured seconds of each realtime run')
+                        help='measured seconds of each realtime run (0 = skip the ROS runs)')
+    parser.add_argument('--step-cost-steps', type=int, default=20000,
+                        help='calls per round of the step-cost figures (0 = skip)')
     parser.add_argument('--lockstep-duration', type=float, default=10.0,
                         help='measured seconds of lockstep (0 = skip)')
     parser.add_argument('--rate', type=float, default=1000.0, help='loop rate, Hz')

@@ -235,6 +235,14 @@ class PlantSimulator:
         self._design_critical_angle = float(config.design.critical_angle)
         self._rest_volume = outpouring.rest_volume(config.system)
         self._critical_angle_volume = math.nan  # eta_c(V) is recomputed when V changes
+        self._chain_volume = math.nan  # and so are the braked plant's coefficients
+
+    def _coefficients_at_volume(self) -> dynamics.ChainCoefficients:
+        """D, C, G's coefficients at the current volume (for the brake's holding torque)."""
+        if self._x[8] != self._chain_volume:
+            self._chain_volume = float(self._x[8])
+            self._chain = self._coefficients.at_volume(self._chain_volume)
+        return self._chain
 
     # -- configuration -----------------------------------------------------------------------
     @property
@@ -440,7 +448,7 @@ class PlantSimulator:
             # An ideal brake: the actuated joints stay exactly where they are.
             self._x[4:7] = 0.0
             self._holding_torque = joint_space.motor_torques(dynamics.holding_forces(
-                self._x[:4], self._x[4:8], self._coefficients.at_volume(self._x[8])))
+                self._x[:4], self._x[4:8], self._coefficients_at_volume()))
         self._steps += 1
         spilling = bool(constraints.is_spilling(self._x[:4], self.critical_angle))
         if spilling:
