@@ -277,6 +277,8 @@ def _loop_figures(data: dict) -> dict:
         'scheduling': end.get('scheduling', '?'), 'cpu': data['cpu'],
         'p50': float(end['period_p50_us']) / 1e3, 'p99': float(end['period_p99_us']) / 1e3,
         'max': float(end['period_max_us']) / 1e3,
+        'step_p50': float(end.get('step_cost_p50_us', 'nan')),
+        'step_p99': float(end.get('step_cost_p99_us', 'nan')),
         'late': delta('late_periods'), 'missed': delta('missed_periods'),
         'periods': delta('period_count'),
         'receipt_p99': float(np.percentile(receipt_ms, 99)) if receipt_ms.size else np.nan,
@@ -299,6 +301,8 @@ def _print_realtime(baseline: dict, plant: dict, args: argparse.Namespace) -> No
               f"{f['max']:>8.3f}{f['late']:>7}{f['missed']:>7}{f['periods']:>9}"
               f"{f['cpu']:>6.0%}   "
               f"{f['receipt_p99']:>8.3f} / {f['receipt_max']:<11.3f}{f['lost']:>5}")
+    print(f"plant step cost (its own histogram): p50 {plant['step_p50']:.1f} us, p99 "
+          f"{plant['step_p99']:.1f} us")
     verdict = ('meets' if plant['p99'] <= GOAL_P99_MS and plant['max'] <= GOAL_MAX_MS
                else 'MISSES')
     print(f"ratio plant/baseline: p99 {plant['p99'] / baseline['p99']:.3f}, max "
