@@ -192,6 +192,8 @@ class PourPhase:
     """s of phase time at which the cut-off started (inf: not yet)."""
     reason: str = ''
     """Why the cut-off started early ('' = the volume was reached)."""
+    end: float = math.nan
+    """q_t at which the cut-off stops, rad: below the onset of what it leaves."""
     canceled: bool = False
     flow_end: float = 0.0
     phase_time: float = 0.0
@@ -202,7 +204,7 @@ class PourPhase:
 
     def reference(self) -> PhaseReference:
         """Build the law's references now: the arm held, the tank on the designed command."""
-        t, command, rate = self.plan.command(self.cutoff)
+        t, command, rate = self.plan.command(self.cutoff, self.end)
         end = self.cutoff + self.plan.cutoff_length if math.isfinite(self.cutoff) else math.inf
         if math.isfinite(self.cutoff):  # the table needs to reach the motion's rest only
             keep = t <= end + 0.1
@@ -222,11 +224,13 @@ class PourPhase:
                 self.start_cutoff(phase_time, f'timed out after {self.request.timeout:g} s')
             elif phase_time >= self._next_check - 1e-9:
                 self._next_check = phase_time + TAIL_PERIOD
+                left = estimator.remaining - (self.request.volume - estimator.poured)
+                end = self.plan.end_angle_for(left)
                 tail = self.plan.tail(phase_time, estimator.remaining,
-                                      estimator.discharge_scale)
+                                      estimator.discharge_scale, end)
                 if estimator.poured + tail >= self.request.volume - (
                         0.5 * TAIL_PERIOD * estimator.flow_rate):
-                    self.start_cutoff(phase_time)
+                    self.start_cutoff(phase_time, end=end)
             return None
         motion_end = self.cutoff + self.plan.cutoff_length
         stopped = estimator.flow_rate <= FLOW_STOPPED
@@ -234,11 +238,16 @@ class PourPhase:
             return self.outcome()
         return None
 
-    def start_cutoff(self, phase_time: float, reason: str = '') -> None:
-        """Turn back now (once): the next cycle runs the cut-off's command."""
+    def start_cutoff(self, phase_time: float, reason: str = '',
+                     end: float | None = None) -> None:
+        """Turn back now (once) to ``end``: the next cycle runs the cut-off's command.
+
+        ``end`` defaults to below the onset of the volume left now (an early cut-off).
+        """
         if math.isfinite(self.cutoff):
             return
         self.cutoff, self.reason = phase_time, reason
+        self.end = self.plan.end_angle_for(self.estimator.remaining) if end is None else end
         self.reference_changed = True
 
     def cancel(self) -> None:

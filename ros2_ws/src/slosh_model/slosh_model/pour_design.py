@@ -194,7 +194,11 @@ class PourPlan:
     @property
     def end_angle(self) -> float:
         """q_t where the cut-off stops: the remaining volume's onset angle less the margin."""
-        return -(onset_angle(self.volume - self.pour_volume, self.system) - self.profile.margin)
+        return self.end_angle_for(self.volume - self.pour_volume)
+
+    def end_angle_for(self, volume: float) -> float:
+        """q_t of a cut-off that leaves ``volume`` m^3: its onset angle less the margin."""
+        return -(onset_angle(volume, self.system) - self.profile.margin)
 
     def hold_motion(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Unshaped rise-and-hold motion q_t, rate, acceleration at t (held past the grid)."""
