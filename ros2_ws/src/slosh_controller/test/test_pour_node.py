@@ -1,0 +1,106 @@
+"""The Pour action of the controller node, with real processes over DDS on loopback (#15).
+
+Bad goals are refused with their reason and nothing moves: the plant runs in lockstep, so
+every plant state is one the controller answered, and the tank must stay where the hold
+keeps it. A Pour goal sent while a Tilt goal runs is refused and leaves the tilt alone.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import pytest
+from rclpy.action import ActionClient
+from rclpy.experimental import EventsExecutor
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+from slosh_common.spin import spin_for, spin_until
+from slosh_model import joint_space
+from slosh_model.outpouring import rest_volume
+from slosh_model.parameters import load_config
+from slosh_msgs.action import Pour, Tilt
+
+pytestmark = pytest.mark.ros
+
+CONFIG = load_config()
+V0 = rest_volume(CONFIG.system)
+LOCKSTEP = ['-p', 'clock_mode:=lockstep']
+FAST = ['-p', 'settle_tolerance:=0.05', '-p', 'settle_dwell:=0.1', '-p', 'state_timeout:=1.0']
+
+
+class PourHarness:
+    """A test node with Tilt and Pour clients and the plant's joint states."""
+
+    def __init__(self, node: Any) -> None:
+        self.node = node
+        self.executor = EventsExecutor(context=node.context)
+        self.executor.add_node(node)
+        self.tank_angles: list[float] = []
+        node.create_subscription(
+            JointState, '/joint_states',
+            lambda m: self.tank_angles.append(
+                float(joint_space.generalized_arm_tank(np.array(m.position))[2])),
+            QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+        self.tilt = ActionClient(node, Tilt, '/slosh_controller/tilt')
+        self.pour = ActionClient(node, Pour, '/slosh_controller/pour')
+
+    def spin_until(self, predicate: Callable[[], Any], timeout: float, what: str) -> Any:
+        return spin_until(self.executor, predicate, timeout, what)
+
+    def send(self, client: ActionClient, goal: Any) -> Any:
+        future = client.send_goal_async(goal)
+        self.spin_until(future.done, 10.0, 'the goal response')
+        handle = future.result()
+        assert handle.accepted
+        return handle
+
+    def result(self, handle: Any, timeout: float) -> Any:
+        future = handle.get_result_async()
+        self.spin_until(future.done, timeout, 'the result')
+        return future.result().result
+
+
+@pytest.fixture
+def harness(ros_node: Callable[..., Any]) -> PourHarness:
+    return PourHarness(ros_node('pour_test'))
+
+
+def test_bad_pour_goals_are_refused_and_nothing_moves(launch, harness):
+    plant = launch('slosh-plant-sim', name='plant', ros_args=LOCKSTEP)
+    controller = launch('slosh-controller', name='controller', ros_args=FAST)
+    harness.spin_until(lambda: not controller.running() or (
+        harness.pour.server_is_ready() and harness.tilt.server_is_ready()
+        and len(harness.tank_angles) > 50), 30.0, 'the controller and plant states')
+    assert controller.running(), controller.log_text()
+    before = harness.tank_angles[-1]
+    refused = {
+        'volume must be > 0': Pour.Goal(volume=0.0),
+        'volume must be > 0 ': Pour.Goal(volume=-1e-4),
+        'volume must be finite': Pour.Goal(volume=math.nan),
+        'finite': Pour.Goal(volume=math.inf),
+        'not less than the contents': Pour.Goal(volume=V0),
+        'flow_rate must be >= 0': Pour.Goal(volume=1e-4, flow_rate=-1e-4),
+        # Section IV's start is upright, not at the lip: run the forward tilt first.
+        'not at rest at the lip': Pour.Goal(volume=0.2 * V0),
+    }
+    for reason, goal in refused.items():
+        result = harness.result(harness.send(harness.pour, goal), 10.0)
+        assert not result.success and reason.strip() in result.message, result.message
+        assert result.estimated_poured_volume == 0.0
+    count = len(harness.tank_angles)
+    spin_for(harness.executor, 0.5)
+    assert len(harness.tank_angles) > count, 'the plant stopped'
+    moved = np.abs(np.array(harness.tank_angles[count - 1:]) - before)
+    assert moved.max() < 0.02, f'the tank moved by {moved.max():.4g} rad'
+
+    # A Pour goal while a Tilt goal runs is refused; the tilt goes on and succeeds.
+    tilt = harness.send(harness.tilt, Tilt.Goal(direction=Tilt.Goal.FORWARD))
+    during = harness.result(harness.send(harness.pour, Pour.Goal(volume=0.2 * V0)), 10.0)
+    assert not during.success and 'running' in during.message, during.message
+    tilted = harness.result(tilt, 120.0)
+    assert tilted.success, tilted.message
+    assert controller.running() and plant.running()
