@@ -142,7 +142,8 @@ class ControllerNode(Node):
     # -- parameters --------------------------------------------------------------------------
     def _level_refusal(self) -> str:
         """Refuse a new liquid_level during a Tilt or Pour goal (the reason, or '')."""
-        return 'a goal is running; set it between goals' if self._supervisor.busy else ''
+        kind = 'Pour' if self._supervisor.pouring else 'Tilt'
+        return f'a {kind} goal is running; set it between goals' if self._supervisor.busy else ''
 
     def _use_model(self, config: ModelConfig) -> None:
         """Take a new liquid level or, after a pour, the volume left: m_p, l_p, l_t, eta_c."""
