@@ -5,10 +5,10 @@ TiltSupervisor` runs the three goals on a :class:`~slosh_controller.law.ControlC
 compiled law), the pour designed by :func:`~slosh_controller.pour_action.prepare_pour` and
 estimated by its :class:`~slosh_controller.volume_estimator.VolumeEstimator`; after the pour
 the controller's model switches to the estimated volume, as the node's does. The plant is
-eq. (1) with D, C, G at the current volume (``outpouring.system_at_volume``, refreshed every
-``refresh`` steps) stepped by the compiled RK4 (``dynamics.plant_step``), and the volume of
-docs/OUTPOURING.md, ``dV/dt = -Q(V, eta)``, integrated beside it (trapezoid in Q). The load
-cell is ``(m_t + rho V) g`` plus Gaussian noise, one sample per step.
+the plant node's: eq. (1) with D, C, G at the current volume and docs/OUTPOURING.md's
+``dV/dt = -Q(V, eta)`` in the same compiled RK4 step (``dynamics.volume_plant_step``, the
+9-state x = [q, dq, V]). The load cell is ``(m_t + rho V) g`` plus Gaussian noise (its
+standard deviation a fraction of the rim-full tank's weight), one sample per step.
 
 The figures (:class:`PourRun`) follow docs/OUTPOURING.md: the *poured* volume is what left
 from the start of phase II to the end of the run (the flow has stopped for good after the
@@ -33,8 +33,8 @@ from slosh_controller.pour_action import (
 )
 from slosh_controller.supervisor import SUCCEEDED, Job, TiltSupervisor
 from slosh_controller.tilt_action import BACKWARD, FORWARD, TiltOutcome, resolve_request
-from slosh_model.dynamics import chain_coefficients, plant_step
-from slosh_model.outpouring import outflow_rate, rest_volume, system_at_volume
+from slosh_model.dynamics import volume_coefficients, volume_plant_step
+from slosh_model.outpouring import outflow_rate, rest_volume
 from slosh_model.parameters import ModelConfig, PouringSystem, initial_state, load_config
 
 
@@ -77,7 +77,7 @@ def simulate_pour(command: float, *, config: ModelConfig | None = None,
                   plant: PouringSystem | None = None, fill: float | None = None,
                   q0: np.ndarray | None = None, q_dot0: np.ndarray | None = None,
                   load_cell_noise: float = 0.005, seed: int = 0, dt: float = 1e-3,
-                  refresh: int = 10, after: float = 1.0, horizon: float = 40.0,
+                  after: float = 1.0, horizon: float = 40.0,
                   record_every: int = 10) -> PourRun:
     """Run the forward tilt, a Pour of ``command`` m^3 and the backward tilt offline.
 
@@ -119,8 +119,8 @@ def simulate_pour(command: float, *, config: ModelConfig | None = None,
 
     q_default, q_dot_default = initial_state('section_iv', config)
     x = np.concatenate([q_default if q0 is None else q0,
-                        q_dot_default if q_dot0 is None else q_dot0]).astype(float)
-    volume, rng, weights = fill, np.random.default_rng(seed), []
+                        q_dot_default if q_dot0 is None else q_dot0, [fill]]).astype(float)
+    rng, weights, coefficients = np.random.default_rng(seed), [], volume_coefficients(plant)
     noise = load_cell_noise * (plant.m_t + plant.liquid_density * plant.R * plant.tank_depth
                                * plant.h_t) * plant.g
     load_cell = settings.volume_feedback == 'load_cell'
@@ -128,7 +128,7 @@ def simulate_pour(command: float, *, config: ModelConfig | None = None,
     stage, marks = 'forward', {}
     spilled = poured = peak = 0.0
     dribbles, flowing, stopped_once = 0, False, False
-    coefficients, rate = None, 0.0
+    rate = 0.0
     pour_phase: PourPhase | None = None
     records: list[tuple[float, float, float, float]] = []
     steps = int(round(horizon / dt))
@@ -162,12 +162,10 @@ def simulate_pour(command: float, *, config: ModelConfig | None = None,
                 stage = 'after'
         if stage == 'after' and now >= marks['backward'] + after:
             break
-        if k % refresh == 0:
-            coefficients = chain_coefficients(system_at_volume(plant, volume))
-        x = plant_step(x, force, dt, coefficients)
-        previous, rate = rate, outflow_rate(volume, x[3] - x[2], plant)
-        left = 0.5 * (previous + rate) * dt if k else rate * dt
-        volume -= left
+        volume = x[8]
+        x = volume_plant_step(x, force, dt, coefficients)
+        left, volume = volume - x[8], x[8]
+        rate = outflow_rate(volume, x[3] - x[2], plant)
         peak = max(peak, rate) if stage != 'forward' else peak
         if stage == 'forward':
             spilled += left
