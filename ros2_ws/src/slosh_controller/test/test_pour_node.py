@@ -2,7 +2,9 @@
 
 Bad goals are refused with their reason and nothing moves: the plant runs in lockstep, so
 every plant state is one the controller answered, and the tank must stay where the hold
-keeps it. A Pour goal sent while a Tilt goal runs is refused and leaves the tilt alone.
+keeps it. A Pour goal sent while a Tilt goal runs is refused and leaves the tilt alone. A
+20 % pour against the plant node with its load cell lands within 1 % with one flow and no
+dribble.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from slosh_model import joint_space
 from slosh_model.outpouring import rest_volume
 from slosh_model.parameters import load_config
 from slosh_msgs.action import Pour, Tilt
+from slosh_msgs.msg import LiquidState
 
 pytestmark = pytest.mark.ros
 
@@ -103,4 +106,54 @@ def test_bad_pour_goals_are_refused_and_nothing_moves(launch, harness):
     assert not during.success and 'running' in during.message, during.message
     tilted = harness.result(tilt, 120.0)
     assert tilted.success, tilted.message
+    assert controller.running() and plant.running()
+
+
+SHAPED = ['-p', 'tank_reference:=zvd', '-p', 'gains.p:=8.0', '-p', 'gains.i:=10.0',
+          '-p', 'gains.d:=2.4191']
+
+
+@pytest.mark.parametrize('feedback', ['load_cell'])
+def test_a_pour_goal_pours_against_the_plant(launch, harness, feedback):
+    """Forward tilt, a 20 % Pour, backward tilt against the plant node with the volume state.
+
+    The plant's ``~/liquid_state`` (read by the test only) gives the truth: the volume that
+    left, and every outflow sample, for dribbles. The load cell runs the whole path (the
+    model-only path is its subset; it runs end to end offline in test_pour_action.py; add
+    'model' here to run it against the node too, ~40 s more).
+    """
+    plant_args = LOCKSTEP + ['-p', 'liquid_state_decimation:=1']
+    if feedback == 'load_cell':
+        plant_args += ['-p', 'load_cell.enabled:=true']
+    plant = launch('slosh-plant-sim', name='plant', ros_args=plant_args)
+    controller = launch('slosh-controller', name='controller',
+                        ros_args=FAST + SHAPED + ['-p', f'volume_feedback:={feedback}'])
+    liquid: list[LiquidState] = []
+    harness.node.create_subscription(LiquidState, '/slosh_plant_sim/liquid_state',
+                                     liquid.append,
+                                     QoSProfile(depth=1000,
+                                                reliability=ReliabilityPolicy.RELIABLE))
+    harness.spin_until(lambda: not controller.running() or (
+        harness.pour.server_is_ready() and len(harness.tank_angles) > 50 and liquid), 30.0,
+        'the controller and plant states')
+    assert controller.running(), controller.log_text()
+    forward = harness.result(harness.send(harness.tilt, Tilt.Goal(direction=Tilt.Goal.FORWARD)),
+                             120.0)
+    assert forward.success, forward.message
+    command = 0.2 * V0
+    poured = harness.result(harness.send(harness.pour, Pour.Goal(volume=command)), 180.0)
+    assert poured.success, poured.message
+    assert poured.estimated_poured_volume == pytest.approx(command, rel=0.01)
+    # The backward tilt uses the new level: its default target is upright, eta_c(V) larger.
+    backward = harness.result(harness.send(harness.tilt,
+                                           Tilt.Goal(direction=Tilt.Goal.BACKWARD)), 120.0)
+    assert backward.success, backward.message
+    spin_for(harness.executor, 0.5)
+    truth = liquid[-1].poured_volume
+    goal = 0.02 if feedback == 'model' else 0.01
+    assert abs(truth - command) <= goal * command, (truth, command)
+    rates = np.array([m.outflow_rate for m in liquid])
+    flowing = rates > 0.0
+    starts = int(np.sum(flowing[1:] & ~flowing[:-1]) + flowing[0])
+    assert starts == 1, f'the flow started {starts} times (dribbles)'
     assert controller.running() and plant.running()
