@@ -28,7 +28,10 @@ import numpy as np
 
 from slosh_analysis.monte_carlo import DetuningRanges, draw_unit_samples, initial_states
 from slosh_controller.closed_loop.pour import PourRun, simulate_pour
+from slosh_controller.law import ControlCycle
 from slosh_controller.parameters import ControllerSettings
+from slosh_controller.pour_action import prepare_pour, resolve_pour_request
+from slosh_controller.tilt_action import fast_hold_reference
 from slosh_model.outpouring import rest_volume
 from slosh_model.parameters import load_config
 from slosh_model.pour_design import PourProfile, flow_profile
@@ -65,6 +68,40 @@ def monte_carlo(runs: int, seed: int, feedback: str) -> list[PourRun]:
         results.append(simulate_pour(0.2 * fill, settings=settings(feedback), plant=plant,
                                      fill=fill, q0=q0[k], q_dot0=q_dot0[k], seed=seed + k))
     return results
+
+
+def cycle_costs(cycles: int = 3000) -> tuple[float, float, float]:
+    """Mean wall cost (s) of the law's compiled cycle, of a pour's cycle, and of a design.
+
+    The law: ``ControlCycle`` at the lip. The pour's cycle: ``PourPhase.update`` (the
+    estimator, the cut-off check every 10 ms) along the designed motion. The design:
+    ``prepare_pour`` of a 20 % goal (what the node does once when a goal arrives).
+    """
+    config = load_config()
+    volume = rest_volume(config.system)
+    base = settings('model')
+    law = ControlCycle(config.system, base.law_settings())
+    arm = (0.5 * np.pi, -0.5 * np.pi)
+    lip = (*arm, -config.design.critical_angle)
+    law.start(fast_hold_reference(np.array(lip)), 1e-3, 0.0)
+    for k in range(100):  # warm-up
+        law(lip, (0.0, 0.0, 0.0), k * 1e-3, 1e-3)
+    begin = time.perf_counter()
+    for k in range(cycles):
+        law(lip, (0.0, 0.0, 0.0), k * 1e-3, 1e-3)
+    law_cost = (time.perf_counter() - begin) / cycles
+    request = resolve_pour_request(0.2 * volume, 0.0, 0.0, contents=volume,
+                                   default_flow_rate=base.pour_flow_rate,
+                                   default_timeout=base.pour_timeout)
+    begin = time.perf_counter()
+    phase = prepare_pour(request, lip, (0.0, 0.0, 0.0), config, base, 1e-3)
+    design_cost = time.perf_counter() - begin
+    t = np.arange(cycles) * 1e-3
+    motion, rate, _ = phase.plan.motion(t)
+    begin = time.perf_counter()
+    for k in range(cycles):
+        phase.update(t[k], (*arm, motion[k]), (0.0, 0.0, rate[k]), 1e-3)
+    return law_cost, (time.perf_counter() - begin) / cycles, design_cost
 
 
 def percent(value: float) -> str:
@@ -136,7 +173,12 @@ def main() -> None:
                     if t < cycle.cutoff_time else f'{"cut-off":>18}')
         print(f'{t:25.1f} | {designed} | {cycle.flow_rate[at]:15.3g} | '
               f'{cycle.tank_angle[at]:+.4f}')
-    print(f'\n({len(every)} simulated cycles in {time.perf_counter() - begin:.0f} s wall; '
+    law_cost, pour_cost, design_cost = cycle_costs()
+    print(f'\ncompute, measured here: a pour cycle (estimate + cut-off check) costs '
+          f'{pour_cost / law_cost:.1f}x the law\'s compiled cycle ({law_cost * 1e6:.1f} us); '
+          f'designing a 20 % goal costs {design_cost / law_cost:.0f}x it '
+          f'({design_cost * 1e3:.0f} ms, once, when the goal arrives)')
+    print(f'({len(every)} simulated cycles in {time.perf_counter() - begin:.0f} s wall; '
           f'the estimate triggered the cut-off at {cycle.cutoff_time:.2f} s)')
 
 
