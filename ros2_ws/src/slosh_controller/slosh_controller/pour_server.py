@@ -22,12 +22,10 @@ from collections import deque
 from collections.abc import Callable
 from typing import Any
 
-from action_msgs.msg import GoalStatus
 from geometry_msgs.msg import WrenchStamped
 from rclpy.action import ActionServer, CancelResponse
 from rclpy.callback_groups import CallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
-from rclpy.task import Future
 
 from slosh_common.qos import STREAM_READER
 from slosh_controller.parameters import ControllerSettings
@@ -42,7 +40,8 @@ from slosh_controller.pour_action import (
     resolve_pour_request,
 )
 from slosh_controller.state_input import StateInput
-from slosh_controller.supervisor import CANCELED, SUCCEEDED, Job, TiltSupervisor
+from slosh_controller.supervisor import TiltSupervisor
+from slosh_controller.tilt_server import run_goal
 from slosh_model.parameters import ModelConfig
 from slosh_msgs.action import Pour
 
@@ -118,27 +117,15 @@ class PourServer:
             self._node.get_logger().warn(f'{label} aborted: invalid goal: {error}')
             goal_handle.abort()
             return _result(no_pour_outcome(f'invalid goal: {error}'))
-        future = Future()
-
         def feedback(poured: float, rate: float, tank_angle: float) -> None:
             goal_handle.publish_feedback(Pour.Feedback(
                 estimated_poured_volume=poured, estimated_flow_rate=rate,
                 tank_angle=tank_angle))
 
         self._phase = phase
-        self._supervisor.submit(Job(phase.request, label,
-                                    lambda *ending: future.set_result(ending), feedback,
-                                    key=goal_handle,
-                                    cancel_requested=goal_handle.is_cancel_requested,
-                                    pour=phase))
-        status, outcome = await future
+        outcome = await run_goal(self._supervisor, goal_handle, phase.request, label, feedback,
+                                 pour=phase)
         self._weights.clear()  # the tare of the next pour is taken after this one
-        if status == SUCCEEDED:
-            goal_handle.succeed()
-        elif status == CANCELED and goal_handle.status == GoalStatus.STATUS_CANCELING:
-            goal_handle.canceled()
-        else:
-            goal_handle.abort()
         return _result(outcome)
 
 

@@ -22,10 +22,12 @@ from rclpy.node import Node
 from rclpy.task import Future
 
 from slosh_controller.parameters import ControllerSettings
+from slosh_controller.pour_action import PourPhase
 from slosh_controller.supervisor import (
     CANCELED,
     SUCCEEDED,
     Job,
+    Outcome,
     TiltSupervisor,
     no_phase_outcome,
 )
@@ -78,25 +80,33 @@ class TiltServer:
             goal_handle.abort()
             return _result(no_phase_outcome('no valid joint state within state_timeout: '
                                             'cannot tilt'))
-        future = Future()
-
         def feedback(phase_time: float, tank_angle: float, tank_error: float,
                      max_abs_force: list[float]) -> None:
             goal_handle.publish_feedback(Tilt.Feedback(
                 phase_time=phase_time, tank_angle=tank_angle, tank_error=tank_error,
                 max_abs_generalized_force=max_abs_force))
 
-        self._supervisor.submit(Job(request, label, lambda *ending: future.set_result(ending),
-                                    feedback, key=goal_handle,
-                                    cancel_requested=goal_handle.is_cancel_requested))
-        status, outcome = await future
-        if status == SUCCEEDED:
-            goal_handle.succeed()
-        elif status == CANCELED and goal_handle.status == GoalStatus.STATUS_CANCELING:
-            goal_handle.canceled()
-        else:
-            goal_handle.abort()
-        return _result(outcome)
+        return _result(await run_goal(self._supervisor, goal_handle, request, label, feedback))
+
+
+async def run_goal(supervisor: TiltSupervisor, goal_handle: Any, request: Any, label: str,
+                   feedback: Callable[..., None], pour: PourPhase | None = None) -> Outcome:
+    """Submit a goal's Job, await its end, set the goal handle's status; return the outcome.
+
+    Shared by the Tilt and Pour servers: succeeded, canceled (if the client asked) or aborted.
+    """
+    future = Future()
+    supervisor.submit(Job(request, label, lambda *ending: future.set_result(ending), feedback,
+                          key=goal_handle, cancel_requested=goal_handle.is_cancel_requested,
+                          pour=pour))
+    status, outcome = await future
+    if status == SUCCEEDED:
+        goal_handle.succeed()
+    elif status == CANCELED and goal_handle.status == GoalStatus.STATUS_CANCELING:
+        goal_handle.canceled()
+    else:
+        goal_handle.abort()
+    return outcome
 
 
 def _result(outcome: TiltOutcome) -> Tilt.Result:
@@ -105,4 +115,4 @@ def _result(outcome: TiltOutcome) -> Tilt.Result:
     return Tilt.Result(**fields)
 
 
-__all__ = ['TiltServer']
+__all__ = ['TiltServer', 'run_goal']
