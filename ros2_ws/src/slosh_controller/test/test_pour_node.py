@@ -54,8 +54,9 @@ class PourHarness:
     def spin_until(self, predicate: Callable[[], Any], timeout: float, what: str) -> Any:
         return spin_until(self.executor, predicate, timeout, what)
 
-    def send(self, client: ActionClient, goal: Any) -> Any:
-        future = client.send_goal_async(goal)
+    def send(self, client: ActionClient, goal: Any, feedback: list | None = None) -> Any:
+        future = client.send_goal_async(goal, feedback_callback=None if feedback is None else
+                                        (lambda m: feedback.append(m.feedback)))
         self.spin_until(future.done, 10.0, 'the goal response')
         handle = future.result()
         assert handle.accepted
@@ -141,8 +142,17 @@ def test_a_pour_goal_pours_against_the_plant(launch, harness, feedback):
                              120.0)
     assert forward.success, forward.message
     command = 0.2 * V0
-    poured = harness.result(harness.send(harness.pour, Pour.Goal(volume=command)), 180.0)
+    feedback: list[Any] = []
+    pour = harness.send(harness.pour, Pour.Goal(volume=command), feedback)
+    harness.spin_until(lambda: feedback, 30.0, 'feedback of the pour')
+    # A Tilt goal while the pour runs is refused; the pour goes on.
+    refused = harness.result(harness.send(harness.tilt,
+                                          Tilt.Goal(direction=Tilt.Goal.BACKWARD)), 10.0)
+    assert not refused.success and 'Pour goal is running' in refused.message, refused.message
+    poured = harness.result(pour, 180.0)
     assert poured.success, poured.message
+    assert max(f.estimated_flow_rate for f in feedback) > 0.5 * 1.4e-4
+    assert min(f.tank_angle for f in feedback) < -0.6  # tilted past the lip to pour
     assert poured.estimated_poured_volume == pytest.approx(command, rel=0.01)
     # The backward tilt uses the new level: its default target is upright, eta_c(V) larger.
     backward = harness.result(harness.send(harness.tilt,
