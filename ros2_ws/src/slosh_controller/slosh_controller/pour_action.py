@@ -206,9 +206,6 @@ class PourPhase:
         """Build the law's references now: the arm held, the tank on the designed command."""
         t, command, rate = self.plan.command(self.cutoff, self.end)
         end = self.cutoff + self.plan.cutoff_length if math.isfinite(self.cutoff) else math.inf
-        if math.isfinite(self.cutoff):  # the table needs to reach the motion's rest only
-            keep = t <= end + 0.1
-            t, command, rate = t[keep], command[keep], rate[keep]
         return PhaseReference(FixedPose(self.arm), TabulatedTankCommand(t, command, rate, end))
 
     def update(self, phase_time: float, q_bar: tuple[float, float, float],

@@ -51,6 +51,9 @@ settling) stays within 15 s (bench/bench_outpour.py prints it)."""
 DESIGN_STEP = 0.02
 """s: the grid on which the inverse flow model is solved; a cubic spline interpolates it."""
 
+CUTOFF_SETTLING = 2.0
+"""s the cut-off's command table runs past its motion's rest (the PID's own transient)."""
+
 TAIL_STEP = 0.005
 """s: the step of the tail prediction's integration along the cut-off motion."""
 
@@ -254,17 +257,18 @@ class PourPlan:
 
         With a loop, the PID is fed the increment of the feed-forward over its settled
         state at the start; the cut-off's part is the command of the difference of the two
-        motions from ``cutoff`` on (zero before it), computed over the cut-off only.
+        motions from ``cutoff`` on (zero before it), computed over the cut-off only: the
+        table ends :data:`CUTOFF_SETTLING` s after the cut-off's motion is at rest.
         """
-        t, command, command_rate = (array.copy() for array in self._hold_command())
+        t, command, command_rate = self._hold_command()
         if not math.isfinite(cutoff):
-            return t, command, command_rate
-        if cutoff + self.cutoff_length + 1.0 > t[-1]:  # extend the table past the cut-off
-            extra_t = np.arange(t.size, int(math.ceil((cutoff + self.cutoff_length + 1.0)
-                                                      / self.dt)) + 1) * self.dt
-            t = np.concatenate([t, extra_t])
-            command = np.concatenate([command, np.full(extra_t.size, command[-1])])
-            command_rate = np.concatenate([command_rate, np.zeros(extra_t.size)])
+            return t, command.copy(), command_rate.copy()
+        # The table ends CUTOFF_SETTLING s after the cut-off's motion (the command holds then).
+        last = int(math.ceil((cutoff + self.cutoff_length + CUTOFF_SETTLING) / self.dt))
+        t = np.arange(last + 1) * self.dt
+        stop = min(last + 1, command.size)
+        command = np.concatenate([command[:stop], np.full(last + 1 - stop, command[-1])])
+        command_rate = np.concatenate([command_rate[:stop], np.zeros(last + 1 - stop)])
         first = int(math.floor(cutoff / self.dt))
         window = t[first:]
         cut = self.motion(window, cutoff, end)
