@@ -26,7 +26,9 @@ after it. The supervisor owns what the law runs (:class:`~slosh_controller.law.C
   the estimated volume (every ``MODEL_REFRESH`` s); its cut-off replaces the
   law's table (same phase time, integral kept). A cancel starts the cut-off; the job ends
   when the flow has stopped, and ``on_volume`` then receives the estimated volume left (the
-  node switches its model to it). While a pour waits or runs, :attr:`pouring` is True.
+  node switches its model to it). Stale state aborts a pour too; its hold then commands the
+  tank below the onset of the volume left. While a pour waits or runs, :attr:`pouring` is
+  True.
 """
 
 from __future__ import annotations
@@ -110,6 +112,8 @@ class TiltSupervisor:
         """The running job."""
         self.phase: TiltPhase | PourPhase | None = None
         self._holding = False
+        self._hold_tank: float | None = None
+        """q_t of the next hold instead of the pose's (after an aborted pour)."""
         self._time_base_ns = 0
         self._last_feedback = -math.inf
 
@@ -153,8 +157,9 @@ class TiltSupervisor:
             else:
                 self._end(CANCELED, self.phase.outcome(False, 'canceled: holding the pose'))
         if self.job is None and not self._holding:
-            self._law.start(fast_hold_reference(q_bar), 1.0, 0.0, reset=False)
-            self._holding, self._time_base_ns = True, stamp_ns
+            hold = q_bar if self._hold_tank is None else (q_bar[0], q_bar[1], self._hold_tank)
+            self._law.start(fast_hold_reference(hold), 1.0, 0.0, reset=False)
+            self._holding, self._time_base_ns, self._hold_tank = True, stamp_ns, None
         return (stamp_ns - self._time_base_ns) * 1e-9
 
     def end_cycle(self, phase_time: float, q_bar: tuple[float, float, float],
@@ -204,8 +209,15 @@ class TiltSupervisor:
             self.job.feedback(estimator.poured, estimator.flow_rate, phase.tank_angle)
 
     def abort(self, message: str) -> None:
-        """End the running job (stale state); the next cycle captures a new hold."""
+        """End the running job (stale state); the next cycle captures a new hold.
+
+        An aborted pour's hold puts the tank below the onset of the volume left (the pose
+        may be pouring): the flow stops when the states come back.
+        """
         if self.job is not None:
+            pour = self.job.pour
+            if pour is not None:
+                self._hold_tank = pour.plan.end_angle_for(max(pour.estimator.remaining, 1e-9))
             self._end(ABORTED, self.phase.outcome(False, message))
         self._holding = False
 

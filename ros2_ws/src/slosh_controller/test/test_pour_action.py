@@ -9,14 +9,17 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from slosh_controller.closed_loop.pour import simulate_pour
+from slosh_controller.law import ControlCycle
 from slosh_controller.parameters import ControllerSettings
 from slosh_controller.pour_action import (
     LIP_TOLERANCE,
     PourPhase,
     config_at_volume,
     design_pour,
+    prepare_pour,
     resolve_pour_request,
 )
+from slosh_controller.supervisor import ABORTED, Job, TiltSupervisor
 from slosh_controller.volume_estimator import LoadCellNoise, VolumeEstimator
 from slosh_model.outpouring import critical_angle_at_volume, outflow_rate, rest_volume
 from slosh_model.parameters import load_config
@@ -158,3 +161,32 @@ def test_a_20_percent_pour_lands_within_the_goal_offline(feedback):
     assert run.dribbles == 0
     assert run.spilled_tilting == 0.0
     assert run.estimated_poured_volume == pytest.approx(run.poured_volume, rel=0.01)
+
+
+def test_stale_state_during_a_pour_holds_the_tank_below_the_onset_of_what_is_left():
+    """The supervisor aborts the pour; when states return, the hold turns the flow off."""
+    law = ControlCycle(SYSTEM, SETTINGS.law_settings())
+    volumes: list[float] = []
+    supervisor = TiltSupervisor(law, CONFIG, lambda: SETTINGS, on_volume=volumes.append)
+    endings: list[tuple[str, object]] = []
+    goal = request()
+    start = (*ARM, -ETA_C + 0.006)
+    phase = prepare_pour(goal, start, (0.0, 0.0, 0.0), CONFIG, SETTINGS, 1e-3)
+    supervisor.submit(Job(goal, 'pour', lambda *ending: endings.append(ending),
+                          lambda *values: None, pour=phase))
+    assert supervisor.pouring
+    for k in range(3000):  # the tank exactly on the designed motion for 3 s
+        motion, rate, _ = phase.plan.motion(np.array([k * 1e-3]))
+        q_bar, q_bar_dot = (*ARM, float(motion[0])), (0.0, 0.0, float(rate[0]))
+        phase_time = supervisor.begin_cycle(k * 1_000_000, q_bar, 1e-3)
+        assert law(q_bar, q_bar_dot, phase_time, 1e-3)
+        supervisor.end_cycle(phase_time, q_bar, q_bar_dot, 1e-3)
+    remaining = phase.estimator.remaining
+    assert outflow_rate(remaining, -q_bar[2], SYSTEM) > 0.0  # pouring when the states stop
+    supervisor.abort('joint states stale')
+    assert endings and endings[0][0] == ABORTED and volumes == [remaining]
+    supervisor.begin_cycle(5_000_000_000, q_bar, 1e-3)
+    law(q_bar, (0.0, 0.0, 0.0), 0.0, 1e-3)
+    held = q_bar[2] + float(law.tracking_error[2])
+    assert held == pytest.approx(phase.plan.end_angle_for(remaining))
+    assert outflow_rate(remaining, -held, SYSTEM) == 0.0
