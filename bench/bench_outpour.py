@@ -149,11 +149,12 @@ def main() -> None:
     rows.append(('liquid lost in the tilting phases', f'max {lost:.3g} m^3 over '
                  f'{len(every)} cycles', '0 m^3'))
     cycle = nominal['model'][1]
+    spread_cycles = np.array([r.cycle_time for runs in spread.values() for r in runs])
     rows.append(('whole cycle, 20 %, default flow rate',
                  f'{cycle.cycle_time:.2f} s (forward {cycle.forward_time:.2f} s, pour '
                  f'{cycle.pour_time:.2f} s, backward to settling '
-                 f'{cycle.cycle_time - cycle.forward_time - cycle.pour_time:.2f} s)',
-                 '<= 15 s'))
+                 f'{cycle.cycle_time - cycle.forward_time - cycle.pour_time:.2f} s); Monte '
+                 f'Carlo max {np.max(spread_cycles):.2f} s', '<= 15 s'))
     width = max(len(row[0]) for row in rows)
     print(f'{"figure":<{width}} | measured | goal')
     for name, value, goal in rows:
