@@ -18,6 +18,7 @@ estimator is never touched by two threads at once.
 from __future__ import annotations
 
 import dataclasses
+import threading
 from collections import deque
 from collections.abc import Callable
 from typing import Any
@@ -62,6 +63,7 @@ class PourServer:
         supervisor.on_volume = lambda volume: use_model(config_at_volume(self.config, volume))
         self._control_group = control_group
         self._weights: deque[float] = deque(maxlen=TARE_SAMPLES)
+        self._weights_lock = threading.Lock()  # the load cell and the action may be 2 threads
         self._load_cell = None
         self._phase: PourPhase | None = None
         self._goal_count = 0
@@ -83,7 +85,8 @@ class PourServer:
         if phase is not None and self._supervisor.phase is phase:
             phase.estimator.correct(msg.wrench.force.z)
         else:
-            self._weights.append(msg.wrench.force.z)
+            with self._weights_lock:
+                self._weights.append(msg.wrench.force.z)
 
     def _on_cancel(self, goal_handle: Any) -> CancelResponse:
         """Accept; the control side cuts off, and the goal ends when the flow has stopped."""
@@ -104,8 +107,10 @@ class PourServer:
         if settings.volume_feedback == 'load_cell':
             self._subscribe()
         state = self._state
+        with self._weights_lock:
+            weights = list(self._weights)
         return prepare_pour(request, state.q_bar, state.q_bar_dot, self.config, settings,
-                            state.period or settings.nominal_period, list(self._weights))
+                            state.period or settings.nominal_period, weights)
 
     async def _execute(self, goal_handle: Any) -> Pour.Result:
         """Check and design the goal, hand it to the supervisor and await its outcome."""
@@ -117,6 +122,7 @@ class PourServer:
             self._node.get_logger().warn(f'{label} aborted: invalid goal: {error}')
             goal_handle.abort()
             return _result(no_pour_outcome(f'invalid goal: {error}'))
+
         def feedback(poured: float, rate: float, tank_angle: float) -> None:
             goal_handle.publish_feedback(Pour.Feedback(
                 estimated_poured_volume=poured, estimated_flow_rate=rate,
@@ -125,7 +131,8 @@ class PourServer:
         self._phase = phase
         outcome = await run_goal(self._supervisor, goal_handle, phase.request, label, feedback,
                                  pour=phase)
-        self._weights.clear()  # the tare of the next pour is taken after this one
+        with self._weights_lock:
+            self._weights.clear()  # the tare of the next pour is taken after this one
         return _result(outcome)
 
 
