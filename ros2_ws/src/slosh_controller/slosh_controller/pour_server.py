@@ -18,16 +18,15 @@ estimator is never touched by two threads at once.
 from __future__ import annotations
 
 import dataclasses
+import threading
 from collections import deque
 from collections.abc import Callable
 from typing import Any
 
-from action_msgs.msg import GoalStatus
 from geometry_msgs.msg import WrenchStamped
 from rclpy.action import ActionServer, CancelResponse
 from rclpy.callback_groups import CallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
-from rclpy.task import Future
 
 from slosh_common.qos import STREAM_READER
 from slosh_controller.parameters import ControllerSettings
@@ -42,7 +41,8 @@ from slosh_controller.pour_action import (
     resolve_pour_request,
 )
 from slosh_controller.state_input import StateInput
-from slosh_controller.supervisor import CANCELED, SUCCEEDED, Job, TiltSupervisor
+from slosh_controller.supervisor import TiltSupervisor
+from slosh_controller.tilt_server import run_goal
 from slosh_model.parameters import ModelConfig
 from slosh_msgs.action import Pour
 
@@ -63,6 +63,7 @@ class PourServer:
         supervisor.on_volume = lambda volume: use_model(config_at_volume(self.config, volume))
         self._control_group = control_group
         self._weights: deque[float] = deque(maxlen=TARE_SAMPLES)
+        self._weights_lock = threading.Lock()  # the load cell and the action may be 2 threads
         self._load_cell = None
         self._phase: PourPhase | None = None
         self._goal_count = 0
@@ -84,7 +85,8 @@ class PourServer:
         if phase is not None and self._supervisor.phase is phase:
             phase.estimator.correct(msg.wrench.force.z)
         else:
-            self._weights.append(msg.wrench.force.z)
+            with self._weights_lock:
+                self._weights.append(msg.wrench.force.z)
 
     def _on_cancel(self, goal_handle: Any) -> CancelResponse:
         """Accept; the control side cuts off, and the goal ends when the flow has stopped."""
@@ -105,8 +107,10 @@ class PourServer:
         if settings.volume_feedback == 'load_cell':
             self._subscribe()
         state = self._state
+        with self._weights_lock:
+            weights = list(self._weights)
         return prepare_pour(request, state.q_bar, state.q_bar_dot, self.config, settings,
-                            state.period or settings.nominal_period, list(self._weights))
+                            state.period or settings.nominal_period, weights)
 
     async def _execute(self, goal_handle: Any) -> Pour.Result:
         """Check and design the goal, hand it to the supervisor and await its outcome."""
@@ -118,7 +122,6 @@ class PourServer:
             self._node.get_logger().warn(f'{label} aborted: invalid goal: {error}')
             goal_handle.abort()
             return _result(no_pour_outcome(f'invalid goal: {error}'))
-        future = Future()
 
         def feedback(poured: float, rate: float, tank_angle: float) -> None:
             goal_handle.publish_feedback(Pour.Feedback(
@@ -126,19 +129,10 @@ class PourServer:
                 tank_angle=tank_angle))
 
         self._phase = phase
-        self._supervisor.submit(Job(phase.request, label,
-                                    lambda *ending: future.set_result(ending), feedback,
-                                    key=goal_handle,
-                                    cancel_requested=goal_handle.is_cancel_requested,
-                                    pour=phase))
-        status, outcome = await future
-        self._weights.clear()  # the tare of the next pour is taken after this one
-        if status == SUCCEEDED:
-            goal_handle.succeed()
-        elif status == CANCELED and goal_handle.status == GoalStatus.STATUS_CANCELING:
-            goal_handle.canceled()
-        else:
-            goal_handle.abort()
+        outcome = await run_goal(self._supervisor, goal_handle, phase.request, label, feedback,
+                                 pour=phase)
+        with self._weights_lock:
+            self._weights.clear()  # the tare of the next pour is taken after this one
         return _result(outcome)
 
 
