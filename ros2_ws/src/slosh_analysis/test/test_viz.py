@@ -173,6 +173,24 @@ def test_frame_rim_turns_red_when_the_liquid_spills():
     assert np.abs(spilling - RED).max() < 40, spilling
 
 
+def test_frame_draws_the_stream_while_liquid_flows_out():
+    q = (START[0], START[1], -0.6)
+    at = pose(*q, 0.6, SYSTEM, 2.0e-3)
+    point = stream(at, 0.006, SYSTEM.g)[6]  # half-way down the jet, outside the tank
+    figure = PourFigure(SYSTEM, ETA_C)
+    try:
+        figure.show(0.0, q, 0.6, 3, 2.0e-3, 0.0)
+        dry = _mean_rgb(figure.rgb(), figure.pixel(point))
+        figure.show(0.0, q, 0.6, 3, 2.0e-3, 0.006, pouring=True)
+        flowing = _mean_rgb(figure.rgb(), figure.pixel(point))
+        title = figure.state.get_text()
+    finally:
+        figure.close()
+    assert np.all(dry > 200), dry  # background
+    assert np.abs(flowing - RED).max() < 60, flowing  # the stream, in the liquid's colour
+    assert 'POURING' in title and 'SPILLING' not in title
+
+
 def test_gif_has_25_fps_of_plant_time(tmp_path):
     duration = 2.0
     track = resample(FRAME_RATE, **recorded_like(duration, spill=True))
