@@ -399,15 +399,21 @@ def plant_step(x: np.ndarray, u: np.ndarray, dt: float, system: SystemLike, *,
     (..., 8) array.
     """
     k = chain_coefficients(system)
+    batch, x, u = _state_rows(x, u)
+    out = np.empty(x.shape)
+    plant_rk4_kernel(x, u, float(dt), int(substeps), *k.kernel_arguments, out)
+    return out.reshape(batch + x.shape[-1:])
+
+
+def _state_rows(x: np.ndarray, u: np.ndarray) -> tuple[tuple[int, ...], np.ndarray, np.ndarray]:
+    """Broadcast states (..., n) and inputs (..., 3); return (batch, x (N, n), u (N, 3))."""
+    width = x.shape[-1]
     batch = x.shape[:-1]
     if u.shape[:-1] != batch:
         batch = np.broadcast_shapes(batch, u.shape[:-1])
-        x, u = np.broadcast_to(x, batch + (8,)), np.broadcast_to(u, batch + (3,))
-    count = x.size // 8
-    x, u = x.reshape(count, 8), u.reshape(count, 3)
-    out = np.empty((count, 8))
-    plant_rk4_kernel(x, u, float(dt), int(substeps), *k.kernel_arguments, out)
-    return out.reshape(batch + (8,))
+        x, u = np.broadcast_to(x, batch + (width,)), np.broadcast_to(u, batch + (3,))
+    count = x.size // width
+    return batch, x.reshape(count, width), u.reshape(count, 3)
 
 
 def volume_plant_step(x: np.ndarray, u: np.ndarray, dt: float, system: VolumeSystemLike, *,
@@ -434,13 +440,8 @@ def volume_plant_step(x: np.ndarray, u: np.ndarray, dt: float, system: VolumeSys
     (..., 9) array.
     """
     k = volume_coefficients(system)
-    batch = x.shape[:-1]
-    if u.shape[:-1] != batch:
-        batch = np.broadcast_shapes(batch, u.shape[:-1])
-        x, u = np.broadcast_to(x, batch + (9,)), np.broadcast_to(u, batch + (3,))
-    count = x.size // 9
-    x, u = x.reshape(count, 9), u.reshape(count, 3)
-    out = np.empty((count, 9))
+    batch, x, u = _state_rows(x, u)
+    out = np.empty(x.shape)
     volume_plant_rk4_kernel(x, u, float(dt), int(substeps), *k.kernel_arguments, bool(braked),
                             out)
-    return out.reshape(batch + (9,))
+    return out.reshape(batch + x.shape[-1:])

@@ -107,18 +107,31 @@ def plant_rk4_row(state: np.ndarray, u: np.ndarray, dt: float, substeps: int,
     h = dt / substeps
     for _ in range(substeps):
         for stage in range(4):
-            if stage == 0:
-                trial[:] = state
-            else:
-                weight = h if stage == 3 else 0.5 * h
-                for index in range(8):
-                    trial[index] = state[index] + weight * stages[stage - 1, index]
+            _rk4_trial(state, stages, stage, h, trial)
             stages[stage, :4] = trial[4:]
             accelerations_row(trial[:4], trial[4:], u, products, gravity_torques,
                               rotational_inertia, viscous, matrix, stages[stage, 4:])
-        for index in range(8):
-            state[index] += (h / 6.0) * (stages[0, index] + 2.0 * stages[1, index]
-                                         + 2.0 * stages[2, index] + stages[3, index])
+        _rk4_update(state, stages, h)
+
+
+@njit(cache=True)
+def _rk4_trial(state: np.ndarray, stages: np.ndarray, stage: int, h: float,
+               trial: np.ndarray) -> None:
+    """Write the state at which RK4 evaluates ``stage``: x, x + h/2 k1, x + h/2 k2, x + h k3."""
+    if stage == 0:
+        trial[:] = state
+        return
+    weight = h if stage == 3 else 0.5 * h
+    for index in range(state.shape[0]):
+        trial[index] = state[index] + weight * stages[stage - 1, index]
+
+
+@njit(cache=True)
+def _rk4_update(state: np.ndarray, stages: np.ndarray, h: float) -> None:
+    """Advance ``state`` in place by one RK4 step: x += h/6 (k1 + 2 k2 + 2 k3 + k4)."""
+    for index in range(state.shape[0]):
+        state[index] += (h / 6.0) * (stages[0, index] + 2.0 * stages[1, index]
+                                     + 2.0 * stages[2, index] + stages[3, index])
 
 
 @njit(cache=True)
@@ -206,21 +219,14 @@ def volume_plant_rk4_row(state: np.ndarray, u: np.ndarray, dt: float, substeps: 
     h = dt / substeps
     for _ in range(substeps):
         for stage in range(4):
-            if stage == 0:
-                trial[:] = state
-            else:
-                weight = h if stage == 3 else 0.5 * h
-                for index in range(9):
-                    trial[index] = state[index] + weight * stages[stage - 1, index]
+            _rk4_trial(state, stages, stage, h, trial)
             if not trial[8] > 0.0:
                 state[:] = np.nan
                 return
             volume_derivative_row(trial, u, dry_products, dry_gravity_torques,
                                   rotational_inertia, liquid, braked, products,
                                   gravity_torques, matrix, stages[stage])
-        for index in range(9):
-            state[index] += (h / 6.0) * (stages[0, index] + 2.0 * stages[1, index]
-                                         + 2.0 * stages[2, index] + stages[3, index])
+        _rk4_update(state, stages, h)
 
 
 @njit(cache=True)

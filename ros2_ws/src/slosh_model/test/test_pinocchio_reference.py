@@ -20,6 +20,7 @@ from slosh_model.dynamics import (
     mass_matrix,
     viscous_torque,
 )
+from slosh_model.outpouring import rest_volume, system_at_volume
 from slosh_model.parameters import load_config
 
 TOLERANCE = 1e-9  # the brief's bound; measured agreement is ~1e-12
@@ -34,11 +35,20 @@ def relative_map():
                      [0.0, 0.0, -1.0, 1.0]])
 
 
-@pytest.fixture(params=['table_one', 'other_level', 'compact_arm'])
+@pytest.fixture(params=['table_one', 'other_level', 'compact_arm', 'poured', 'nearly_empty'])
 def parameter_set(request, system):
-    """Table I, a copy at another liquid level, and the shipped second system."""
+    """Table I, another liquid level, the shipped second system, and poured tanks.
+
+    Phase II: Table I's tank at 0.8 V0, and at 0.15 V0 where the pivot has sunk below the
+    tank's center of mass (l_ct < 0).
+    """
     if request.param == 'compact_arm':
         return load_config('compact_arm').system
+    if request.param in ('poured', 'nearly_empty'):
+        fraction = 0.8 if request.param == 'poured' else 0.15
+        reduced = system_at_volume(system, fraction * rest_volume(system))
+        assert (reduced.l_ct < 0.0) is (request.param == 'nearly_empty')
+        return reduced
     return system if request.param == 'table_one' else system.with_liquid_level(0.05)
 
 

@@ -1,8 +1,8 @@
 """The liquid's parameters follow the volume (docs/OUTPOURING.md), and so do D, C, G.
 
 By hand for Table I at V = 0.8 V0 (h_s = 0.112 m, rho = 1000 kg/m^3), and the kernel's
-coefficients at V (dry part plus the pendulum) against Pinocchio's recursive algorithms for
-the chain built from ``system_at_volume``.
+coefficients at V (dry part plus the pendulum) against those of ``system_at_volume``, which
+test_pinocchio_reference.py checks against Pinocchio at 0.8 V0 and 0.15 V0.
 """
 
 from __future__ import annotations
@@ -10,19 +10,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pinocchio as pin  # pinned (requirements/): an ImportError fails the suite, never skips
 import pytest
 
 from slosh_model import dynamics, outpouring
 from slosh_model.parameters import critical_angle, load_config
-
-TOLERANCE = 1e-9
-"""Entries are O(30) kg m^2: this leaves 1e5 eps of margin (as test_pinocchio_reference)."""
-RELATIVE_MAP = np.array([[1.0, 0.0, 0.0, 0.0],
-                         [0.0, 1.0, 0.0, 0.0],
-                         [-1.0, -1.0, 1.0, 0.0],
-                         [0.0, 0.0, -1.0, 1.0]])
-"""A of Pinocchio's relative joint angles theta = A q."""
 
 
 @pytest.fixture(scope='module')
@@ -76,37 +67,3 @@ def test_dry_part_plus_pendulum_is_the_chain_at_the_volume(config, fraction):
     np.testing.assert_array_equal(split.rotational_inertia, whole.rotational_inertia)
     assert float(split.viscous_coefficient) == pytest.approx(float(whole.viscous_coefficient),
                                                              rel=1e-14)
-
-
-@pytest.mark.parametrize('fraction', [0.8, 0.15])
-def test_mass_coriolis_gravity_at_a_reduced_volume_match_pinocchio(config, pinocchio_chain,
-                                                                    random_states, rng,
-                                                                    fraction):
-    """At 0.8 V0 and 0.15 V0 (the pivot below the tank's CM, l_ct < 0): crba, rnea, aba."""
-    s = config.system
-    volume = fraction * outpouring.rest_volume(s)
-    reduced = outpouring.system_at_volume(s, volume)
-    coefficients = dynamics.volume_coefficients(s).at_volume(volume)
-    model = pinocchio_chain(reduced)
-    data = model.createData()
-    a = RELATIVE_MAP
-    q, q_dot = random_states(20, rate=4.0)
-    u = rng.uniform(-100.0, 100.0, (20, 3))
-    for qi, dqi, ui in zip(q, q_dot, u):
-        theta, theta_dot = a @ qi, a @ dqi
-        inertia = np.triu(pin.crba(model, data, theta))
-        inertia = inertia + np.triu(inertia, 1).T
-        gravity = pin.computeGeneralizedGravity(model, data, theta).copy()
-        nonlinear = pin.nonLinearEffects(model, data, theta, theta_dot).copy()
-        np.testing.assert_allclose(dynamics.mass_matrix(qi, coefficients), a.T @ inertia @ a,
-                                   rtol=0, atol=TOLERANCE)
-        np.testing.assert_allclose(dynamics.gravity_vector(qi, coefficients), a.T @ gravity,
-                                   rtol=0, atol=TOLERANCE)
-        np.testing.assert_allclose(dynamics.coriolis_matrix(qi, dqi, coefficients) @ dqi,
-                                   a.T @ (nonlinear - gravity), rtol=0, atol=TOLERANCE)
-        forces = np.append(ui, dynamics.viscous_torque(qi, dqi, coefficients))
-        theta_ddot = pin.aba(model, data, theta, theta_dot, np.linalg.solve(a.T, forces))
-        np.testing.assert_allclose(dynamics.forward_dynamics(qi, dqi, ui, coefficients),
-                                   np.linalg.solve(a, theta_ddot), rtol=TOLERANCE,
-                                   atol=TOLERANCE)
-    assert (reduced.l_ct < 0.0) is (fraction == 0.15)
