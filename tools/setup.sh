@@ -159,9 +159,11 @@ done
 # 6. Compile the numba kernels once (numba caches them in __pycache__), so that no node or
 #    test pays for it. numba's cache does not notice changes in functions that a kernel
 #    calls from another file, so the whole cache is dropped whenever a kernel source changes.
-#    The kernels are the *kernel*.py modules of the package sources (not tests, not builds).
+#    The kernel sources are the package modules that import numba (not tests, not builds):
+#    *kernel*.py and the compiled scalars they call (slosh_model/outpouring.py).
 kernels_key=$(find "$ws/src" \( -name build -o -name install -o -name test \) -prune \
-                  -o -name '*kernel*.py' ! -name 'test_*' -print0 | hash_files)
+                  -o -name '*.py' ! -name 'test_*' -print0 \
+              | xargs -0 grep -lZ '^from numba import' | hash_files)
 if ! stamp_ok kernels "$kernels_key"; then
     log "compiling the numba kernels"
     find "$ws/src" -path '*__pycache__*' \( -name '*.nbi' -o -name '*.nbc' \) -delete

@@ -8,7 +8,7 @@ import numpy as np
 
 from slosh_controller.closed_loop import backward_tilt, forward_tilt, simulate_tilt
 from slosh_controller.law import LawSettings, PidGains, TiltLaw, hold_reference
-from slosh_model import dynamics
+from slosh_model import dynamics, outpouring
 from slosh_model.parameters import initial_state, load_config
 
 
@@ -21,6 +21,11 @@ def main() -> None:
         dynamics.forward_dynamics(q, q_dot, np.zeros(3), system)
         dynamics.plant_step(x, np.zeros(3), 1e-3, system)
         dynamics.arm_tank_inverse_dynamics(q[:3], q_dot[:3], np.zeros(3), system)
+    with_volume = np.append(x, outpouring.rest_volume(config.system))
+    for system in (config.system, dynamics.volume_coefficients(config.system)):
+        for braked in (False, True):
+            dynamics.volume_plant_step(with_volume, np.zeros(3), 1e-3, system, braked=braked)
+    dynamics.volume_coefficients(config.system).at_volume(outpouring.rest_volume(config.system))
     gains = PidGains.from_paper(*config.design.paper_gains)
     law = TiltLaw(config.system, LawSettings(gains=gains))
     law.update(0.0, 1e-3, q[:3], q_dot[:3], hold_reference(q[:3]))
