@@ -17,6 +17,10 @@ inertias ``J = (I1, I2, I_t, 0)``, in absolute angles
 
 and in ``q``: ``D = S^T M S``, ``C = S^T C_phi S``, ``G = S^T g``. The 1 kHz functions trust
 their inputs; they accept any leading batch shape ``(..., 4)``.
+
+Phase II (docs/OUTPOURING.md): only the pendulum depends on the liquid volume V, so P and w
+split into a dry part (links, tank) plus ``m_p a a^T`` with ``a = (l1, l2, l_t(V), l_p(V))``
+(:class:`VolumeCoefficients`); :func:`volume_plant_step` integrates ``x = [q, dq, V]``.
 """
 
 from __future__ import annotations
