@@ -30,7 +30,7 @@ from slosh_analysis.monte_carlo import DetuningRanges, draw_unit_samples, initia
 from slosh_controller.closed_loop.pour import PourRun, simulate_pour
 from slosh_controller.law import ControlCycle
 from slosh_controller.parameters import ControllerSettings
-from slosh_controller.pour_action import prepare_pour, resolve_pour_request
+from slosh_controller.pour_action import prepare_pour, resolve_pour_request, warm_up_design
 from slosh_controller.tilt_action import fast_hold_reference
 from slosh_model.outpouring import rest_volume
 from slosh_model.parameters import load_config
@@ -70,12 +70,14 @@ def monte_carlo(runs: int, seed: int, feedback: str) -> list[PourRun]:
     return results
 
 
-def cycle_costs(cycles: int = 3000) -> tuple[float, float, float]:
-    """Mean wall cost (s) of the law's compiled cycle, of a pour's cycle, and of a design.
+def cycle_costs(blocks: int = 7, cycles: int = 500) -> tuple[float, float, float, float]:
+    """Wall costs of the law's compiled cycle and of a pour's cycle, and of a design.
 
     The law: ``ControlCycle`` at the lip. The pour's cycle: ``PourPhase.update`` (the
-    estimator, the cut-off check every 10 ms) along the designed motion. The design:
-    ``prepare_pour`` of a 20 % goal (what the node does once when a goal arrives).
+    estimator, the cut-off check every 10 ms) along the designed motion. The two run in
+    alternating blocks (a busy machine slows both alike); returns the median block cost of
+    each (s), the median of the block ratios, and the cost of ``prepare_pour`` of a 20 % goal
+    (what the node does once when a goal arrives).
     """
     config = load_config()
     volume = rest_volume(config.system)
@@ -84,24 +86,29 @@ def cycle_costs(cycles: int = 3000) -> tuple[float, float, float]:
     arm = (0.5 * np.pi, -0.5 * np.pi)
     lip = (*arm, -config.design.critical_angle)
     law.start(fast_hold_reference(np.array(lip)), 1e-3, 0.0)
-    for k in range(100):  # warm-up
-        law(lip, (0.0, 0.0, 0.0), k * 1e-3, 1e-3)
-    begin = time.perf_counter()
-    for k in range(cycles):
-        law(lip, (0.0, 0.0, 0.0), k * 1e-3, 1e-3)
-    law_cost = (time.perf_counter() - begin) / cycles
     request = resolve_pour_request(0.2 * volume, 0.0, 0.0, contents=volume,
                                    default_flow_rate=base.pour_flow_rate,
                                    default_timeout=base.pour_timeout)
+    warm_up_design(config)  # as the node does when it starts
     begin = time.perf_counter()
     phase = prepare_pour(request, lip, (0.0, 0.0, 0.0), config, base, 1e-3)
     design_cost = time.perf_counter() - begin
-    t = np.arange(cycles) * 1e-3
+    t = np.arange(blocks * cycles) * 1e-3
     motion, rate, _ = phase.plan.motion(t)
-    begin = time.perf_counter()
-    for k in range(cycles):
-        phase.update(t[k], (*arm, motion[k]), (0.0, 0.0, rate[k]), 1e-3)
-    return law_cost, (time.perf_counter() - begin) / cycles, design_cost
+    for k in range(100):  # warm-up
+        law(lip, (0.0, 0.0, 0.0), k * 1e-3, 1e-3)
+    costs = np.zeros((blocks, 2))
+    for block in range(blocks):
+        begin = time.perf_counter()
+        for k in range(cycles):
+            law(lip, (0.0, 0.0, 0.0), k * 1e-3, 1e-3)
+        costs[block, 0] = (time.perf_counter() - begin) / cycles
+        begin = time.perf_counter()
+        for k in range(block * cycles, (block + 1) * cycles):
+            phase.update(t[k], (*arm, motion[k]), (0.0, 0.0, rate[k]), 1e-3)
+        costs[block, 1] = (time.perf_counter() - begin) / cycles
+    law_cost, pour_cost = np.median(costs, axis=0)
+    return law_cost, pour_cost, float(np.median(costs[:, 1] / costs[:, 0])), design_cost
 
 
 def percent(value: float) -> str:
@@ -174,11 +181,12 @@ def main() -> None:
                     if t < cycle.cutoff_time else f'{"cut-off":>18}')
         print(f'{t:25.1f} | {designed} | {cycle.flow_rate[at]:15.3g} | '
               f'{cycle.tank_angle[at]:+.4f}')
-    law_cost, pour_cost, design_cost = cycle_costs()
-    print(f'\ncompute, measured here: a pour cycle (estimate + cut-off check) costs '
-          f'{pour_cost / law_cost:.1f}x the law\'s compiled cycle ({law_cost * 1e6:.1f} us); '
-          f'designing a 20 % goal costs {design_cost / law_cost:.0f}x it '
-          f'({design_cost * 1e3:.0f} ms, once, when the goal arrives)')
+    law_cost, pour_cost, ratio, design_cost = cycle_costs()
+    print(f'\ncompute, measured here (median of alternating blocks): a pour cycle (estimate + '
+          f'cut-off check) costs {ratio:.0f}x the law\'s compiled cycle ({law_cost * 1e6:.1f} '
+          f'us; the pour cycle {pour_cost * 1e6:.0f} us); designing a 20 % goal costs '
+          f'{design_cost / law_cost:.0f}x it ({design_cost * 1e3:.0f} ms, once, when the goal '
+          'arrives)')
     print(f'({len(every)} simulated cycles in {time.perf_counter() - begin:.0f} s wall; '
           f'the estimate triggered the cut-off at {cycle.cutoff_time:.2f} s)')
 

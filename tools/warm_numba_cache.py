@@ -8,9 +8,9 @@ import numpy as np
 
 from slosh_controller.closed_loop import backward_tilt, forward_tilt, simulate_tilt
 from slosh_controller.law import LawSettings, PidGains, TiltLaw, hold_reference
+from slosh_controller.pour_action import warm_up_design
 from slosh_model import dynamics, outpouring
 from slosh_model.parameters import initial_state, load_config
-from slosh_model.pour_design import PourPlan, PourProfile
 
 
 def main() -> None:
@@ -27,9 +27,7 @@ def main() -> None:
         for braked in (False, True):
             dynamics.volume_plant_step(with_volume, np.zeros(3), 1e-3, system, braked=braked)
     dynamics.volume_coefficients(config.system).at_volume(outpouring.rest_volume(config.system))
-    volume = outpouring.rest_volume(config.system)  # a small pour's design: the flow kernels
-    PourPlan(config.system, volume, 0.02 * volume, -config.design.critical_angle,
-             PourProfile(), horizon=3.0)
+    warm_up_design(config)  # a small pour's design: the flow kernels
     gains = PidGains.from_paper(*config.design.paper_gains)
     law = TiltLaw(config.system, LawSettings(gains=gains))
     law.update(0.0, 1e-3, q[:3], q_dot[:3], hold_reference(q[:3]))

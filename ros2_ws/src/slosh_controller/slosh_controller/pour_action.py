@@ -135,6 +135,13 @@ def prepare_pour(request: PourRequest, q_bar: tuple[float, float, float],
     return PourPhase(request, plan, estimator, arm=(float(q_bar[0]), float(q_bar[1])))
 
 
+def warm_up_design(config: ModelConfig) -> None:
+    """Design a small pour once: the first goal then loads no compiled kernel (~1 s)."""
+    volume = contents(config)
+    PourPlan(config.system, volume, 0.02 * volume, -config.design.critical_angle,
+             PourProfile(), horizon=3.0)
+
+
 def config_at_volume(config: ModelConfig, volume: float) -> ModelConfig:
     """Return the controller's model with ``volume`` left: the level's parameters, eta_c(V)."""
     check_volume(volume, config.system)
@@ -219,7 +226,7 @@ class PourPhase:
         if not math.isfinite(self.cutoff):
             if phase_time >= self.request.timeout:
                 self.start_cutoff(phase_time, f'timed out after {self.request.timeout:g} s')
-            elif phase_time >= self._next_check - 1e-9:
+            elif phase_time >= self._next_check - 1e-9 and self._near_the_goal():
                 self._next_check = phase_time + TAIL_PERIOD
                 left = estimator.remaining - (self.request.volume - estimator.poured)
                 end = self.plan.end_angle_for(left)
@@ -234,6 +241,14 @@ class PourPhase:
         if phase_time >= motion_end and (stopped or phase_time >= motion_end + SETTLE_WAIT):
             return self.outcome()
         return None
+
+    def _near_the_goal(self) -> bool:
+        """Tell whether the tail can reach the goal yet: only then is it predicted.
+
+        The tail is bounded by twice Q_hold over the cut-off's length.
+        """
+        bound = 2.0 * self.request.flow_rate * self.plan.cutoff_length
+        return self.request.volume - self.estimator.poured <= bound
 
     def start_cutoff(self, phase_time: float, reason: str = '',
                      end: float | None = None) -> None:
@@ -277,5 +292,5 @@ def no_pour_outcome(message: str) -> PourOutcome:
 
 __all__ = ['POUR', 'PourOutcome', 'PourPhase', 'PourRequest', 'TabulatedTankCommand',
            'TARE_SAMPLES', 'config_at_volume', 'contents', 'design_pour', 'no_pour_outcome',
-           'prepare_pour',
+           'prepare_pour', 'warm_up_design',
            'resolve_pour_request']

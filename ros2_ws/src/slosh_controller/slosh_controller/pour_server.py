@@ -39,6 +39,7 @@ from slosh_controller.pour_action import (
     no_pour_outcome,
     prepare_pour,
     resolve_pour_request,
+    warm_up_design,
 )
 from slosh_controller.state_input import StateInput
 from slosh_controller.supervisor import TiltSupervisor
@@ -69,6 +70,7 @@ class PourServer:
         self._goal_count = 0
         if settings().volume_feedback == 'load_cell':
             self._subscribe()
+        warm_up_design(config)
         self._server = ActionServer(node, Pour, '~/pour', execute_callback=self._execute,
                                     cancel_callback=self._on_cancel,
                                     callback_group=ReentrantCallbackGroup())
