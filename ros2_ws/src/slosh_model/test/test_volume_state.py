@@ -153,3 +153,15 @@ def test_a_long_pour_conserves_the_volume(system):
     assert worst <= 1e-9
     assert v0 - compiled[8] > 0.1 * v0, 'the pour should empty a tenth of the tank'
     assert outpouring.outflow_rate(compiled[8], compiled[3] - compiled[2], system) == 0.0
+
+
+def test_a_batch_of_plants_steps_each_as_alone(system, rng):
+    """A tuple of systems (e.g. a Monte Carlo with C_d +-10 %): row k is plant k's step."""
+    plants = (system, system.replace(discharge_coefficient=0.66, m_t=2.0))
+    x = pouring_states(rng, 2, outpouring.rest_volume(system), system)
+    u = rng.uniform(-20.0, 20.0, (2, 3))
+    batch = dynamics.volume_plant_step(x, u, DT, plants, substeps=2)
+    for row, plant in enumerate(plants):
+        alone = dynamics.volume_plant_step(x[row], u[row], DT, plant, substeps=2)
+        np.testing.assert_array_equal(batch[row], alone)
+    assert batch[0, 8] != batch[1, 8], 'the two discharge coefficients pour differently'
