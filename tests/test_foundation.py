@@ -256,6 +256,7 @@ CONTRACT = {
         uint8 IDLE=0
         uint8 FORWARD=1
         uint8 BACKWARD=2
+        + uint8 POUR=3
         std_msgs/Header header
         uint8 phase
         float64 phase_time

@@ -36,7 +36,7 @@ from slosh_model.pour_design import PourPlan, PourProfile
 from slosh_model.tank_reference import TankLoop
 
 POUR = 3
-"""ControllerStatus.phase of a running pour (after FORWARD = 1, BACKWARD = 2)."""
+"""ControllerStatus.POUR: the phase of a running pour (after FORWARD = 1, BACKWARD = 2)."""
 LIP_TOLERANCE = 0.03
 """rad: a pour starts only within this of q_t = -eta_c."""
 REST_TOLERANCE = 0.05

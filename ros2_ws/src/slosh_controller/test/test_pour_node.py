@@ -21,11 +21,12 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from slosh_common.spin import spin_for, spin_until
+from slosh_controller.pour_action import POUR
 from slosh_model import joint_space
 from slosh_model.outpouring import rest_volume
 from slosh_model.parameters import load_config
 from slosh_msgs.action import Pour, Tilt
-from slosh_msgs.msg import LiquidState
+from slosh_msgs.msg import ControllerStatus, LiquidState
 
 pytestmark = pytest.mark.ros
 
@@ -115,6 +116,10 @@ SHAPED = ['-p', 'tank_reference:=zvd', '-p', 'gains.p:=8.0', '-p', 'gains.i:=10.
 
 
 @pytest.mark.parametrize('feedback', ['load_cell'])
+def test_the_pour_phase_is_the_status_message_constant():
+    assert POUR == ControllerStatus.POUR
+
+
 def test_a_pour_goal_pours_against_the_plant(launch, harness, feedback):
     """Forward tilt, a 20 % Pour, backward tilt against the plant node with the volume state.
 
@@ -142,17 +147,17 @@ def test_a_pour_goal_pours_against_the_plant(launch, harness, feedback):
                              120.0)
     assert forward.success, forward.message
     command = 0.2 * V0
-    feedback: list[Any] = []
-    pour = harness.send(harness.pour, Pour.Goal(volume=command), feedback)
-    harness.spin_until(lambda: feedback, 30.0, 'feedback of the pour')
+    progress: list[Any] = []
+    pour = harness.send(harness.pour, Pour.Goal(volume=command), progress)
+    harness.spin_until(lambda: progress, 30.0, 'feedback of the pour')
     # A Tilt goal while the pour runs is refused; the pour goes on.
     refused = harness.result(harness.send(harness.tilt,
                                           Tilt.Goal(direction=Tilt.Goal.BACKWARD)), 10.0)
     assert not refused.success and 'Pour goal is running' in refused.message, refused.message
     poured = harness.result(pour, 180.0)
     assert poured.success, poured.message
-    assert max(f.estimated_flow_rate for f in feedback) > 0.5 * 1.4e-4
-    assert min(f.tank_angle for f in feedback) < -0.6  # tilted past the lip to pour
+    assert max(f.estimated_flow_rate for f in progress) > 0.5 * 1.4e-4
+    assert min(f.tank_angle for f in progress) < -0.6  # tilted past the lip to pour
     assert poured.estimated_poured_volume == pytest.approx(command, rel=0.01)
     # The backward tilt uses the new level: its default target is upright, eta_c(V) larger.
     backward = harness.result(harness.send(harness.tilt,

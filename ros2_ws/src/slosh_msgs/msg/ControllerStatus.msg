@@ -2,8 +2,9 @@
 uint8 IDLE=0
 uint8 FORWARD=1
 uint8 BACKWARD=2
+uint8 POUR=3                  # phase II: a Pour goal (docs/OUTPOURING.md)
 std_msgs/Header header        # stamp = time of the joint state the step used
-uint8 phase                   # IDLE, FORWARD or BACKWARD
+uint8 phase                   # IDLE, FORWARD, BACKWARD or POUR
 float64 phase_time            # s since the current phase started
 float64 tank_reference        # rad, reference of the tank angle q_t
 float64[3] tracking_error     # rad, q_d - q for arm_joint_1, arm_joint_2, and the tank angle q_t
