@@ -122,3 +122,27 @@ def spin_for(executor: Executor, seconds: float) -> None:
     deadline = time.monotonic() + seconds
     while time.monotonic() < deadline:
         executor.spin_once(timeout_sec=0.01)
+
+
+GOAL_RESPONSE_TIMEOUT = 10.0
+"""s: the longest an action server may take to accept or reject a goal."""
+
+
+def send_goal(executor: Executor, client: Any, goal: Any, feedback: list | None = None,
+              timeout: float = GOAL_RESPONSE_TIMEOUT) -> Any:
+    """Send an action ``goal`` and spin until the server answers; return the goal handle.
+
+    ``feedback``, when given, receives every feedback message of the goal.
+    """
+    future = client.send_goal_async(goal, feedback_callback=None if feedback is None else
+                                    (lambda message: feedback.append(message.feedback)))
+    spin_until(executor, future.done, timeout, 'the goal response')
+    return future.result()
+
+
+def goal_result(executor: Executor, handle: Any, timeout: float,
+                what: str = 'the result') -> Any:
+    """Spin until the goal of ``handle`` ends; return its wrapped result (status, result)."""
+    future = handle.get_result_async()
+    spin_until(executor, future.done, timeout, what)
+    return future.result()

@@ -21,7 +21,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from slosh_common.spin import spin_for, spin_until
+from slosh_common.spin import goal_result, send_goal, spin_for, spin_until
 from slosh_controller.closed_loop import forward_tilt, simulate_tilt
 from slosh_controller.law import PidGains
 from slosh_model import joint_space
@@ -87,18 +87,12 @@ class Harness:
         assert controller.running(), f'the controller exited:\n{controller.log_text()}'
 
     def send_goal(self, goal: Tilt.Goal, feedback: list | None = None) -> Any:
-        future = self.tilt.send_goal_async(
-            goal, feedback_callback=None if feedback is None else
-            (lambda m: feedback.append(m.feedback)))
-        self.spin_until(future.done, 10.0, 'the goal response')
-        handle = future.result()
+        handle = send_goal(self.executor, self.tilt, goal, feedback)
         assert handle.accepted
         return handle
 
     def result(self, handle: Any, timeout: float) -> Any:
-        future = handle.get_result_async()
-        self.spin_until(future.done, timeout, 'the Tilt result')
-        return future.result()
+        return goal_result(self.executor, handle, timeout, 'the Tilt result')
 
     def publish_state(self, stamp: int, position: list[float], velocity: list[float],
                       names: list[str] | None = None) -> None:

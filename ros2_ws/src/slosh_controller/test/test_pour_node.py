@@ -20,7 +20,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
-from slosh_common.spin import spin_for, spin_until
+from slosh_common.spin import goal_result, send_goal, spin_for, spin_until
 from slosh_controller.pour_action import POUR
 from slosh_model import joint_space
 from slosh_model.outpouring import rest_volume
@@ -56,17 +56,12 @@ class PourHarness:
         return spin_until(self.executor, predicate, timeout, what)
 
     def send(self, client: ActionClient, goal: Any, feedback: list | None = None) -> Any:
-        future = client.send_goal_async(goal, feedback_callback=None if feedback is None else
-                                        (lambda m: feedback.append(m.feedback)))
-        self.spin_until(future.done, 10.0, 'the goal response')
-        handle = future.result()
+        handle = send_goal(self.executor, client, goal, feedback)
         assert handle.accepted
         return handle
 
     def result(self, handle: Any, timeout: float) -> Any:
-        future = handle.get_result_async()
-        self.spin_until(future.done, timeout, 'the result')
-        return future.result().result
+        return goal_result(self.executor, handle, timeout).result
 
 
 @pytest.fixture
