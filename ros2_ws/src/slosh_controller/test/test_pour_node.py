@@ -110,11 +110,11 @@ SHAPED = ['-p', 'tank_reference:=zvd', '-p', 'gains.p:=8.0', '-p', 'gains.i:=10.
           '-p', 'gains.d:=2.4191']
 
 
-@pytest.mark.parametrize('feedback', ['load_cell'])
 def test_the_pour_phase_is_the_status_message_constant():
     assert POUR == ControllerStatus.POUR
 
 
+@pytest.mark.parametrize('feedback', ['load_cell'])
 def test_a_pour_goal_pours_against_the_plant(launch, harness, feedback):
     """Forward tilt, a 20 % Pour, backward tilt against the plant node with the volume state.
 
