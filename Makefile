@@ -31,8 +31,11 @@ hadolint:
 	$(IN_ENV) hadolint docker/Dockerfile
 
 # pytest exits with 5 when it collected no tests: that is a failure too (any non-zero is).
+# Two workers (pytest-xdist): most process tests wait on discovery and start-up, and every
+# test reserves its own ROS domain, so they share the machine; PYTEST_WORKERS=0 runs serially.
+PYTEST_WORKERS ?= 2
 pytest:
-	$(IN_ENV) python -m pytest $(PYTEST_ARGS)
+	$(IN_ENV) python -m pytest -n $(PYTEST_WORKERS) $(PYTEST_ARGS)
 
 # All three run even when one fails (for the full picture); any failure fails the target.
 test: setup

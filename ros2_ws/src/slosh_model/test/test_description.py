@@ -137,7 +137,8 @@ BAD_INPUTS = [
 
 
 @pytest.mark.parametrize(('key', 'value', 'message'), BAD_INPUTS,
-                         ids=[f'{key}={value!r}' for key, value, _ in BAD_INPUTS])
+                         ids=[f'{key}={"<deleted>" if value is _DELETE else repr(value)}'
+                              for key, value, _ in BAD_INPUTS])
 def test_bad_input_is_refused_naming_key_and_reason(packaged_raw, key, value, message):
     """Each bad input gets a DescriptionError (a ValueError) whose text names the key."""
     with pytest.raises(DescriptionError, match=message):
