@@ -44,7 +44,7 @@ class PourHarness:
         self.executor = EventsExecutor(context=node.context)
         self.executor.add_node(node)
         self.tank_angles: list[float] = []
-        node.create_subscription(
+        self.joint_states = node.create_subscription(
             JointState, '/joint_states',
             lambda m: self.tank_angles.append(
                 float(joint_space.generalized_arm_tank(np.array(m.position))[2])),
@@ -123,7 +123,7 @@ def test_a_pour_goal_pours_against_the_plant(launch, harness, feedback):
     model-only path is its subset; it runs end to end offline in test_pour_action.py; add
     'model' here to run it against the node too, ~40 s more).
     """
-    plant_args = LOCKSTEP + ['-p', 'liquid_state_decimation:=1']
+    plant_args = list(LOCKSTEP)
     if feedback == 'load_cell':
         plant_args += ['-p', 'load_cell.enabled:=true']
     plant = launch('slosh-plant-sim', name='plant', ros_args=plant_args)
@@ -138,6 +138,10 @@ def test_a_pour_goal_pours_against_the_plant(launch, harness, feedback):
         harness.pour.server_is_ready() and len(harness.tank_angles) > 50 and liquid), 30.0,
         'the controller and plant states')
     assert controller.running(), controller.log_text()
+    # From here on the test reads only the plant's truth at its default 100 Hz: a test
+    # process that took every 1 kHz state would fall seconds behind on a loaded machine,
+    # and answer the pour's feedback after the lockstep pour had ended.
+    harness.node.destroy_subscription(harness.joint_states)
     forward = harness.result(harness.send(harness.tilt, Tilt.Goal(direction=Tilt.Goal.FORWARD)),
                              120.0)
     assert forward.success, forward.message

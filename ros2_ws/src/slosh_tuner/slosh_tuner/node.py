@@ -59,9 +59,12 @@ DISCOVERY_TIMEOUT = 5.0
 """s: how long an apply_to node may take to show up in the graph before a refusal."""
 APPLY_TIMEOUT = 5.0
 """s: the longest to wait for apply_to's parameter services, and then for their answer."""
+WORKER_CLOSE_TIMEOUT = 0.5
+"""s: at shutdown, how long the tuning process may take to end by itself before it is
+terminated (it checks for a stop between kernel calls)."""
 STOP_TIMEOUT = 20.0
-"""s: at shutdown, the longest to wait for a running request's answer (the search stops at
-its next iteration and returns what it has)."""
+"""s: at shutdown, the longest to wait for a running request's answer once its tuning process
+has ended (the request then fails: 'the tuning process exited')."""
 ANSWER_WAIT = 1.0
 """s: how long one set_parameters_atomically waits for its answer before it is sent again."""
 
@@ -141,15 +144,17 @@ class TunerNode(Node):
         self.get_logger().info(f'ready: /slosh_tuner/tune_pid; {describe(self._model)}')
 
     def destroy_node(self) -> None:
-        """Stop a running search, wait for its request to be answered, then destroy the node.
+        """End the tuning process, wait for a running request's answer, destroy the node.
 
         The service callback must return before the node (and then the context) goes away: an
-        rclpy entity destroyed under a running callback takes the process down with it.
+        rclpy entity destroyed under a running callback takes the process down with it. The
+        child is ended first (terminated after ``WORKER_CLOSE_TIMEOUT``), so a running
+        request fails at once instead of finishing a verification round, which takes seconds
+        on a loaded machine, longer than a supervisor waits before it escalates the signal.
         """
-        self._worker.stop()
+        self._worker.close(timeout=WORKER_CLOSE_TIMEOUT)
         if self._busy.acquire(timeout=STOP_TIMEOUT):
             self._busy.release()
-        self._worker.close()
         super().destroy_node()
 
     # -- service ---------------------------------------------------------------------------
