@@ -21,6 +21,7 @@ from slosh_testing.processes import (
     cleanup_fastdds_shm,
     group_members,
     release_domain_id,
+    worker_domain_range,
 )
 
 PROBE_TOPIC = '/slosh_isolation_probe'
@@ -157,6 +158,14 @@ def test_ros_process_stops_on_sigint(launch, wait_for):
     assert code == 0, talker.log_text()
     assert time.monotonic() - started < 5.0
     assert not talker.group_alive()
+
+
+def test_parallel_workers_get_disjoint_domain_ranges(monkeypatch):
+    monkeypatch.setenv('SLOSH_DOMAIN_RANGE', '40-49')
+    shares = [worker_domain_range(worker, 3) for worker in range(3)]
+    assert [list(share) for share in shares] == [[40, 41, 42], [43, 44, 45], [46, 47, 48]]
+    with pytest.raises(ValueError, match='cannot be shared'):
+        worker_domain_range(0, 11)
 
 
 def test_allocate_domain_id_is_unique_across_processes():

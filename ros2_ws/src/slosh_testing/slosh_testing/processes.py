@@ -36,6 +36,7 @@ __all__ = [
     'ProcessGroup',
     'allocate_domain_id',
     'cleanup_fastdds_shm',
+    'worker_domain_range',
     'domain_of_port',
     'find_processes_with_env',
     'group_members',
@@ -70,6 +71,26 @@ def _range_from_env() -> range | None:
         return None
     low, _, high = text.partition('-')
     return range(int(low), int(high or low) + 1)
+
+
+def worker_domain_range(worker: int, workers: int) -> range:
+    """Return one worker's share of the domain range (``SLOSH_DOMAIN_RANGE`` or the default).
+
+    Parallel test workers (pytest-xdist) get disjoint, contiguous shares, so a domain that one
+    worker's test just released is reused only by that worker's next test: a check made
+    after a run's processes exit (its Fast DDS files are gone) never sees another worker's
+    run in the same domain.
+
+    Raises
+    ------
+    ValueError
+        If the range has fewer IDs than workers.
+    """
+    candidates = _range_from_env() or DEFAULT_DOMAIN_RANGE
+    share = len(candidates) // workers
+    if share < 1 or not 0 <= worker < workers:
+        raise ValueError(f'{len(candidates)} domain IDs cannot be shared by {workers} workers')
+    return candidates[worker * share:(worker + 1) * share]
 
 
 def domain_of_port(port: int) -> int:

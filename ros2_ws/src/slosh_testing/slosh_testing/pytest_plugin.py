@@ -39,6 +39,7 @@ from typing import Any
 import pytest
 
 from slosh_testing.processes import (
+    DOMAIN_RANGE_ENV,
     ManagedProcess,
     ProcessGroup,
     allocate_domain_id,
@@ -47,6 +48,7 @@ from slosh_testing.processes import (
     release_domain_id,
     ros_environment,
     wait_until,
+    worker_domain_range,
 )
 
 #: Marks every process a test session starts, to find orphans at the end.
@@ -172,10 +174,20 @@ def ros_node(ros_domain: int) -> Iterator[Callable[..., Any]]:
 
 
 def pytest_configure(config: pytest.Config) -> None:
-    """Keep this process's own DDS traffic on loopback, like the processes it starts."""
+    """Keep this process's own DDS traffic on loopback, like the processes it starts.
+
+    A pytest-xdist worker narrows ``SLOSH_DOMAIN_RANGE`` to its own share
+    (:func:`slosh_testing.processes.worker_domain_range`), for itself and the processes
+    its tests start.
+    """
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     os.environ['RMW_IMPLEMENTATION'] = 'rmw_fastrtps_cpp'
     os.environ.pop('ROS_STATIC_PEERS', None)
+    worker = os.environ.get('PYTEST_XDIST_WORKER', '')
+    if worker.startswith('gw'):
+        share = worker_domain_range(int(worker[2:]),
+                                    int(os.environ.get('PYTEST_XDIST_WORKER_COUNT', '1')))
+        os.environ[DOMAIN_RANGE_ENV] = f'{share.start}-{share.stop - 1}'
 
 
 def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
