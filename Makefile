@@ -31,9 +31,10 @@ hadolint:
 	$(IN_ENV) hadolint docker/Dockerfile
 
 # pytest exits with 5 when it collected no tests: that is a failure too (any non-zero is).
-# Two workers (pytest-xdist): most process tests wait on discovery and start-up, and every
-# test reserves its own ROS domain, so they share the machine; PYTEST_WORKERS=0 runs serially.
-PYTEST_WORKERS ?= 2
+# Serial by default: beside a busy loop, two workers (PYTEST_WORKERS=2, pytest-xdist; each
+# worker reserves its own share of ROS domains) took 7.3 min instead of ~9.5 but overloaded
+# 2 cores enough to make three process tests fail, so they are an option, not the default.
+PYTEST_WORKERS ?= 0
 pytest:
 	$(IN_ENV) python -m pytest -n $(PYTEST_WORKERS) $(PYTEST_ARGS)
 
