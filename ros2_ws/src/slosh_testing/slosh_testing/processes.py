@@ -185,8 +185,9 @@ def ros_environment(
     -------
     dict of str to str
         A copy of ``base`` with ``ROS_DOMAIN_ID``, ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``
-        (DDS on loopback only), ``RMW_IMPLEMENTATION=rmw_fastrtps_cpp``, ``ROS_LOG_DIR`` and
-        ``PYTHONUNBUFFERED=1``; ``ROS_STATIC_PEERS`` and ``ROS_LOCALHOST_ONLY`` are removed, so
+        (DDS on loopback only), ``RMW_IMPLEMENTATION=rmw_fastrtps_cpp``, ``ROS_LOG_DIR``,
+        ``PYTHONUNBUFFERED=1`` and ``PYTHONFAULTHANDLER=1`` (a crash writes every thread's
+        Python stack to the process's log); ``ROS_STATIC_PEERS`` and ``ROS_LOCALHOST_ONLY`` are removed, so
         that no traffic goes to another address.
     """
     env = dict(os.environ if base is None else base)
@@ -194,6 +195,7 @@ def ros_environment(
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env['RMW_IMPLEMENTATION'] = 'rmw_fastrtps_cpp'
     env['PYTHONUNBUFFERED'] = '1'
+    env['PYTHONFAULTHANDLER'] = '1'
     env.pop('ROS_STATIC_PEERS', None)
     env.pop('ROS_LOCALHOST_ONLY', None)
     if log_dir is not None:
