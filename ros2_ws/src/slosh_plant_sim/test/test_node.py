@@ -7,7 +7,7 @@ answers a state; wall-clock behaviour (realtime mode) is asserted only loosely.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
@@ -28,6 +28,7 @@ from slosh_model.parameters import initial_state, load_config
 from slosh_msgs.msg import LiquidState
 from slosh_msgs.srv import ResetPlant
 from slosh_plant_sim.load_cell import full_tank_weight, static_weight
+from slosh_testing.processes import allocate_domain_id, release_domain_id
 
 pytestmark = pytest.mark.ros
 
@@ -145,6 +146,53 @@ class Harness:
 @pytest.fixture
 def harness(ros_node: Callable[..., Any]) -> Harness:
     return Harness(ros_node('plant_sim_test'))
+
+
+@pytest.fixture
+def shared_harness(ros_node: Callable[..., Any], module_domain: int) -> Harness:
+    """A test node in the domain of the module's shared plant."""
+    return Harness(ros_node('plant_sim_test', domain_id=module_domain))
+
+
+# A lockstep plant shared by the tests of this module that need no fresh process (a start
+# costs a second or more, several on a loaded machine). Each such test begins with what a
+# fresh plant gives it, a reset (the description's state and volume, no held command, so the
+# plant republishes its state until the test's first command), and puts back any parameter it
+# changed. Idle, it costs nothing (a realtime plant would cost a third of a core: not shared).
+@pytest.fixture(scope='module')
+def lockstep_plant(module_launch: Callable[..., Any]) -> Any:
+    """A lockstep plant that never steps without an answer, with every liquid state."""
+    return module_launch('slosh-plant-sim', name='lockstep_plant', ros_args=[
+        *LOCKSTEP, '-p', 'lockstep_timeout:=30.0', '-p', 'liquid_state_decimation:=1'])
+
+
+@pytest.fixture(scope='module', autouse=True)
+def turbo_plant(module_launch: Callable[..., Any]) -> Iterator[Any]:
+    """A plant with an invalid clock_mode, started with the module's first test, not after.
+
+    In a domain of its own: until it exits, its node (named like the shared plant) exists.
+    """
+    domain = allocate_domain_id()
+    yield module_launch('slosh-plant-sim', name='turbo_plant', env={'ROS_DOMAIN_ID': str(domain)},
+                        ros_args=['-p', 'clock_mode:=turbo'])
+    release_domain_id(domain)
+
+
+def reset_ready(harness: Harness, plant: Any, q: list[float] | None = None,
+                q_dot: list[float] | None = None) -> None:
+    """Reset the shared lockstep ``plant`` and wait until this node can answer it.
+
+    ``q``, ``q_dot`` default to the plant's preset. Ready: the reset state is this node's
+    latest, and the plant's command reader has matched.
+    """
+    assert plant.running(), f'the shared plant exited:\n{plant.log_text()}'
+    response = harness.reset(q or [], q_dot or [])
+    assert response.success, response.message
+    expected = joint_space.joint_positions(np.asarray(q or initial_state('section_iv')[0]))
+    harness.spin_until(lambda: harness.joint_states and np.allclose(
+        harness.joint_states[-1].position, expected, rtol=0.0, atol=1e-12), 20.0,
+        'the reset state')
+    harness.wait_ready(plant)
 
 
 def run_answering(harness: Harness, steps: int,
@@ -282,25 +330,20 @@ def test_brakes_hold_in_realtime_until_a_controller_streams_commands(launch, har
 
 
 def test_lockstep_runs_with_the_same_commands_are_identical(launch, harness, ros_node):
-    def one_run(h: Harness, name: str) -> tuple[list, list]:
-        # No wall-clock bound: the plant never steps without this test's answer, however
-        # slow a loaded machine makes the answer.
-        plant = launch('slosh-plant-sim', name=name,
-                       ros_args=[*LOCKSTEP, '-p', 'lockstep_timeout:=30.0'])
-        h.wait_ready(plant)
-        states = run_answering(h, 400, lambda m: gravity_command(m.position))
-        h.spin_until(lambda: h.liquid and stamp(h.liquid[-1]) >= stamp(states[-1]), 10.0,
-                     'the liquid states of the run')
-        plant.stop()
-        trajectory = [(stamp(m), tuple(m.position), tuple(m.velocity), tuple(m.effort))
-                      for m in states]
-        # Keyed by stamp: state 0 may have been republished while waiting for the first command.
-        liquid = sorted({stamp(m): (stamp(m), m.liquid_angle, m.liquid_rate, m.eta)
-                         for m in h.liquid if stamp(m) <= stamp(states[-1])}.values())
-        return trajectory, liquid
-
-    first = one_run(harness, 'plant_run_1')
-    second = one_run(Harness(ros_node('plant_sim_test_2')), 'plant_run_2')
+    # Two plant processes, started at once, each in a domain of its own with its own test
+    # node; the second waits (republishing its first state) while the first one runs.
+    # No wall-clock bound: a plant never steps without this test's answer, however slow a
+    # loaded machine makes the answer.
+    second_domain = allocate_domain_id()
+    try:
+        plants = [launch('slosh-plant-sim', name=f'plant_run_{k}', env=env,
+                         ros_args=[*LOCKSTEP, '-p', 'lockstep_timeout:=30.0'])
+                  for k, env in ((1, None), (2, {'ROS_DOMAIN_ID': str(second_domain)}))]
+        second_harness = Harness(ros_node('plant_sim_test_2', domain_id=second_domain))
+        first = one_identical_run(harness, plants[0])
+        second = one_identical_run(second_harness, plants[1])
+    finally:
+        release_domain_id(second_domain)
     assert len(first[0]) == 400
     assert first[0] == second[0], 'joint trajectories differ between identical lockstep runs'
     assert first[1] == second[1], 'liquid trajectories differ between identical lockstep runs'
@@ -308,12 +351,25 @@ def test_lockstep_runs_with_the_same_commands_are_identical(launch, harness, ros
     assert max(abs(v) for row in first[0] for v in row[2]) > 1e-3, 'the run should move'
 
 
-def test_constant_gravity_compensation_at_rest_holds_the_arm_still(launch, harness):
-    plant = launch('slosh-plant-sim',
-                   ros_args=[*LOCKSTEP, '-p', 'initial_preset:=rest',
-                             '-p', 'lockstep_timeout:=0.25'])
-    harness.wait_ready(plant)
-    q_rest, _ = initial_state('rest')
+def one_identical_run(h: Harness, plant: Any) -> tuple[list, list]:
+    """400 lockstep steps of ``plant`` under gravity compensation: joint and liquid rows."""
+    h.wait_ready(plant)
+    states = run_answering(h, 400, lambda m: gravity_command(m.position))
+    h.spin_until(lambda: h.liquid and stamp(h.liquid[-1]) >= stamp(states[-1]), 10.0,
+                 'the liquid states of the run')
+    plant.stop()
+    trajectory = [(stamp(m), tuple(m.position), tuple(m.velocity), tuple(m.effort))
+                  for m in states]
+    # Keyed by stamp: state 0 may have been republished while waiting for the first command.
+    liquid = sorted({stamp(m): (stamp(m), m.liquid_angle, m.liquid_rate, m.eta)
+                     for m in h.liquid if stamp(m) <= stamp(states[-1])}.values())
+    return trajectory, liquid
+
+
+def test_constant_gravity_compensation_at_rest_holds_the_arm_still(lockstep_plant, shared_harness):
+    harness = shared_harness
+    q_rest, q_dot_rest = initial_state('rest')  # the 'rest' preset, by reset
+    reset_ready(harness, lockstep_plant, q_rest.tolist(), q_dot_rest.tolist())
     hold = joint_space.motor_torques(dynamics.gravity_vector(q_rest, SYSTEM)[:3]).tolist()
     start = np.array(harness.joint_states[-1].position)
     np.testing.assert_allclose(start, joint_space.joint_positions(q_rest), atol=1e-12)
@@ -365,9 +421,9 @@ def test_reset_rejects_bad_requests_and_changes_nothing(launch, harness):
                                    for m in harness.liquid), 5.0, 'the reset liquid state')
 
 
-def test_parameters_reject_bad_updates_with_a_reason(launch, harness):
-    plant = launch('slosh-plant-sim', ros_args=[*LOCKSTEP])
-    harness.wait_ready(plant)
+def test_parameters_reject_bad_updates_with_a_reason(lockstep_plant, shared_harness):
+    harness = shared_harness
+    reset_ready(harness, lockstep_plant)
     result = harness.set_parameter('substeps', 0)
     assert not result.successful
     result = harness.set_parameter('substeps', 2.5)
@@ -384,10 +440,13 @@ def test_parameters_reject_bad_updates_with_a_reason(launch, harness):
     values = harness.call(future, 10.0, 'get_parameters').values
     assert [values[0].double_value, values[1].integer_value, values[2].double_value] == [
         0.2, 4, 1000.0]
+    # The defaults back, for the next test of the shared plant.
+    assert harness.set_parameter('command_timeout', 0.05).successful
+    assert harness.set_parameter('substeps', 1).successful
 
 
-def test_invalid_start_up_parameters_exit_with_a_reason(launch, wait_for):
-    plant = launch('slosh-plant-sim', ros_args=['-p', 'clock_mode:=turbo'])
+def test_invalid_start_up_parameters_exit_with_a_reason(turbo_plant, wait_for):
+    plant = turbo_plant
     wait_for(lambda: not plant.running(), 20.0, 'the plant to refuse clock_mode:=turbo')
     assert plant.returncode == 2
     assert "'clock_mode' must be one of" in plant.log_text()
@@ -398,12 +457,10 @@ def liquid_after(harness: Harness, after: int) -> list[LiquidState]:
     return sorted({stamp(m): m for m in harness.liquid if stamp(m) > after}.values(), key=stamp)
 
 
-def test_a_tilt_past_the_onset_pours_and_liquid_state_reports_it(launch, harness):
+def test_a_tilt_past_the_onset_pours_and_liquid_state_reports_it(lockstep_plant, shared_harness):
     """Tank at q_t = -0.6 rad (eq. (7)'s onset is 0.405): V falls, poured rises, eta_c grows."""
-    plant = launch('slosh-plant-sim', ros_args=[
-        *LOCKSTEP, '-p', 'lockstep_timeout:=30.0', '-p', 'liquid_state_decimation:=1',
-        '-p', 'initial_preset:=rest'])
-    harness.wait_ready(plant)
+    harness = shared_harness
+    reset_ready(harness, lockstep_plant)  # the description's full volume, nothing poured
     q_rest, _ = initial_state('rest')
     tilted = [q_rest[0], q_rest[1], -0.6, 0.0]
     assert harness.reset(tilted, [0.0] * 4).success
@@ -494,9 +551,9 @@ def test_the_load_cell_weighs_tank_and_liquid_when_enabled(launch, harness):
     assert spread == pytest.approx(0.005 * full_tank_weight(SYSTEM), rel=0.3)
 
 
-def test_the_load_cell_is_silent_by_default(launch, harness):
-    plant = launch('slosh-plant-sim', ros_args=[*LOCKSTEP, '-p', 'lockstep_timeout:=30.0'])
-    harness.wait_ready(plant)
+def test_the_load_cell_is_silent_by_default(lockstep_plant, shared_harness):
+    harness = shared_harness
+    reset_ready(harness, lockstep_plant)
     run_answering(harness, 100, lambda m: gravity_command(m.position))
     harness.spin_for(0.3)
     assert harness.node.count_publishers('/slosh_plant_sim/load_cell') == 0

@@ -18,6 +18,11 @@ launch : callable
     ``launch(executable, *args, name=None, env=None, ros_args=None) -> ManagedProcess``
     starts a console script (``slosh-plant-sim``...) or any command, logging to the test's
     tmp dir; every process is stopped by group in teardown.
+module_domain : int (module)
+    A domain ID of the module's own, for the processes its tests share.
+module_launch : callable (module)
+    ``launch`` for processes shared by the tests of a module, in ``module_domain``, stopped
+    after its last test.
 ros_node : callable
     ``ros_node(name='test_node', domain_id=None) -> rclpy.node.Node`` in a fresh
     ``rclpy.context.Context`` of the session's domain, shut down in teardown.
@@ -101,6 +106,34 @@ def _resolve(executable: str) -> str:
     return found
 
 
+def _launcher(group: ProcessGroup, ros_env: dict[str, str]) -> Callable[..., ManagedProcess]:
+    """Return ``start(executable, *args, name=None, env=None, ros_args=None)`` for ``group``."""
+    def start(
+        executable: str,
+        *args: str,
+        name: str | None = None,
+        env: dict[str, str] | None = None,
+        ros_args: list[str] | None = None,
+    ) -> ManagedProcess:
+        program = sys.executable if executable == 'python' else _resolve(executable)
+        argv = [program, *map(str, args)]
+        if ros_args:
+            argv += ['--ros-args', *map(str, ros_args)]
+        process_env = dict(ros_env)
+        if env:
+            process_env.update(env)
+        if 'ROS_DOMAIN_ID' in (env or {}):
+            _state['domains'].add(int(process_env['ROS_DOMAIN_ID']))
+        return group.start(argv, name=name or os.path.basename(executable), env=process_env)
+    return start
+
+
+def _stop(group: ProcessGroup) -> None:
+    group.stop_all()
+    alive = group.alive()
+    assert not alive, f'processes still alive after stop: {alive}'
+
+
 @pytest.fixture
 def launch(
     ros_env: dict[str, str], tmp_path: Path
@@ -119,29 +152,34 @@ def launch(
     Output goes to ``<tmp_path>/logs/<name>.log`` (``process.log_text()``).
     """
     group = ProcessGroup(log_dir=tmp_path / 'logs', stop_timeout=5.0)
+    yield _launcher(group, ros_env)
+    _stop(group)
 
-    def start(
-        executable: str,
-        *args: str,
-        name: str | None = None,
-        env: dict[str, str] | None = None,
-        ros_args: list[str] | None = None,
-    ) -> ManagedProcess:
-        program = sys.executable if executable == 'python' else _resolve(executable)
-        argv = [program, *map(str, args)]
-        if ros_args:
-            argv += ['--ros-args', *map(str, ros_args)]
-        process_env = dict(ros_env)
-        if env:
-            process_env.update(env)
-        if 'ROS_DOMAIN_ID' in (env or {}):
-            _state['domains'].add(int(process_env['ROS_DOMAIN_ID']))
-        return group.start(argv, name=name or os.path.basename(executable), env=process_env)
 
-    yield start
-    group.stop_all()
-    alive = group.alive()
-    assert not alive, f'processes still alive after stop: {alive}'
+@pytest.fixture(scope='module')
+def module_domain() -> Iterator[int]:
+    """A domain ID of the module's own (unique on the machine), for its shared processes."""
+    domain_id = allocate_domain_id()
+    _state['domains'].add(domain_id)
+    yield domain_id
+    release_domain_id(domain_id)
+
+
+@pytest.fixture(scope='module')
+def module_launch(
+    ros_env: dict[str, str], module_domain: int, tmp_path_factory: pytest.TempPathFactory
+) -> Iterator[Callable[..., ManagedProcess]]:
+    """``launch`` for node processes that the tests of one module share, in ``module_domain``.
+
+    Starting a node costs seconds (imports, discovery); a module whose tests need no fresh
+    node starts it once, in a module-scoped fixture, and each test puts back what it changed
+    (the plant's ``~/reset``, parameters). The processes run in the module's own domain, so
+    the fresh nodes of the module's other tests never meet them (a test talks to them from
+    ``ros_node(name, domain_id=module_domain)``), and stop after the module's last test.
+    """
+    group = ProcessGroup(log_dir=tmp_path_factory.mktemp('module_logs'), stop_timeout=5.0)
+    yield _launcher(group, {**ros_env, 'ROS_DOMAIN_ID': str(module_domain)})
+    _stop(group)
 
 
 @pytest.fixture
