@@ -49,29 +49,42 @@ def stamp_ns(msg: Any) -> int:
 
 
 class Harness:
-    """A test node that records the controller's and the plant's topics."""
+    """A test node that records the controller's and, on request, the plant's topics.
+
+    The 1 kHz topics are read only by the tests that need them (``joint_states``,
+    ``liquid``, ``commands``): this process shares 2 cores with the lockstep pair, and each
+    1 kHz reliable reader here costs it CPU and the writer's process acknowledgements.
+    """
 
     def __init__(self, node: Any) -> None:
         self.node = node
         self.executor = EventsExecutor(context=node.context)
         self.executor.add_node(node)
-        reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        self.reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         self.joint_states: dict[int, JointState] = {}
         self.liquid: dict[int, LiquidState] = {}
         self.status: list[ControllerStatus] = []
         self.commands: list[list[float]] = []
-        node.create_subscription(JointState, '/joint_states',
-                                 lambda m: self.joint_states.__setitem__(stamp_ns(m), m),
-                                 reliable)
-        node.create_subscription(LiquidState, '/slosh_plant_sim/liquid_state',
-                                 lambda m: self.liquid.__setitem__(stamp_ns(m), m), reliable)
         node.create_subscription(ControllerStatus, '/slosh_controller/status',
-                                 self.status.append, reliable)
-        node.create_subscription(Float64MultiArray, '/effort_controller/commands',
-                                 lambda m: self.commands.append(list(m.data)), reliable)
-        self.state_pub = node.create_publisher(JointState, '/joint_states', reliable)
+                                 self.status.append, self.reliable)
+        self.state_pub = node.create_publisher(JointState, '/joint_states', self.reliable)
         self.tilt = ActionClient(node, Tilt, '/slosh_controller/tilt')
         self.parameters = AsyncParameterClient(node, 'slosh_controller')
+
+    def read_joint_states(self) -> None:
+        self.node.create_subscription(
+            JointState, '/joint_states',
+            lambda m: self.joint_states.__setitem__(stamp_ns(m), m), self.reliable)
+
+    def read_liquid(self) -> None:
+        self.node.create_subscription(
+            LiquidState, '/slosh_plant_sim/liquid_state',
+            lambda m: self.liquid.__setitem__(stamp_ns(m), m), self.reliable)
+
+    def read_commands(self) -> Any:
+        return self.node.create_subscription(Float64MultiArray, '/effort_controller/commands',
+                                             lambda m: self.commands.append(list(m.data)),
+                                             self.reliable)
 
     def spin_until(self, predicate: Callable[[], Any], timeout: float, what: str) -> Any:
         return spin_until(self.executor, predicate, timeout, what)
@@ -106,11 +119,30 @@ def harness(ros_node: Callable[..., Any]) -> Harness:
     return Harness(ros_node('controller_test'))
 
 
+@pytest.fixture
+def lone_harness(ros_node: Callable[..., Any], module_domain: int) -> Harness:
+    """A test node in the domain of the module's shared controller."""
+    return Harness(ros_node('controller_test', domain_id=module_domain))
+
+
+@pytest.fixture(scope='module')
+def lone_controller(module_launch: Callable[..., Any]) -> Any:
+    """A controller without a plant, shared by the two tests that feed it from this node.
+
+    Neither depends on the other's leftovers: the parameter test publishes no state and puts
+    the gains back; the state test starts its stamps afresh and counts from a stale hold.
+    """
+    return module_launch('slosh-controller', name='lone_controller',
+                         ros_args=['-p', 'state_timeout:=1.0', '-p', 'state_queue_depth:=10'])
+
+
 def last_status(harness: Harness) -> ControllerStatus:
     return harness.status[-1]
 
 
 def test_forward_tilt_matches_the_offline_closed_loop(launch, harness):
+    harness.read_joint_states()
+    harness.read_liquid()
     plant = launch('slosh-plant-sim', name='plant', ros_args=LOCKSTEP)
     controller = launch('slosh-controller', name='controller',
                         ros_args=FAST_SETTLE + PATIENT)
@@ -204,17 +236,21 @@ def test_preempt_and_cancel(launch, harness):
                        'the hold after the cancel')
 
 
-def test_bad_states_are_skipped_and_stale_state_stops_commanding(launch, harness):
+def test_bad_states_are_skipped_and_stale_state_stops_commanding(lone_controller, lone_harness):
     """Over DDS: what StateInput rejects (test_state_input.py) is never answered."""
-    controller = launch('slosh-controller', name='controller',
-                        ros_args=['-p', 'state_timeout:=1.0', '-p', 'state_queue_depth:=10'])
+    harness = lone_harness
+    controller = lone_controller
+    commands = harness.read_commands()
     harness.wait_controller(controller)
     assert last_status(harness).state_stale, 'stale before any state arrived'
     q, q_dot = initial_state('section_iv')
     position = joint_space.joint_positions(q).tolist()
     velocity = joint_space.joint_positions(q_dot).tolist()
-    harness.spin_until(lambda: harness.state_pub.get_subscription_count() > 0, 20.0,
-                       'the controller to subscribe to /joint_states')
+    # Both ways matched: the controller reads this node's states, this node its commands.
+    harness.spin_until(lambda: harness.state_pub.get_subscription_count() > 0
+                       and commands.get_publisher_count() > 0, 20.0,
+                       'the controller to subscribe to /joint_states and this node to its '
+                       'commands')
 
     stamp = 1_000_000_000
     harness.publish_state(stamp, position, velocity)
@@ -253,8 +289,9 @@ def test_bad_states_are_skipped_and_stale_state_stops_commanding(launch, harness
     assert controller.running(), controller.log_text()
 
 
-def test_parameter_sets_are_checked(launch, harness):
-    controller = launch('slosh-controller', name='controller')
+def test_parameter_sets_are_checked(lone_controller, lone_harness):
+    harness = lone_harness
+    controller = lone_controller
     harness.wait_controller(controller)
 
     def call(future: Any, what: str) -> Any:
@@ -296,6 +333,11 @@ def test_parameter_sets_are_checked(launch, harness):
                   'getting the gains').values
     assert [v.double_value for v in values] == [2.0, 0.5, 2.5]
     assert controller.running(), controller.log_text()
+    # Put the paper's gains back for the next test of the shared controller.
+    restored = call(harness.parameters.set_parameters_atomically(
+        [Parameter('gains.p', value=1.8566), Parameter('gains.i', value=0.5634),
+         Parameter('gains.d', value=2.4191)]), 'restoring the gains').result
+    assert restored.successful, restored.reason
 
 
 def test_forward_tilt_with_the_zvd_reference_holds_the_constraints(launch, harness):
@@ -305,6 +347,7 @@ def test_forward_tilt_with_the_zvd_reference_holds_the_constraints(launch, harne
     in lockstep.
     """
     stiff = ['-p', 'gains.p:=8.0', '-p', 'gains.d:=2.4191', '-p', 'gains.i:=10.0']
+    harness.read_liquid()  # the (8) check; neither joint states nor commands are read
     launch('slosh-plant-sim', name='plant', ros_args=LOCKSTEP)
     controller = launch('slosh-controller', name='controller',
                         ros_args=PATIENT + stiff + ['-p', f'settle_dwell:={SETTLE_DWELL}'])
