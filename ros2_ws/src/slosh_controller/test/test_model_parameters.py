@@ -116,15 +116,42 @@ def test_level_between_goals_refused_during_one_and_forward_target(launch, ros_n
     assert controller.running() and plant.running()
 
 
-@pytest.mark.parametrize(('ros_args', 'words'), [
-    (['-p', 'model_file:=/nonexistent/system.yaml'], ['model_file', 'cannot read the file']),
-    (['-p', f'model_file:={SYSTEM}', '-p', 'liquid_level:=0.2'],
-     ['liquid_level: must lie in (0, h_t = 0.14)']),
-    (['-p', 'model_id:=0123456789ab'], ['model_id:', 'not the given']),
+BAD_CONTROLLER_ARGS = {
+    'bad_file': ['-p', 'model_file:=/nonexistent/system.yaml'],
+    'bad_level': ['-p', f'model_file:={SYSTEM}', '-p', 'liquid_level:=0.2'],
+    'bad_model_id': ['-p', 'model_id:=0123456789ab'],
+}
+NODES_READING_THE_DESCRIPTION = ('slosh-plant-sim', 'slosh-tuner')
+
+
+@pytest.fixture(scope='module')
+def bad_starts(module_launch: Any, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    """Every node started on a bad description at once, for the first test that needs one.
+
+    Each refuses at start-up and exits, so none depends on another, and waiting for each in
+    turn would only add their start-up times.
+    """
+    broken = tmp_path_factory.mktemp('description') / 'broken.yaml'
+    text = load_description(SYSTEM).source
+    broken.write_text(open(text, encoding='utf-8').read().replace('h_s: 0.11', 'h_s: 0.15'),
+                      encoding='utf-8')
+    processes = {case: module_launch('slosh-controller', name=f'controller_{case}',
+                                     ros_args=args)
+                 for case, args in BAD_CONTROLLER_ARGS.items()}
+    for executable in NODES_READING_THE_DESCRIPTION:
+        processes[executable] = module_launch(executable, name=executable,
+                                              ros_args=['-p', f'model_file:={broken}'])
+    return processes
+
+
+@pytest.mark.parametrize(('case', 'words'), [
+    ('bad_file', ['model_file', 'cannot read the file']),
+    ('bad_level', ['liquid_level: must lie in (0, h_t = 0.14)']),
+    ('bad_model_id', ['model_id:', 'not the given']),
 ])
-def test_bad_description_stops_the_controller_with_the_reason(launch, ros_args, words):
+def test_bad_description_stops_the_controller_with_the_reason(bad_starts, case, words):
     """A bad file, level or model_id: exit code 2 and the key, no traceback."""
-    controller = launch('slosh-controller', name='controller', ros_args=ros_args)
+    controller = bad_starts[case]
     assert controller.wait(60.0) == 2, controller.log_text()
     log = controller.log_text()
     assert 'Traceback' not in log
@@ -132,14 +159,10 @@ def test_bad_description_stops_the_controller_with_the_reason(launch, ros_args, 
         assert word in log, log
 
 
-@pytest.mark.parametrize('executable', ['slosh-plant-sim', 'slosh-tuner'])
-def test_bad_description_stops_the_plant_and_the_tuner(launch, tmp_path, executable):
+@pytest.mark.parametrize('executable', NODES_READING_THE_DESCRIPTION)
+def test_bad_description_stops_the_plant_and_the_tuner(bad_starts, executable):
     """The other two nodes read the same description the same way, with the same errors."""
-    broken = tmp_path / 'broken.yaml'
-    text = load_description(SYSTEM).source
-    broken.write_text(open(text, encoding='utf-8').read().replace('h_s: 0.11', 'h_s: 0.15'),
-                      encoding='utf-8')
-    process = launch(executable, name=executable, ros_args=['-p', f'model_file:={broken}'])
+    process = bad_starts[executable]
     assert process.wait(60.0) == 2, process.log_text()
     log = process.log_text()
     assert 'Traceback' not in log
