@@ -331,9 +331,13 @@ def test_effort_arrays_of_any_shape_to_a_lockstep_plant(launch, probe):
     publisher = probe.node.create_publisher(Float64MultiArray, '/effort_controller/commands',
                                             probe.reliable)
     reset = probe.node.create_client(ResetPlant, '/slosh_plant_sim/reset')
+    # Up means: the reset service, the command reader and this node's /joint_states reader
+    # matched (the plant republishes its state until the first command, so a state arrives
+    # once the reader has matched). Without the last, the state after the first reset can go
+    # to a reader that has not matched yet, and the wait for it finds no state at all.
     probe.spin_until(lambda: reset.service_is_ready()
-                     and publisher.get_subscription_count() > 0, STARTUP,
-                     'the plant to come up')
+                     and publisher.get_subscription_count() > 0 and probe.joint_states,
+                     STARTUP, 'the plant to come up and its first /joint_states')
     counts = {'examples': 0, 'commands': 0, 'valid': 0, 'non_finite_states': 0}
 
     @given(st.lists(COMMANDS, min_size=1, max_size=COMMAND_BATCH - 1))
