@@ -121,6 +121,12 @@ def probe(ros_node: Callable[..., Any]) -> Probe:
     return Probe(ros_node('bad_input_test'))
 
 
+@pytest.fixture
+def controller_probe(ros_node: Callable[..., Any], module_domain: int) -> Probe:
+    """A probe in the domain of the module's shared controller."""
+    return Probe(ros_node('bad_input_test', domain_id=module_domain))
+
+
 def assert_torques_safe(tau: list[float], what: str) -> None:
     """Check one published command: 3 finite motor torques with |u_i| <= u_p,i."""
     assert len(tau) == 3, f'{what}: {len(tau)} torques {tau}'
@@ -196,10 +202,22 @@ class StateOracle:
         return True
 
 
-def test_joint_states_of_any_shape_never_give_an_unsafe_torque(launch, probe, first_answer):
-    controller = launch('slosh-controller', name='controller',
-                        ros_args=['-p', f'state_timeout:={STATE_TIMEOUT}', '-p',
-                                  'state_queue_depth:=100'])
+@pytest.fixture(scope='module')
+def shared_controller(module_launch: Callable[..., Any]) -> Any:
+    """A controller without a plant, shared by the JointState and the parameter property.
+
+    The parameter property feeds no state (the controller's counters stay as they were) and
+    puts every parameter back; the JointState property counts from a stale hold and restores
+    its state_timeout; each reads what it compares with from the node.
+    """
+    return module_launch('slosh-controller', name='controller',
+                         ros_args=['-p', f'state_timeout:={STATE_TIMEOUT}', '-p',
+                                   'state_queue_depth:=100'])
+
+
+def test_joint_states_of_any_shape_never_give_an_unsafe_torque(shared_controller,
+                                                                controller_probe, first_answer):
+    controller, probe = shared_controller, controller_probe
     publisher = probe.node.create_publisher(JointState, '/joint_states', probe.reliable)
     probe.spin_until(lambda: probe.status and publisher.get_subscription_count() > 0, STARTUP,
                      'the controller to come up and subscribe to /joint_states')
@@ -451,9 +469,10 @@ def acceptable(name: str, value: Any, current: dict[str, Any]) -> bool:
     return True
 
 
-def test_parameter_updates_are_refused_with_a_reason_and_change_nothing(launch, probe,
+def test_parameter_updates_are_refused_with_a_reason_and_change_nothing(shared_controller,
+                                                                         controller_probe,
                                                                          first_answer):
-    controller = launch('slosh-controller', name='controller')
+    controller, probe = shared_controller, controller_probe
     client = AsyncParameterClient(probe.node, 'slosh_controller')
     probe.spin_until(lambda: client.wait_for_services(timeout_sec=0.0), STARTUP,
                      'the controller parameter services')
