@@ -41,14 +41,29 @@ def fetch_model_ids(session: Any, nodes: Sequence[str] = MODEL_NODES, timeout: f
                     check: Callable[[], None] | None = None) -> dict[str, str]:
     """Read ``model_id`` of each node through its parameter services.
 
-    A node without the parameter reports ``'<none>'``, which never matches.
+    The nodes are asked at once: the clients are made together, so that their services are
+    matched in parallel, and each request goes out as soon as its services are ready. A node
+    without the parameter reports ``'<none>'``, which never matches.
     """
+    # The clients live as long as the session's node.
+    clients = {name: AsyncParameterClient(session.node, name) for name in nodes}
+    futures = {}
+
+    def all_sent() -> bool:
+        for name, client in clients.items():
+            if name not in futures and client.services_are_ready():
+                futures[name] = client.get_parameters(['model_id'])
+        return len(futures) == len(clients)
+
+    try:
+        session.wait_for(all_sent, timeout, 'parameter services', check)
+    except TimeoutError:
+        missing = ', '.join(name for name in clients if name not in futures)
+        raise TimeoutError(f'timed out after {timeout:g} s waiting for the parameter services '
+                           f'of {missing}') from None
     ids = {}
-    for name in nodes:  # the clients live as long as the session's node
-        client = AsyncParameterClient(session.node, name)
-        session.wait_for(client.services_are_ready, timeout,
-                         f'the parameter services of {name}', check)
-        response = session.result(client.get_parameters(['model_id']), timeout,
+    for name in nodes:
+        response = session.result(futures[name], timeout,
                                   f'{name} get_parameters [model_id]', check)
         value = parameter_value_to_python(response.values[0]) if response.values else None
         ids[name] = value if isinstance(value, str) and value else '<none>'

@@ -299,8 +299,9 @@ def _params_file(tmp_path: Path, **controller: str) -> Path:
 
 # Gains the controller starts with instead of the paper's (stable; the tuner's seed-2 result).
 OTHER_GAINS = {'p': '1.1874', 'i': '0.8430', 'd': '0.5743'}
-# The forward window (tilt + hold) must outlast the paper gains' settling (8.4 s offline).
-SETTLING_HOLD = '8.0'
+# The forward window (the tilt, which ends once |e_t| <= 0.01 rad, ~7.9 s, plus the hold)
+# must outlast the paper gains' settling of eta (8.4 s offline).
+SETTLING_HOLD = '2.0'
 
 
 def test_pour_with_paper_gains(tmp_path: Path) -> None:
@@ -462,9 +463,10 @@ def test_pour_of_the_second_system(tmp_path: Path) -> None:
     description = load_description('compact_arm')
     token = uuid.uuid4().hex
     out = tmp_path / 'run'
+    # 100 evaluations find the gains that 800 do (seed 1: p, i, d = 9.1567, 11.7469, 2.4615).
     process = _start(_pour_argv(out, '--model-file', 'compact_arm', '--seed', '1',
-                                '--tune-max-evaluations', '800', '--no-outpour',
-                                '--hold-time', '1.0'), tmp_path, token)
+                                '--tune-max-evaluations', '100', '--no-outpour',
+                                '--hold-time', '1.0', '--no-animation'), tmp_path, token)
     code = _finish(process, token, POUR_TIMEOUT)
     summary = _check_run(out, code, process.log_text(), tuned=True,
                          eta_c=description.config.design.critical_angle)

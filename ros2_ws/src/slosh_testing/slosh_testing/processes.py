@@ -187,8 +187,8 @@ def ros_environment(
         A copy of ``base`` with ``ROS_DOMAIN_ID``, ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``
         (DDS on loopback only), ``RMW_IMPLEMENTATION=rmw_fastrtps_cpp``, ``ROS_LOG_DIR``,
         ``PYTHONUNBUFFERED=1`` and ``PYTHONFAULTHANDLER=1`` (a crash writes every thread's
-        Python stack to the process's log); ``ROS_STATIC_PEERS`` and ``ROS_LOCALHOST_ONLY`` are removed, so
-        that no traffic goes to another address.
+        Python stack to the process's log); ``ROS_STATIC_PEERS`` and ``ROS_LOCALHOST_ONLY``
+        are removed, so that no traffic goes to another address.
     """
     env = dict(os.environ if base is None else base)
     env['ROS_DOMAIN_ID'] = str(int(domain_id))
