@@ -14,7 +14,7 @@ import math
 from numba import njit
 from scipy.optimize import brentq
 
-from slosh_model.parameters import PouringSystem, critical_angle
+from slosh_model.parameters import PouringSystem, critical_angle, pendulum_length
 
 WEIR_FACTOR = 2.0 / 3.0
 """The 2/3 of the sharp-crested weir, Q = C_d W (2/3) sqrt(2 g) h^(3/2)."""
@@ -80,13 +80,13 @@ def liquid_segment(volume: float, rest_volume: float, rest_mass: float,
     """(m_p, l_t, l_p) at the volume V: the pendulum's mass, pivot and length.
 
     ``m_p = rho V`` (written ``m_p0 V / V0``), ``l_t = l_t0 + (h_s0 - h_s(V))`` (the pivot
-    rides the free surface), ``l_p = l_p0 f(h_s(V)) / f(h_s0)`` with eq. (2)'s
-    ``f(h) = R / (pi tanh(pi h / R))``.
+    rides the free surface), ``l_p = l_p0 l(h_s(V)) / l(h_s0)`` with eq. (2)'s pendulum length
+    ``l(h)`` (:func:`~slosh_model.parameters.pendulum_length`; the ratio is free of g).
     """
     rest_level = rest_volume / (wall_distance * depth)
     level = volume / (wall_distance * depth)
-    length_ratio = (math.tanh(math.pi * rest_level / wall_distance)
-                    / math.tanh(math.pi * level / wall_distance))
+    length_ratio = (pendulum_length(level, wall_distance, 1.0)
+                    / pendulum_length(rest_level, wall_distance, 1.0))
     return (rest_mass * volume / rest_volume, rest_pivot + (rest_level - level),
             rest_pendulum_length * length_ratio)
 

@@ -15,6 +15,7 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 PARAMETER_FILE = 'pouring_system.yaml'
 
@@ -68,6 +69,7 @@ def critical_angle(tank_height: float, liquid_level: float, wall_distance: float
     return math.atan(2.0 * (tank_height - liquid_level) / wall_distance)
 
 
+@njit(cache=True)
 def natural_frequency(liquid_level: float, wall_distance: float, gravity: float) -> float:
     r"""First sloshing mode's natural frequency f_s of eq. (2), in Hz.
 
@@ -83,6 +85,7 @@ def natural_frequency(liquid_level: float, wall_distance: float, gravity: float)
     return math.sqrt(omega_squared) / (2.0 * math.pi)
 
 
+@njit(cache=True)
 def pendulum_length(liquid_level: float, wall_distance: float, gravity: float) -> float:
     """Equivalent pendulum length l_p = g / (4 pi^2 f_s^2), with f_s from eq. (2).
 
