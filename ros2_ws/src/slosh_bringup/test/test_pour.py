@@ -420,8 +420,8 @@ def test_realtime_pour_with_tilt_timeouts_fails_with_exit_1(tmp_path: Path) -> N
     out = tmp_path / 'run'
     params = _params_file(tmp_path, default_tilt_timeout='2.5')
     process = _start(_pour_argv(out, '--realtime', '--gains', *PAPER_PID, '--params-file',
-                                str(params), '--no-outpour', '--hold-time', '0.5', '--no-animation'), tmp_path,
-                     token)
+                                str(params), '--no-outpour', '--hold-time', '0.5',
+                                '--no-animation'), tmp_path, token)
     code = _finish(process, token, POUR_TIMEOUT)
     log = process.log_text()
     assert code == 1, f'exit status {code}:\n{log[-4000:]}'
