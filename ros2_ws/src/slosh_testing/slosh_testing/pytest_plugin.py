@@ -38,6 +38,7 @@ import sys
 import time
 import uuid
 from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -76,13 +77,22 @@ def wait_for() -> Callable[..., Any]:
     return _wait_for
 
 
+@contextmanager
+def _reserved_domain() -> Iterator[int]:
+    """Reserve a domain ID (unique on the machine), cleaned up at the session's end."""
+    domain_id = allocate_domain_id()
+    _state['domains'].add(domain_id)
+    try:
+        yield domain_id
+    finally:
+        release_domain_id(domain_id)
+
+
 @pytest.fixture(scope='session')
 def ros_domain() -> Iterator[int]:
     """Domain ID reserved for the whole session (unique on the machine)."""
-    domain_id = allocate_domain_id()
-    _state['domains'].add(domain_id)
-    yield domain_id
-    release_domain_id(domain_id)
+    with _reserved_domain() as domain_id:
+        yield domain_id
 
 
 @pytest.fixture(scope='session')
@@ -159,10 +169,8 @@ def launch(
 @pytest.fixture(scope='module')
 def module_domain() -> Iterator[int]:
     """A domain ID of the module's own (unique on the machine), for its shared processes."""
-    domain_id = allocate_domain_id()
-    _state['domains'].add(domain_id)
-    yield domain_id
-    release_domain_id(domain_id)
+    with _reserved_domain() as domain_id:
+        yield domain_id
 
 
 @pytest.fixture(scope='module')
