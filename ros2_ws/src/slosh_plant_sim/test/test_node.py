@@ -331,7 +331,9 @@ def test_brakes_hold_in_realtime_until_a_controller_streams_commands(launch, har
 
 def test_lockstep_runs_with_the_same_commands_are_identical(launch, harness, ros_node):
     # Two plant processes, started at once, each in a domain of its own with its own test
-    # node; the second waits (republishing its first state) while the first one runs.
+    # node; the second waits (republishing its first state) while the first one runs. Its
+    # test node is made only then: one that had queued those republished states would
+    # answer them all as soon as the run began, each a command to the plant.
     # No wall-clock bound: a plant never steps without this test's answer, however slow a
     # loaded machine makes the answer.
     second_domain = allocate_domain_id()
@@ -339,9 +341,9 @@ def test_lockstep_runs_with_the_same_commands_are_identical(launch, harness, ros
         plants = [launch('slosh-plant-sim', name=f'plant_run_{k}', env=env,
                          ros_args=[*LOCKSTEP, '-p', 'lockstep_timeout:=30.0'])
                   for k, env in ((1, None), (2, {'ROS_DOMAIN_ID': str(second_domain)}))]
-        second_harness = Harness(ros_node('plant_sim_test_2', domain_id=second_domain))
         first = one_identical_run(harness, plants[0])
-        second = one_identical_run(second_harness, plants[1])
+        second = one_identical_run(Harness(ros_node('plant_sim_test_2', domain_id=second_domain)),
+                                   plants[1])
     finally:
         release_domain_id(second_domain)
     assert len(first[0]) == 400
