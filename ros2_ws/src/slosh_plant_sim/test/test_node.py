@@ -156,14 +156,22 @@ def shared_harness(ros_node: Callable[..., Any], module_domain: int) -> Harness:
 
 # A lockstep plant shared by the tests of this module that need no fresh process (a start
 # costs a second or more, several on a loaded machine). Each such test begins with what a
-# fresh plant gives it, a reset (the description's state and volume, no held command, so the
-# plant republishes its state until the test's first command), and puts back any parameter it
-# changed. Idle, it costs nothing (a realtime plant would cost a third of a core: not shared).
+# fresh plant gives it, an empty reset (the preset's state, the description's volume, no held
+# command, so the plant republishes its state until the test's first command), and puts back
+# any parameter it changed. Idle, it costs nothing (a realtime plant would cost a third of a
+# core: not shared).
+SHARED_PRESET = 'rest'
+
+
 @pytest.fixture(scope='module')
 def lockstep_plant(module_launch: Callable[..., Any]) -> Any:
-    """A lockstep plant that never steps without an answer, with every liquid state."""
+    """A lockstep plant that never steps without an answer, with every liquid state.
+
+    Its ``initial_preset`` is ``rest``: an empty reset restores that preset's state.
+    """
     return module_launch('slosh-plant-sim', name='lockstep_plant', ros_args=[
-        *LOCKSTEP, '-p', 'lockstep_timeout:=30.0', '-p', 'liquid_state_decimation:=1'])
+        *LOCKSTEP, '-p', 'lockstep_timeout:=30.0', '-p', 'liquid_state_decimation:=1',
+        '-p', f'initial_preset:={SHARED_PRESET}'])
 
 
 @pytest.fixture(scope='module', autouse=True)
@@ -178,17 +186,15 @@ def turbo_plant(module_launch: Callable[..., Any]) -> Iterator[Any]:
     release_domain_id(domain)
 
 
-def reset_ready(harness: Harness, plant: Any, q: list[float] | None = None,
-                q_dot: list[float] | None = None) -> None:
-    """Reset the shared lockstep ``plant`` and wait until this node can answer it.
+def reset_ready(harness: Harness, plant: Any) -> None:
+    """Reset the shared lockstep ``plant`` to its preset; wait until this node can answer it.
 
-    ``q``, ``q_dot`` default to the plant's preset. Ready: the reset state is this node's
-    latest, and the plant's command reader has matched.
+    Ready: the reset state is this node's latest, and the plant's command reader has matched.
     """
     assert plant.running(), f'the shared plant exited:\n{plant.log_text()}'
-    response = harness.reset(q or [], q_dot or [])
+    response = harness.reset([], [])
     assert response.success, response.message
-    expected = joint_space.joint_positions(np.asarray(q or initial_state('section_iv')[0]))
+    expected = joint_space.joint_positions(initial_state(SHARED_PRESET)[0])
     harness.spin_until(lambda: harness.joint_states and np.allclose(
         harness.joint_states[-1].position, expected, rtol=0.0, atol=1e-12), 20.0,
         'the reset state')
@@ -370,8 +376,8 @@ def one_identical_run(h: Harness, plant: Any) -> tuple[list, list]:
 
 def test_constant_gravity_compensation_at_rest_holds_the_arm_still(lockstep_plant, shared_harness):
     harness = shared_harness
-    q_rest, q_dot_rest = initial_state('rest')  # the 'rest' preset, by reset
-    reset_ready(harness, lockstep_plant, q_rest.tolist(), q_dot_rest.tolist())
+    reset_ready(harness, lockstep_plant)  # to the plant's initial_preset, 'rest'
+    q_rest, _ = initial_state('rest')
     hold = joint_space.motor_torques(dynamics.gravity_vector(q_rest, SYSTEM)[:3]).tolist()
     start = np.array(harness.joint_states[-1].position)
     np.testing.assert_allclose(start, joint_space.joint_positions(q_rest), atol=1e-12)
@@ -462,7 +468,7 @@ def liquid_after(harness: Harness, after: int) -> list[LiquidState]:
 def test_a_tilt_past_the_onset_pours_and_liquid_state_reports_it(lockstep_plant, shared_harness):
     """Tank at q_t = -0.6 rad (eq. (7)'s onset is 0.405): V falls, poured rises, eta_c grows."""
     harness = shared_harness
-    reset_ready(harness, lockstep_plant)  # the description's full volume, nothing poured
+    reset_ready(harness, lockstep_plant)  # the preset's state, full volume, nothing poured
     q_rest, _ = initial_state('rest')
     tilted = [q_rest[0], q_rest[1], -0.6, 0.0]
     assert harness.reset(tilted, [0.0] * 4).success
