@@ -163,11 +163,12 @@ def shared_harness(ros_node: Callable[..., Any], module_domain: int) -> Harness:
 SHARED_PRESET = 'rest'
 
 
-@pytest.fixture(scope='module')
+@pytest.fixture(scope='module', autouse=True)
 def lockstep_plant(module_launch: Callable[..., Any]) -> Any:
     """A lockstep plant that never steps without an answer, with every liquid state.
 
-    Its ``initial_preset`` is ``rest``: an empty reset restores that preset's state.
+    Its ``initial_preset`` is ``rest``: an empty reset restores that preset's state. It starts
+    with the module's first test (idle until a test resets it), not in the first that uses it.
     """
     return module_launch('slosh-plant-sim', name='lockstep_plant', ros_args=[
         *LOCKSTEP, '-p', 'lockstep_timeout:=30.0', '-p', 'liquid_state_decimation:=1',
