@@ -3,15 +3,23 @@
 ``rclpy.init``, build the nodes inside ``try``, spin with a timeout (rclpy 7.1's
 EventsExecutor hangs in a bare ``spin()``), shut the executor down and destroy the nodes in
 ``finally``, ``rclpy.try_shutdown()`` last. A spin hook lets a node own its loop, and a
-:class:`~slosh_common.gc_policy.GcPolicy` decides when the garbage collector runs. A SIGINT
-or SIGTERM is a clean stop (exit 0): rclpy's signal handler shuts the context down, and rclpy
-7.1's executor then reports either ``KeyboardInterrupt`` or ``ExternalShutdownException``,
-depending on timing (both seen here), so both are handled alike; so is an ``RCLError`` from
-a publish that raced the shutdown.
+:class:`~slosh_common.gc_policy.GcPolicy` decides when the garbage collector runs.
+
+A SIGINT or SIGTERM is a clean stop (exit 0). The process owns its signals: rclpy's signal
+handlers are not installed (``SignalHandlerOptions.NO``), and both signals raise
+``KeyboardInterrupt`` in the main thread, which notices within one spin timeout. rclpy 7.1's
+own handler is unsafe here: it wakes a helper thread that walks a global, unlocked list of the
+executors' SIGINT guard conditions and triggers each one, while the main thread, interrupted
+by the same signal, runs ``executor.shutdown``, which unregisters (frees that list) and
+destroys its guard condition; the helper thread then dereferences freed memory and the process
+dies with SIGSEGV in ``rcl_trigger_guard_condition`` (the tuner's -11 at Ctrl-C under load).
+An ``ExternalShutdownException`` (the context shut down by other code) is a clean stop too; so
+is an ``RCLError`` from a publish that raced such a shutdown.
 """
 
 from __future__ import annotations
 
+import signal
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -22,6 +30,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 from slosh_common.gc_policy import GcPolicy
 
@@ -33,6 +42,20 @@ def events_executor() -> Executor:
     """Create rclpy's EventsExecutor (3-4x faster than the single-threaded one here)."""
     from rclpy.experimental import EventsExecutor
     return EventsExecutor()
+
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+"""The signals that stop a node cleanly (exit 0)."""
+
+
+def stop_on_signals() -> None:
+    """Make SIGINT and SIGTERM raise ``KeyboardInterrupt`` in the main thread.
+
+    In place of rclpy's signal handlers (see the module docstring); call it from the main
+    thread.
+    """
+    for number in STOP_SIGNALS:
+        signal.signal(number, signal.default_int_handler)
 
 
 SpinHook = Callable[[Executor, Sequence[Node]], None]
@@ -67,25 +90,28 @@ def run_nodes(make_nodes: Callable[[], Sequence[Node]], args: list[str] | None =
     int — 0 after a signal or shutdown, 2 on invalid parameters.
     """
     policy = GcPolicy.automatic() if gc_policy is None else gc_policy
-    rclpy.init(args=args)
+    stop_on_signals()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     try:
         try:
             nodes = list(make_nodes())
+            executor = make_executor()
+            for node in nodes:
+                executor.add_node(node)
         except (ValueError, ParameterException) as error:
             print(f'invalid parameters: {error}', file=sys.stderr)
             return 2
-        executor = make_executor()
-        for node in nodes:
-            executor.add_node(node)
+        except KeyboardInterrupt:
+            return 0  # a signal before the nodes were up
         policy.start()
         try:
             spin(executor, nodes)
         except (KeyboardInterrupt, ExternalShutdownException):
-            pass  # a signal: see the module docstring
+            pass  # a signal, or an external shutdown: see the module docstring
         except _rclpy.RCLError:
             if rclpy.ok():
                 raise
-            # A signal shut the context down while a callback was publishing: a clean stop.
+            # The context was shut down while a callback was publishing: a clean stop.
         finally:
             policy.stop()
             executor.shutdown(timeout_sec=SPIN_TIMEOUT)

@@ -1,0 +1,65 @@
+"""A SIGINT stops ``run_nodes`` cleanly while executors are being shut down (#12).
+
+rclpy 7.1's own SIGINT handler makes a helper thread walk a global, unlocked list of every
+executor's SIGINT guard condition while the interrupted main thread shuts executors down,
+which frees that list: a SIGSEGV (the tuner's -11 at Ctrl-C under load). Here the window is
+widened on purpose: the process holds many executors (one guard condition each) and shuts
+them all down at the interrupt: with rclpy's handler about one run in ten crashed here (so 20
+runs catch it most of the time; it is a race, not a certainty). ``run_nodes``
+installs no rclpy signal handler, so every run exits 0. No DDS traffic: no node is created.
+"""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+
+import pytest
+
+from slosh_testing.processes import ros_environment
+
+RUNS = 20
+EXECUTORS = 500
+PROGRAM = f'''
+import sys
+from rclpy.executors import SingleThreadedExecutor
+from slosh_common.spin import run_nodes
+
+extra = []
+
+
+def make_nodes():
+    extra.extend(SingleThreadedExecutor() for _ in range({EXECUTORS}))
+    return []
+
+
+def busy_until_interrupted(executor, nodes):
+    print('ready', flush=True)
+    try:
+        while True:
+            pass
+    finally:
+        for each in extra:
+            each.shutdown(timeout_sec=0.1)
+
+
+sys.exit(run_nodes(make_nodes, spin=busy_until_interrupted))
+'''
+
+
+@pytest.mark.parametrize('number', [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_while_executors_shut_down_is_a_clean_stop(number, ros_domain):
+    for run in range(RUNS):
+        process = subprocess.Popen([sys.executable, '-c', PROGRAM], text=True,
+                                   stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                   env=ros_environment(ros_domain))
+        try:
+            assert process.stdout.readline().strip() == 'ready', process.stdout.read()
+            process.send_signal(number)
+            code = process.wait(30.0)
+        finally:
+            if process.poll() is None:
+                process.kill()
+                process.wait()
+        assert code == 0, (run, code, process.stdout.read())
