@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -25,12 +25,7 @@ from slosh_controller.law import PhaseReference
 from slosh_controller.parameters import ControllerSettings
 from slosh_controller.tilt_action import FixedPose
 from slosh_controller.volume_estimator import LoadCellNoise, VolumeEstimator
-from slosh_model.outpouring import (
-    check_volume,
-    critical_angle_at_volume,
-    rest_volume,
-    system_at_volume,
-)
+from slosh_model.outpouring import rest_volume
 from slosh_model.parameters import ModelConfig
 from slosh_model.pour_design import PourPlan, PourProfile
 from slosh_model.tank_reference import TankLoop
@@ -140,14 +135,6 @@ def warm_up_design(config: ModelConfig) -> None:
     volume = contents(config)
     PourPlan(config.system, volume, 0.02 * volume, -config.design.critical_angle,
              PourProfile(), horizon=3.0)
-
-
-def config_at_volume(config: ModelConfig, volume: float) -> ModelConfig:
-    """Return the controller's model with ``volume`` left: the level's parameters, eta_c(V)."""
-    check_volume(volume, config.system)
-    eta_c = critical_angle_at_volume(config.system, config.design.critical_angle, volume)
-    return replace(config, system=system_at_volume(config.system, volume),
-                   design=replace(config.design, critical_angle=eta_c))
 
 
 def contents(config: ModelConfig) -> float:
@@ -291,6 +278,6 @@ def no_pour_outcome(message: str) -> PourOutcome:
 
 
 __all__ = ['POUR', 'PourOutcome', 'PourPhase', 'PourRequest', 'TabulatedTankCommand',
-           'TARE_SAMPLES', 'config_at_volume', 'contents', 'design_pour', 'no_pour_outcome',
+           'TARE_SAMPLES', 'contents', 'design_pour', 'no_pour_outcome',
            'prepare_pour', 'warm_up_design',
            'resolve_pour_request']

@@ -34,7 +34,6 @@ from slosh_controller.pour_action import (
     TARE_SAMPLES,
     PourOutcome,
     PourPhase,
-    config_at_volume,
     contents,
     no_pour_outcome,
     prepare_pour,
@@ -44,6 +43,7 @@ from slosh_controller.pour_action import (
 from slosh_controller.state_input import StateInput
 from slosh_controller.supervisor import TiltSupervisor
 from slosh_controller.tilt_server import run_goal
+from slosh_model.description import at_volume
 from slosh_model.parameters import ModelConfig
 from slosh_msgs.action import Pour
 
@@ -61,7 +61,7 @@ class PourServer:
         """The model in force: its volume is the contents."""
         self._settings, self._stale, self._state = settings, stale, state
         # After a pour the node's model switches to the volume left (parameters, eta_c(V)).
-        supervisor.on_volume = lambda volume: use_model(config_at_volume(self.config, volume))
+        supervisor.on_volume = lambda volume: use_model(at_volume(self.config, volume))
         self._control_group = control_group
         self._weights: deque[float] = deque(maxlen=TARE_SAMPLES)
         self._weights_lock = threading.Lock()  # the load cell and the action may be 2 threads

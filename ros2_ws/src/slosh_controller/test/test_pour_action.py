@@ -14,13 +14,13 @@ from slosh_controller.parameters import ControllerSettings
 from slosh_controller.pour_action import (
     LIP_TOLERANCE,
     PourPhase,
-    config_at_volume,
     design_pour,
     prepare_pour,
     resolve_pour_request,
 )
 from slosh_controller.supervisor import ABORTED, Job, TiltSupervisor
 from slosh_controller.volume_estimator import LoadCellNoise, VolumeEstimator
+from slosh_model.description import at_volume
 from slosh_model.outpouring import critical_angle_at_volume, outflow_rate, rest_volume
 from slosh_model.parameters import load_config
 
@@ -143,7 +143,7 @@ def test_a_cancel_cuts_off_at_once_and_ends_as_a_failure():
 
 def test_the_model_after_a_pour_is_the_volume_left():
     left = 0.8 * V0
-    config = config_at_volume(CONFIG, left)
+    config = at_volume(CONFIG, left)
     assert rest_volume(config.system) == pytest.approx(left)
     assert config.design.critical_angle == pytest.approx(
         critical_angle_at_volume(SYSTEM, ETA_C, left))

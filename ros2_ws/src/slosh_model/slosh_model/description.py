@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from slosh_model.outpouring import critical_angle_at_volume
+from slosh_model.outpouring import check_volume, critical_angle_at_volume, system_at_volume
 from slosh_model.parameters import (
     DesignConstants,
     GraspPath,
@@ -350,13 +350,36 @@ def at_liquid_level(config: ModelConfig, liquid_level: float) -> ModelConfig:
                                f'got {liquid_level!r}')
     if liquid_level == system.h_s:
         return config
-    eta_c = critical_angle_at_volume(system, config.design.critical_angle,
-                                     system.R * system.tank_depth * liquid_level)
+    result = _with_liquid(config, system.with_liquid_level(liquid_level),
+                          system.R * system.tank_depth * liquid_level)
+    eta_c = result.design.critical_angle
     if eta_c <= 0.0:
         raise DescriptionError('liquid_level', f'{liquid_level!r} m leaves eta_c = '
                                f'{eta_c:.4g} rad: no margin to the rim')
-    return replace(config, system=system.with_liquid_level(liquid_level),
-                   design=replace(config.design, critical_angle=eta_c))
+    return result
+
+
+def at_volume(config: ModelConfig, volume: float) -> ModelConfig:
+    """``config`` with ``volume`` V of liquid left (a pour's end state): eta_c(V).
+
+    The twin of :func:`at_liquid_level` for a tilted tank that poured: the liquid's parameters
+    follow V (:func:`~slosh_model.outpouring.system_at_volume`, docs/OUTPOURING.md) and eta_c
+    moves by eq. (7)'s difference. The controller's model after a pour and the tuner's
+    ``volume[]`` request both use it.
+
+    Raises
+    ------
+    ValueError
+        ``volume`` outside (0, the rest volume].
+    """
+    check_volume(volume, config.system)
+    return _with_liquid(config, system_at_volume(config.system, volume), volume)
+
+
+def _with_liquid(config: ModelConfig, system: PouringSystem, volume: float) -> ModelConfig:
+    """``config`` with ``system`` (holding ``volume``) and eta_c moved to that volume."""
+    eta_c = critical_angle_at_volume(config.system, config.design.critical_angle, volume)
+    return replace(config, system=system, design=replace(config.design, critical_angle=eta_c))
 
 
 def _mapping(raw: Any, key: str, *, allowed: Sequence[str],

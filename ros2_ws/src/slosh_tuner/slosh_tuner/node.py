@@ -46,8 +46,7 @@ from slosh_common.model_parameters import (
 from slosh_common.parameter_spec import ParameterSpec
 from slosh_common.ros_parameters import declare_parameters
 from slosh_common.spin import run_nodes
-from slosh_controller.pour_action import config_at_volume
-from slosh_model.description import DescriptionError, at_liquid_level
+from slosh_model.description import DescriptionError, at_liquid_level, at_volume
 from slosh_model.parameters import ModelConfig
 from slosh_msgs.msg import ConstraintReport, TuneProgress
 from slosh_msgs.srv import TunePID
@@ -204,7 +203,7 @@ class TunerNode(Node):
                 return at_liquid_level(self._model.description.config,
                                        float(msg.liquid_level[0])), ''
             if msg.volume:
-                return config_at_volume(config, float(msg.volume[0])), ''
+                return at_volume(config, float(msg.volume[0])), ''
         except (DescriptionError, ValueError) as error:
             return config, str(error)
         return config, ''

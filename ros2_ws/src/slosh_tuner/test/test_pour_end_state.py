@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from slosh_controller.pour_action import config_at_volume
+from slosh_model.description import at_volume
 from slosh_model.outpouring import critical_angle_at_volume, rest_volume, system_at_volume
 from slosh_model.parameters import load_config
 from slosh_tuner.design import TuneRequest, tune
@@ -19,15 +19,15 @@ POURING_ANGLE = -0.75
 
 
 def test_the_config_at_a_volume_follows_the_document() -> None:
-    config = config_at_volume(CONFIG, VOLUME)
+    config = at_volume(CONFIG, VOLUME)
     assert config.system == system_at_volume(CONFIG.system, VOLUME)
     assert config.design.critical_angle == pytest.approx(
         critical_angle_at_volume(CONFIG.system, CONFIG.design.critical_angle, VOLUME))
     assert config.design.critical_angle > CONFIG.design.critical_angle  # a lower level
     assert config.design.torque_limits == CONFIG.design.torque_limits
-    assert config_at_volume(CONFIG, rest_volume(CONFIG.system)) == CONFIG
+    assert at_volume(CONFIG, rest_volume(CONFIG.system)) == CONFIG
     with pytest.raises(ValueError, match='volume'):
-        config_at_volume(CONFIG, 0.0)
+        at_volume(CONFIG, 0.0)
 
 
 def test_after_the_stream_counts_from_the_stop_on() -> None:
@@ -43,7 +43,7 @@ def test_after_the_stream_counts_from_the_stop_on() -> None:
 
 
 def test_the_backward_tilt_starts_at_the_pouring_angle() -> None:
-    config = config_at_volume(CONFIG, VOLUME)
+    config = at_volume(CONFIG, VOLUME)
     paper = np.array([CONFIG.design.paper_gains])
     eta_c = config.design.critical_angle
     _, lip = verify_nonlinear(config, paper, VerificationSettings(robust_corners=()))
@@ -60,7 +60,7 @@ def test_the_backward_tilt_starts_at_the_pouring_angle() -> None:
 
 
 def test_tune_for_the_end_state_of_a_pour() -> None:
-    config = config_at_volume(CONFIG, VOLUME)
+    config = at_volume(CONFIG, VOLUME)
     result = tune(TuneRequest(seed=1, max_evaluations=300, skip_refinement=True,
                               backward_start_angle=POURING_ANGLE), config)
     assert result.success, result.message

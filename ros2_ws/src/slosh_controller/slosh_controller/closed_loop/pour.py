@@ -27,12 +27,12 @@ from slosh_controller.law import ControlCycle
 from slosh_controller.parameters import ControllerSettings
 from slosh_controller.pour_action import (
     PourPhase,
-    config_at_volume,
     prepare_pour,
     resolve_pour_request,
 )
 from slosh_controller.supervisor import SUCCEEDED, Job, TiltSupervisor
 from slosh_controller.tilt_action import BACKWARD, FORWARD, TiltOutcome, resolve_request
+from slosh_model.description import at_volume
 from slosh_model.dynamics import volume_coefficients, volume_plant_step
 from slosh_model.outpouring import outflow_rate, rest_volume
 from slosh_model.parameters import ModelConfig, PouringSystem, initial_state, load_config
@@ -87,7 +87,7 @@ def simulate_pour(command: float, *, config: ModelConfig | None = None,
         (``volume_feedback`` selects the load cell). plant : the simulated plant at the
         description's level (default ``config.system``; its C_d, c, m_t may differ).
     fill : m^3 in the tank at the start (default the description's); the controller is told
-        it (its model is ``config_at_volume(config, fill)``), as a user fills a known volume.
+        it (its model is ``at_volume(config, fill)``), as a user fills a known volume.
     q0, q_dot0 : the start (default Section IV's). load_cell_noise : standard deviation of a
         sample, fraction of the full tank's weight. seed : of the noise.
     """
@@ -95,12 +95,12 @@ def simulate_pour(command: float, *, config: ModelConfig | None = None,
     settings = settings or ControllerSettings.from_values({'tank_reference': 'zvd'})
     plant = plant or config.system
     fill = rest_volume(config.system) if fill is None else fill
-    model = {'config': config_at_volume(config, fill)}
+    model = {'config': at_volume(config, fill)}
     law = ControlCycle(model['config'].system, settings.law_settings())
     supervisor = TiltSupervisor(law, model['config'], lambda: settings, clock=lambda: 0.0)
 
     def use_model(volume: float) -> None:
-        model['config'] = config_at_volume(model['config'], volume)
+        model['config'] = at_volume(model['config'], volume)
         law.use_system(model['config'].system)
         supervisor.config = model['config']
 
