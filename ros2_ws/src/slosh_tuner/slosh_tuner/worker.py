@@ -27,9 +27,6 @@ from slosh_tuner.search import HistoryEntry
 POLL = 0.5
 """s: how often a waiting side checks that the other is still there."""
 
-STOP = 'stop'
-"""Message to the child: end the running tuning at its next iteration."""
-
 
 def _serve(channel: Connection, parent: int) -> None:
     """Serve requests one at a time, until ``None`` comes or the parent is gone."""
@@ -39,15 +36,17 @@ def _serve(channel: Connection, parent: int) -> None:
     def orphaned() -> bool:
         return os.getppid() != parent
 
-    asked = {'stop': False, 'close': False}
+    closing = False
 
     def should_stop() -> bool:
-        while not asked['stop'] and channel.poll():
-            asked['close'] = channel.recv() is None  # STOP, or None: stop, then end
-            asked['stop'] = True
-        return asked['stop'] or orphaned()
+        """Return True once the parent closes (its None, sent during a tuning) or is gone."""
+        nonlocal closing
+        if not closing and channel.poll():
+            channel.recv()
+            closing = True
+        return closing or orphaned()
 
-    while not asked['close']:
+    while not closing:
         if not channel.poll(POLL):
             if orphaned():
                 return
@@ -55,10 +54,7 @@ def _serve(channel: Connection, parent: int) -> None:
         message = channel.recv()
         if message is None:
             return
-        if message == STOP:  # a stop that came after its tuning ended
-            continue
         request, config = message
-        asked['stop'] = False
         try:
             result = tune(request, config,
                           progress=lambda entry: channel.send(('progress', entry)),
@@ -113,13 +109,6 @@ class TuneWorker:
                 return payload
             else:
                 raise RuntimeError(payload)
-
-    def stop(self) -> None:
-        """Ask a running tuning to end at its next iteration (it returns what it has)."""
-        try:
-            self._channel.send(STOP)
-        except OSError:
-            pass  # the child is gone already
 
     def close(self, timeout: float = 2.0) -> None:
         """Stop a running tuning and end the child (terminated after ``timeout`` s)."""

@@ -13,9 +13,10 @@ import time
 import pytest
 
 from slosh_msgs.srv import TunePID
+from slosh_tuner.apply_to import find_apply_to
 from slosh_tuner.client import build_parser, format_response, make_request
 from slosh_tuner.design import Report, TuneRequest, tune
-from slosh_tuner.node import TunerNode, _blank, report_msg, request_from_msg
+from slosh_tuner.messages import blank_response, report_msg, request_from_msg
 from slosh_tuner.worker import TuneWorker
 
 QUICK = TuneRequest(seed=1, max_evaluations=600, skip_nonlinear_verification=True)
@@ -73,7 +74,7 @@ def test_a_valid_request_translates_field_by_field():
 def test_a_refusal_carries_no_numbers():
     response = TunePID.Response()
     response.p = response.f1 = 1.0
-    _blank(response)
+    blank_response(response)
     assert not response.success
     assert all(math.isnan(v) for v in (response.p, response.i, response.d, response.f1,
                                        response.f2, response.f3))
@@ -110,7 +111,7 @@ def test_the_cli_builds_the_request_and_prints_the_table():
         build_parser().parse_args(['--volume', '2.2e-3', '--liquid-level', '0.1'])
 
     response = TunePID.Response()
-    _blank(response)
+    blank_response(response)
     response.success, response.message = True, 'tuned'
     response.p, response.i, response.d = 1.25, 0.5, 0.75
     response.evaluations, response.feasible_evaluations = 400, 90
@@ -149,33 +150,37 @@ def test_the_worker_reports_an_error_and_keeps_serving(worker):
     assert worker.run(QUICK, progress=lambda _: None, log=lambda _: None).success
 
 
-def test_stop_ends_a_running_tuning(worker):
-    """An hour's budget, stopped after its first progress entry: the tuning ends early."""
-    entries = []
+def test_close_ends_a_running_tuning():
+    """An hour's budget, closed after its first progress entry: the run and the child end."""
+    tuning = TuneWorker()
     first = threading.Event()
-
-    def progress(entry):
-        entries.append(entry)
-        first.set()
-
     request = TuneRequest(seed=2, max_evaluations=2 ** 32 - 1, time_budget=3600.0,
                           skip_nonlinear_verification=True)
     outcome = {}
-    runner = threading.Thread(target=lambda: outcome.setdefault(
-        'result', worker.run(request, progress=progress, log=lambda _: None)))
+
+    def run() -> None:
+        try:
+            outcome['result'] = tuning.run(request, progress=lambda _: first.set(),
+                                           log=lambda _: None)
+        except RuntimeError as error:  # the child ended before its answer was read
+            outcome['error'] = str(error)
+
+    runner = threading.Thread(target=run)
     runner.start()
     assert first.wait(120.0), 'no progress entry'
-    worker.stop()
     began = time.monotonic()
+    tuning.close()
     runner.join(120.0)
-    assert not runner.is_alive(), 'the stopped tuning did not end'
-    assert outcome['result'].stop_reason != 'evaluation budget', outcome['result'].stop_reason
-    print(f'stopped after {len(entries)} progress entries, ended '
-          f'{time.monotonic() - began:.2f} s after stop()')
+    assert not runner.is_alive(), 'the closed tuning did not end'
+    assert not tuning._process.is_alive()
+    if 'result' in outcome:
+        assert outcome['result'].stop_reason != 'evaluation budget', outcome
+    else:
+        assert outcome['error'].startswith('the tuning process exited'), outcome
+    print(f'ended {time.monotonic() - began:.2f} s after close(): {sorted(outcome)}')
 
 
 @pytest.mark.parametrize('name', ['~', '//', '/1abc', '/a/', 'bad name'])
 def test_an_apply_to_that_no_node_can_have_is_refused_at_once(name):
-    node = object.__new__(TunerNode)  # _find_apply_to checks the name before the graph
-    client, reason = node._find_apply_to(name)
+    client, reason = find_apply_to(None, name)  # the name is checked before the graph
     assert client is None and 'is not a node name' in reason, reason

@@ -31,7 +31,7 @@ from slosh_controller.parameters import unstable_reason
 from slosh_msgs.msg import TuneProgress
 from slosh_msgs.srv import TunePID
 from slosh_testing.processes import ProcessGroup, allocate_domain_id, release_domain_id
-from slosh_tuner.node import DISCOVERY_TIMEOUT
+from slosh_tuner.apply_to import DISCOVERY_TIMEOUT
 
 pytestmark = pytest.mark.ros
 CALL_TIMEOUT = 180.0  # s (wall): a default request with the nonlinear verification, loaded
