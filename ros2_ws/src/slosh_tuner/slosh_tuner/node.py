@@ -24,9 +24,10 @@ The translation of requests and results is :mod:`slosh_tuner.messages`.
 from __future__ import annotations
 
 import threading
+from collections.abc import Sequence
 
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import MultiThreadedExecutor
+from rclpy.executors import Executor, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter_client import AsyncParameterClient
 
@@ -39,7 +40,7 @@ from slosh_common.model_parameters import (
 )
 from slosh_common.parameter_spec import ParameterSpec
 from slosh_common.ros_parameters import declare_parameters
-from slosh_common.spin import run_nodes
+from slosh_common.spin import run_nodes, spin_until_shutdown
 from slosh_model.description import DescriptionError, at_liquid_level, at_volume
 from slosh_model.parameters import ModelConfig
 from slosh_msgs.msg import TuneProgress
@@ -59,9 +60,6 @@ NODE_NAME = 'slosh_tuner'
 WORKER_CLOSE_TIMEOUT = 0.5
 """s: at shutdown, how long the tuning process may take to end by itself before it is
 terminated (it checks for a stop between kernel calls)."""
-STOP_TIMEOUT = 20.0
-"""s: at shutdown, the longest to wait for a running request's answer once its tuning process
-has ended (the request then fails: 'the tuning process exited')."""
 
 PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec('gains.p', float, 0.0,
@@ -93,17 +91,18 @@ class TunerNode(Node):
                             callback_group=self._tune_group)
         self.get_logger().info(f'ready: /slosh_tuner/tune_pid; {describe(self._model)}')
 
-    def destroy_node(self) -> None:
-        """End the tuning process, let a running request's callback finish, destroy the node.
+    def close_worker(self) -> None:
+        """End the tuning process: a running request fails at once and its callback returns.
 
-        The callback still uses the node (its log, its parameters), so it ends first. The child
-        is ended before (terminated after ``WORKER_CLOSE_TIMEOUT``), so a running request fails
-        at once instead of finishing a verification round, which takes seconds on a loaded
-        machine, longer than a supervisor waits before it escalates the signal.
+        The child is terminated after ``WORKER_CLOSE_TIMEOUT`` s, so a running request does not
+        finish a verification round first (seconds on a loaded machine, longer than a
+        supervisor waits before it escalates the signal). Idempotent.
         """
         self._worker.close(timeout=WORKER_CLOSE_TIMEOUT)
-        if self._busy.acquire(timeout=STOP_TIMEOUT):
-            self._busy.release()
+
+    def destroy_node(self) -> None:
+        """End the tuning process, then destroy the node."""
+        self.close_worker()
         super().destroy_node()
 
     # -- service ---------------------------------------------------------------------------
@@ -193,15 +192,45 @@ class TunerNode(Node):
         return response
 
 
+class JoiningExecutor(MultiThreadedExecutor):
+    """A MultiThreadedExecutor whose ``shutdown`` also joins its pool's threads.
+
+    rclpy 7.1's returns with callbacks still running on its pool (rclpy 8's waits for them,
+    ``wait_for_threads=True``); this one waits, so a callback (a TunePID answer being sent)
+    has ended before the node it uses is destroyed.
+    """
+
+    def shutdown(self, timeout_sec: float | None = None) -> bool:
+        """Stop executing callbacks, then wait until every pool thread has ended."""
+        done = super().shutdown(timeout_sec)
+        self._executor.shutdown(wait=True)
+        return done
+
+
+def spin_then_close_workers(executor: Executor, nodes: Sequence[TunerNode]) -> None:
+    """Spin until shutdown, then end the tuning processes, so that the running callback returns.
+
+    run_nodes then shuts the :class:`JoiningExecutor` down (joining that callback) before it
+    destroys the node.
+    """
+    try:
+        spin_until_shutdown(executor, nodes)
+    finally:
+        for node in nodes:
+            node.close_worker()
+
+
 def main(args: list[str] | None = None) -> int:
     """Run ``/slosh_tuner`` on a multi-threaded executor (composed.py's main loop).
 
-    Automatic garbage collection (after the start-up heap is frozen): the tuner has no
-    deadline, and its searches allocate in bursts.
+    At a stop: the tuning process ends, every callback thread is joined, then the node is
+    destroyed (:func:`spin_then_close_workers`, :class:`JoiningExecutor`). Automatic garbage
+    collection (after the start-up heap is frozen): the tuner has no deadline, and its
+    searches allocate in bursts.
     """
     return run_nodes(lambda: [TunerNode()], args,
-                     make_executor=lambda: MultiThreadedExecutor(num_threads=4),
-                     gc_policy=GcPolicy.automatic())
+                     make_executor=lambda: JoiningExecutor(num_threads=4),
+                     spin=spin_then_close_workers, gc_policy=GcPolicy.automatic())
 
 
 if __name__ == '__main__':
