@@ -178,10 +178,14 @@ def main(argv: list[str] | None = None) -> int:
     """Call the service; print the table; exit 0 on success, 1 on failure, 2 on no answer."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
 
+    from slosh_common.spin import stop_on_signals
     from slosh_msgs.srv import TunePID
     args, ros_args = build_parser().parse_known_args(argv)
-    rclpy.init(args=[sys.argv[0], *ros_args])
+    # Ctrl-C raises KeyboardInterrupt here, not through rclpy's handler (slosh_common.spin).
+    stop_on_signals()
+    rclpy.init(args=[sys.argv[0], *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = rclpy.create_node('slosh_tune_client')
         executor = SingleThreadedExecutor()
