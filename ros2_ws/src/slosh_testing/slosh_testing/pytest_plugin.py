@@ -201,6 +201,7 @@ def ros_node(ros_domain: int) -> Iterator[Callable[..., Any]]:
     """
     import rclpy
     from rclpy.context import Context
+    from rclpy.signals import SignalHandlerOptions
 
     made: list[tuple[Any, Any]] = []
 
@@ -208,7 +209,9 @@ def ros_node(ros_domain: int) -> Iterator[Callable[..., Any]]:
         context = Context()
         domain = ros_domain if domain_id is None else domain_id
         _state['domains'].add(domain)
-        rclpy.init(context=context, domain_id=domain)
+        # No rclpy signal handler: Ctrl-C stays pytest's (slosh_common.spin says why).
+        rclpy.init(context=context, domain_id=domain,
+                   signal_handler_options=SignalHandlerOptions.NO)
         node = rclpy.create_node(name, context=context)
         made.append((context, node))
         return node

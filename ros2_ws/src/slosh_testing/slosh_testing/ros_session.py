@@ -16,6 +16,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 from slosh_testing.processes import ManagedProcess
 
@@ -86,7 +87,10 @@ class RosSession:
     def __init__(self, domain_id: int, node_name: str = 'slosh_pour',
                  executor: str = 'events') -> None:
         self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
+        # No rclpy signal handler: the process owns SIGINT and SIGTERM (the pour's handlers
+        # stop it cleanly); rclpy 7.1's races executor shutdown (slosh_common.spin).
+        rclpy.init(context=self.context, domain_id=domain_id,
+                   signal_handler_options=SignalHandlerOptions.NO)
         self.node: Node = rclpy.create_node(node_name, context=self.context)
         self.executor: Executor
         if executor == 'events':
