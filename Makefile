@@ -31,10 +31,10 @@ hadolint:
 	$(IN_ENV) hadolint docker/Dockerfile
 
 # pytest exits with 5 when it collected no tests: that is a failure too (any non-zero is).
-# Serial by default: beside a busy loop, two workers (PYTEST_WORKERS=2, pytest-xdist; each
-# worker reserves its own share of ROS domains) took 7.3 min instead of ~9.5 but overloaded
-# 2 cores enough to make three process tests fail, so they are an option, not the default.
-PYTEST_WORKERS ?= 0
+# Two workers by default (pytest-xdist; each worker reserves its own share of ROS domains):
+# beside a busy loop on 2 cores a fresh clone's suite took 354 s on two, 503 s serially.
+# PYTEST_WORKERS=0 runs it serially.
+PYTEST_WORKERS ?= 2
 pytest:
 	$(IN_ENV) python -m pytest -n $(PYTEST_WORKERS) $(PYTEST_ARGS)
 
