@@ -23,7 +23,12 @@ from typing import Any
 import numpy as np
 import yaml
 
-from slosh_model.outpouring import check_volume, critical_angle_at_volume, system_at_volume
+from slosh_model.outpouring import (
+    check_volume,
+    critical_angle_at_volume,
+    rest_volume,
+    system_at_volume,
+)
 from slosh_model.parameters import (
     DesignConstants,
     GraspPath,
@@ -350,8 +355,8 @@ def at_liquid_level(config: ModelConfig, liquid_level: float) -> ModelConfig:
                                f'got {liquid_level!r}')
     if liquid_level == system.h_s:
         return config
-    result = _with_liquid(config, system.with_liquid_level(liquid_level),
-                          system.R * system.tank_depth * liquid_level)
+    leveled = system.with_liquid_level(liquid_level)
+    result = _with_liquid(config, leveled, rest_volume(leveled))
     eta_c = result.design.critical_angle
     if eta_c <= 0.0:
         raise DescriptionError('liquid_level', f'{liquid_level!r} m leaves eta_c = '
