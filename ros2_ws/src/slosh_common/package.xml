@@ -3,12 +3,14 @@
 <package format="3">
   <name>slosh_common</name>
   <version>0.1.0</version>
-  <description>Node plumbing shared by the slosh nodes: parameter spec tables, QoS profiles and the node main loop.</description>
+  <description>Node plumbing shared by the slosh nodes: parameter spec tables, QoS profiles, the node main loop and the serialized forms of the 1 kHz messages.</description>
   <maintainer email="slosh@example.com">slosh maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
   <exec_depend>slosh_model</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
