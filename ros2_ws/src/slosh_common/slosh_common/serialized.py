@@ -53,6 +53,7 @@ from __future__ import annotations
 import functools
 import struct
 from collections.abc import Sequence
+from typing import Any
 
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
@@ -85,6 +86,11 @@ class _Malformed(Exception):
 def _float64s(count: int) -> struct.Struct:
     """Return the little-endian layout of `count` float64s."""
     return struct.Struct(f'<{count}d')
+
+
+def _stamp_ns(sec: int, nanosec: int) -> int:
+    """Return a builtin_interfaces/Time as ns."""
+    return sec * 1_000_000_000 + nanosec
 
 
 def _padding(offset: int, alignment: int) -> int:
@@ -131,19 +137,19 @@ class JointStateEncoder:
     def __init__(self, names: Sequence[str], frame_id: str = '') -> None:
         count = len(names)
         layout = bytearray(LITTLE_ENDIAN_CDR) + bytes(_STAMP.size)
-        fixed_parts = []  # the bytes between the variable parts: stamp | position | ...
+        fixed_parts = []  # what lies before the position, the velocity and the effort values
         start = len(layout)
         _append_string(layout, frame_id, 'frame_id')
         _append_uint32(layout, count)
         for index, name in enumerate(names):
             _append_string(layout, name, f'names[{index}]')
-        for _ in ('position', 'velocity', 'effort'):
+        for _ in range(3):
             _append_float64s_count(layout, count)
             fixed_parts.append(bytes(layout[start:]))
             layout += bytes(8 * count)
             start = len(layout)
         self._count = count
-        self._fixed_parts = fixed_parts
+        self._before_position, self._before_velocity, self._before_effort = fixed_parts
         self._struct = struct.Struct('<4siI' + ''.join(f'{len(part)}s{count}d'
                                                       for part in fixed_parts))
 
@@ -158,11 +164,10 @@ class JointStateEncoder:
         if len(position) != count or len(velocity) != count or len(effort) != count:
             raise ValueError(f'position, velocity and effort need {count} values each, got '
                              f'{len(position)}, {len(velocity)} and {len(effort)}')
-        before_position, before_velocity, before_effort = self._fixed_parts
         try:
-            return self._struct.pack(LITTLE_ENDIAN_CDR, sec, nanosec, before_position,
-                                     *position, before_velocity, *velocity,
-                                     before_effort, *effort)
+            return self._struct.pack(LITTLE_ENDIAN_CDR, sec, nanosec, self._before_position,
+                                     *position, self._before_velocity, *velocity,
+                                     self._before_effort, *effort)
         except struct.error as error:
             raise ValueError(f'cannot serialize this JointState: {error}') from error
 
@@ -251,7 +256,7 @@ def _check_end(data: bytes, end: int, slack: int) -> None:
         raise _Malformed(f'{trailing} bytes after the last field, at most {slack} can be padding')
 
 
-def _deserialize_with_rmw(data: bytes, message_type: type) -> object:
+def _deserialize_with_rmw(data: bytes, message_type: type) -> Any:
     """Deserialize `data` (any encapsulation) with rmw's typesupport, else raise _Malformed."""
     try:
         return deserialize_message(data, message_type)
@@ -265,9 +270,10 @@ class JointStateDecoder:
     """Reads serialized ``sensor_msgs/JointState``s: the controller's view of the plant.
 
     :meth:`read` checks one message and, if it is well formed, sets the attributes below to its
-    contents; a malformed message changes nothing. The names are decoded again only when the
-    bytes that hold them change: while they do not, :attr:`names` stays the *same* tuple
-    object, so ``decoder.names is not mapped`` says that the joints must be mapped again.
+    contents; a malformed message changes nothing. While the bytes of the names are those of
+    the last message, they are not decoded again, and while the names are equal, :attr:`names`
+    stays the *same* tuple object: ``decoder.names is not mapped`` says that the joints must be
+    mapped again.
 
     Attributes
     ----------
@@ -324,7 +330,7 @@ class JointStateDecoder:
         _, offset = _float64_array(data, offset, 'effort')
         _check_end(data, offset, JOINT_STATE_SLACK)
         self.names, self._names_section = names, section
-        self.stamp_ns = sec * 1_000_000_000 + nanosec
+        self.stamp_ns = _stamp_ns(sec, nanosec)
         self.position, self.velocity = position, velocity
 
     def _read_with_rmw(self, data: bytes) -> None:
@@ -333,7 +339,7 @@ class JointStateDecoder:
         if names != self.names:
             self.names, self._names_section = names, None
         stamp = message.header.stamp
-        self.stamp_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+        self.stamp_ns = _stamp_ns(stamp.sec, stamp.nanosec)
         self.position, self.velocity = tuple(message.position), tuple(message.velocity)
 
 
