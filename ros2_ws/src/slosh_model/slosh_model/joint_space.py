@@ -10,9 +10,14 @@ from __future__ import annotations
 import numpy as np
 
 
+def joint_coordinates(q_1: float, q_2: float, q_t: float) -> tuple[float, float, float]:
+    """Joint angles or rates (q1, q2, q_t - q1 - q2) from q1, q2, q_t (floats or arrays)."""
+    return q_1, q_2, q_t - q_1 - q_2
+
+
 def joint_positions(q: np.ndarray) -> np.ndarray:
     """Physical joint angles (q1, q2, q_t - q1 - q2) from q of shape (..., >=3), rad."""
-    return np.stack([q[..., 0], q[..., 1], q[..., 2] - q[..., 0] - q[..., 1]], axis=-1)
+    return np.stack(joint_coordinates(q[..., 0], q[..., 1], q[..., 2]), axis=-1)
 
 
 def arm_tank_coordinates(theta_1: float, theta_2: float, theta_3: float
@@ -31,7 +36,13 @@ def motor_torques(u: np.ndarray) -> np.ndarray:
     return np.stack([u[..., 0] + u[..., 2], u[..., 1] + u[..., 2], u[..., 2]], axis=-1)
 
 
+def generalized_force_components(tau_1: float, tau_2: float, tau_3: float
+                                 ) -> tuple[float, float, float]:
+    """(u1, u2, u3) = (tau1 - tau3, tau2 - tau3, tau3) from motor torques (floats or arrays)."""
+    return tau_1 - tau_3, tau_2 - tau_3, tau_3
+
+
 def generalized_forces(tau: np.ndarray) -> np.ndarray:
     """Generalized forces u = (tau1 - tau3, tau2 - tau3, tau3) from motor torques, N m."""
-    return np.stack([tau[..., 0] - tau[..., 2], tau[..., 1] - tau[..., 2], tau[..., 2]],
+    return np.stack(generalized_force_components(tau[..., 0], tau[..., 1], tau[..., 2]),
                     axis=-1)

@@ -244,6 +244,26 @@ def volume_plant_rk4_kernel(x: np.ndarray, u: np.ndarray, dt: float, substeps: i
 
 
 @njit(cache=True)
+def volume_plant_period_kernel(x: np.ndarray, u: np.ndarray, dt: float, substeps: int,
+                               dry_products: np.ndarray, dry_gravity_torques: np.ndarray,
+                               rotational_inertia: np.ndarray, liquid: np.ndarray,
+                               braked: bool, trial: np.ndarray) -> bool:
+    """One period of one plant in place: RK4 of x = [q, dq, V] (9,) over ``dt`` with u held.
+
+    The step is taken in ``trial`` (9,) and copied into x only if all of it is finite (True);
+    otherwise x keeps its state (False). Coefficients of plant 0 of the kernel arguments.
+    """
+    trial[:] = x
+    volume_plant_rk4_row(trial, u, dt, substeps, dry_products[0], dry_gravity_torques[0],
+                         rotational_inertia[0], liquid[0], braked)
+    for value in trial:
+        if not math.isfinite(value):
+            return False
+    x[:] = trial
+    return True
+
+
+@njit(cache=True)
 def arm_tank_inverse_dynamics_row(q_bar: np.ndarray, q_bar_dot: np.ndarray,
                                   q_bar_ddot: np.ndarray, products: np.ndarray,
                                   gravity_torques: np.ndarray, rotational_inertia: np.ndarray,

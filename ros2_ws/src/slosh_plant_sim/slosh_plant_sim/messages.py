@@ -37,9 +37,9 @@ def joint_state_message() -> JointState:
 def fill_joint_state(msg: JointState, sample: JointSample) -> JointState:
     """Write ``sample`` into ``msg``: stamp = plant time, position/velocity/effort."""
     msg.header.stamp.sec, msg.header.stamp.nanosec = split_time(sample.time)
-    msg.position = sample.position.tolist()
-    msg.velocity = sample.velocity.tolist()
-    msg.effort = sample.effort.tolist()
+    msg.position = sample.position
+    msg.velocity = sample.velocity
+    msg.effort = sample.effort
     return msg
 
 

@@ -41,6 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from slosh_model import constraints, dynamics, joint_space, outpouring
+from slosh_model.kernels import volume_plant_period_kernel
 from slosh_model.parameters import ModelConfig, PouringSystem
 
 JOINT_NAMES = ('arm_joint_1', 'arm_joint_2', 'tank_joint')
@@ -53,12 +54,12 @@ class JointSample:
 
     time: float
     """Plant time, s."""
-    position: np.ndarray
-    """(3,) rad: ``(q1, q2, q_t - q1 - q2)``."""
-    velocity: np.ndarray
-    """(3,) rad/s: ``(dq1, dq2, dq_t - dq1 - dq2)``."""
-    effort: np.ndarray
-    """(3,) N m: the motor torques being applied (the held command, or the brake torque)."""
+    position: tuple[float, float, float]
+    """rad: ``(q1, q2, q_t - q1 - q2)``."""
+    velocity: tuple[float, float, float]
+    """rad/s: ``(dq1, dq2, dq_t - dq1 - dq2)``."""
+    effort: tuple[float, float, float]
+    """N m: the motor torques being applied (the held command, or the brake torque)."""
 
 
 @dataclass(frozen=True)
@@ -114,30 +115,33 @@ def drive_limits(torque_limits: Sequence[float]) -> np.ndarray:
     return np.array([u[0] + u[2], u[1] + u[2], u[2]])
 
 
-def validate_command(data: Sequence[float] | np.ndarray,
-                     limits: np.ndarray | None = None) -> tuple[np.ndarray | None, str]:
+def validate_command(data: Sequence[float] | np.ndarray, limits: Sequence[float] | None = None
+                     ) -> tuple[tuple[float, float, float] | None, str]:
     """Check a motor-torque command: exactly 3 finite numbers within the drive limits.
+
+    Plain float arithmetic (no numpy): the plant checks every command of a 1 kHz loop.
 
     Parameters
     ----------
     data : sequence of float — ``[tau1, tau2, tau3]``, N m.
-    limits : (3,) array, N m — peak torques (:func:`drive_limits`); None = unbounded.
+    limits : 3 floats, N m — peak torques (:func:`drive_limits`); None = unbounded.
 
     Returns
     -------
-    (tau, reason) — ``tau`` is a new (3,) float array, or None when the command is invalid,
+    (tau, reason) — ``tau`` is the 3 torques as floats, or None when the command is invalid,
     in which case ``reason`` says why.
     """
     try:
-        tau = np.array(data, dtype=float)
+        tau = tuple(map(float, data))
     except (TypeError, ValueError) as error:
         return None, f'not an array of numbers ({error})'
-    if tau.shape != (3,):
-        return None, f'expected 3 motor torques, got {tau.size}'
-    if not np.all(np.isfinite(tau)):
-        return None, f'non-finite motor torque in {tau.tolist()}'
-    if limits is not None and np.any(np.abs(tau) > limits * (1.0 + 1e-9)):
-        return None, f'motor torque {tau.tolist()} beyond the drive limits {limits.tolist()}'
+    if len(tau) != 3:
+        return None, f'expected 3 motor torques, got {len(tau)}'
+    if not all(map(math.isfinite, tau)):
+        return None, f'non-finite motor torque in {list(tau)}'
+    if limits is not None and any(abs(value) > limit * (1.0 + 1e-9)
+                                  for value, limit in zip(tau, limits)):
+        return None, f'motor torque {list(tau)} beyond the drive limits {list(limits)}'
     return tau, ''
 
 
@@ -208,7 +212,7 @@ class PlantSimulator:
         if not (math.isfinite(dt) and dt > 0.0):
             raise ValueError(f'dt must be a finite number > 0, got {dt!r}')
         self._use(config)
-        self._drive_limits = drive_limits(config.design.torque_limits)
+        self._drive_limits = tuple(drive_limits(config.design.torque_limits).tolist())
         self._diverged = 0
         self._dt = float(dt)
         self._default_q = validate_state_vector('q0', q0)
@@ -224,7 +228,7 @@ class PlantSimulator:
         self._resets = 0
         self._last_rejection = ''
         self._x = np.empty(9)
-        self._command = np.zeros(3)
+        self._trial = np.empty(9)
         self._generalized_command = np.zeros(3)
         self._restart(self._default_q, self._default_q_dot, self._rest_volume)
 
@@ -323,7 +327,7 @@ class PlantSimulator:
     @property
     def command(self) -> np.ndarray:
         """A copy of the held motor-torque command, (3,) N m."""
-        return self._command.copy()
+        return np.array(self._command)
 
     @property
     def brake_engaged(self) -> bool:
@@ -366,7 +370,7 @@ class PlantSimulator:
             self._last_rejection = reason
             return False
         self._command = tau
-        self._generalized_command = joint_space.generalized_forces(tau)
+        self._generalized_command[:] = joint_space.generalized_force_components(*tau)
         self._accepted += 1
         self._has_command = True
         self._last_command_step = self._steps
@@ -416,12 +420,12 @@ class PlantSimulator:
         self._x[4:8] = q_dot
         self._x[8] = volume
         self._reset_volume = volume
-        self._command = np.zeros(3)
-        self._generalized_command = np.zeros(3)
+        self._command = (0.0, 0.0, 0.0)
+        self._generalized_command[:] = 0.0
         self._has_command = False
         self._last_command_step = self._steps
         self._brake = False
-        self._holding_torque = np.zeros(3)
+        self._holding_torque = (0.0, 0.0, 0.0)
         self._spilling = bool(constraints.is_spilling(self._x[:4], self.critical_angle))
         self._spill_episodes = 1 if self._spilling else 0
         self._spill_steps = 0
@@ -433,12 +437,9 @@ class PlantSimulator:
             self._brake = True
             self._brake_engagements += 1
             self._x[4:7] = 0.0
-        stepped = dynamics.volume_plant_step(self._x, self._generalized_command, self._dt,
-                                             self._coefficients, substeps=self._substeps,
-                                             braked=self._brake)
-        if np.all(np.isfinite(stepped)):
-            self._x = stepped
-        else:
+        if not volume_plant_period_kernel(self._x, self._generalized_command, self._dt,
+                                          self._substeps, *self._coefficients.kernel_arguments,
+                                          self._brake, self._trial):
             # The integration failed (a runaway state): keep the last finite pose, stop every
             # rate and brake, as a drive that faults would; counted as diverged steps.
             self._diverged += 1
@@ -447,8 +448,8 @@ class PlantSimulator:
         if self._brake:
             # An ideal brake: the actuated joints stay exactly where they are.
             self._x[4:7] = 0.0
-            self._holding_torque = joint_space.motor_torques(dynamics.holding_forces(
-                self._x[:4], self._x[4:8], self._coefficients_at_volume()))
+            self._holding_torque = tuple(joint_space.motor_torques(dynamics.holding_forces(
+                self._x[:4], self._x[4:8], self._coefficients_at_volume())).tolist())
         self._steps += 1
         spilling = bool(constraints.is_spilling(self._x[:4], self.critical_angle))
         if spilling:
@@ -460,12 +461,11 @@ class PlantSimulator:
     # -- outputs -----------------------------------------------------------------------------
     def joint_sample(self) -> JointSample:
         """Return what the robot's encoders and drives report now (no liquid)."""
-        x = self._x
-        effort = self._holding_torque if self._brake else self._command
+        q1, q2, q_t, _, dq1, dq2, dq_t, _, _ = self._x.tolist()
         return JointSample(time=self.time,
-                           position=joint_space.joint_positions(x[:4]),
-                           velocity=joint_space.joint_positions(x[4:8]),
-                           effort=effort.copy())
+                           position=joint_space.joint_coordinates(q1, q2, q_t),
+                           velocity=joint_space.joint_coordinates(dq1, dq2, dq_t),
+                           effort=self._holding_torque if self._brake else self._command)
 
     def liquid_sample(self) -> LiquidSample:
         """Ground truth of the liquid now."""
@@ -493,7 +493,7 @@ class PlantSimulator:
 def warm_up(config: ModelConfig, dt: float, q0: np.ndarray, q_dot0: np.ndarray) -> None:
     """Step a throwaway plant (free and braked) so JIT compilation happens before a loop."""
     plant = PlantSimulator(config, dt, q0, q_dot0, command_timeout=dt)
-    plant.set_command(np.zeros(3))
+    plant.set_command((0.0, 0.0, 0.0))
     for _ in range(3):
         plant.step()
         plant.joint_sample()
