@@ -6,8 +6,11 @@ EventsExecutor hangs in a bare ``spin()``), shut the executor down and destroy t
 :class:`~slosh_common.gc_policy.GcPolicy` decides when the garbage collector runs.
 
 A SIGINT or SIGTERM is a clean stop (exit 0). The process owns its signals: rclpy's signal
-handlers are not installed (``SignalHandlerOptions.NO``), and both signals raise
-``KeyboardInterrupt`` in the main thread, which notices within one spin timeout. rclpy 7.1's
+handlers are not installed (``SignalHandlerOptions.NO``). While the nodes are built, both
+signals raise ``KeyboardInterrupt``; once they spin, a signal only sets a flag and the spin hook
+ends at its next look at :func:`spinning` (within one spin timeout). A signal never raises
+inside a callback, where rclpy's executors would log the exception as FATAL with its traceback
+(at every Ctrl-C of a busy lockstep loop). rclpy 7.1's
 own handler is unsafe here: it wakes a helper thread that walks a global, unlocked list of the
 executors' SIGINT guard conditions and triggers each one, while the main thread, interrupted
 by the same signal, runs ``executor.shutdown``, which unregisters (frees that list) and
@@ -21,6 +24,7 @@ from __future__ import annotations
 
 import signal
 import sys
+import threading
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -58,13 +62,25 @@ def stop_on_signals() -> None:
         signal.signal(number, signal.default_int_handler)
 
 
+_stop_requested = threading.Event()
+
+
+def _request_stop(number: int, frame: Any) -> None:
+    _stop_requested.set()
+
+
+def spinning() -> bool:
+    """Tell whether the nodes keep spinning: rclpy is up and no SIGINT/SIGTERM arrived."""
+    return rclpy.ok() and not _stop_requested.is_set()
+
+
 SpinHook = Callable[[Executor, Sequence[Node]], None]
-"""Runs the nodes on the executor until shutdown (a signal ends it with an exception)."""
+"""Runs the nodes on the executor while :func:`spinning`, then returns."""
 
 
 def spin_until_shutdown(executor: Executor, nodes: Sequence[Node] = ()) -> None:
-    """Spin ``executor`` with a timeout while the context is up (the default spin hook)."""
-    while rclpy.ok():
+    """Spin ``executor`` with a timeout while :func:`spinning` (the default spin hook)."""
+    while spinning():
         executor.spin_once(timeout_sec=SPIN_TIMEOUT)
 
 
@@ -79,9 +95,9 @@ def run_nodes(make_nodes: Callable[[], Sequence[Node]], args: list[str] | None =
     make_nodes : called after ``rclpy.init``; a ``ValueError`` or ``ParameterException`` from
         it (invalid parameters) is printed and gives exit code 2.
     make_executor : builds the executor the nodes are added to.
-    spin : the spin hook, ``spin(executor, nodes)``; it returns at shutdown or raises the
-        signal's exception. A node that owns its loop (the plant's realtime deadlines) passes
-        its own; the default is :func:`spin_until_shutdown`.
+    spin : the spin hook, ``spin(executor, nodes)``; it returns once :func:`spinning` is
+        False (a signal, or shutdown). A node that owns its loop (the plant's realtime
+        deadlines) passes its own; the default is :func:`spin_until_shutdown`.
     gc_policy : started after the nodes are built, stopped when they are destroyed
         (default: :meth:`GcPolicy.automatic`, i.e. the start-up heap frozen).
 
@@ -103,11 +119,14 @@ def run_nodes(make_nodes: Callable[[], Sequence[Node]], args: list[str] | None =
             return 2
         except KeyboardInterrupt:
             return 0  # a signal before the nodes were up
-        policy.start()
         try:
+            _stop_requested.clear()
+            for number in STOP_SIGNALS:
+                signal.signal(number, _request_stop)
+            policy.start()
             spin(executor, nodes)
         except (KeyboardInterrupt, ExternalShutdownException):
-            pass  # a signal, or an external shutdown: see the module docstring
+            pass  # a signal before the flag's handler, or an external shutdown (docstring)
         except _rclpy.RCLError:
             if rclpy.ok():
                 raise

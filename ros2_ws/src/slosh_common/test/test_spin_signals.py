@@ -1,4 +1,6 @@
-"""A SIGINT stops ``run_nodes`` cleanly while executors are being shut down (#12).
+"""A SIGINT or SIGTERM stops ``run_nodes`` cleanly: no crash, no exception in a callback.
+
+1. While executors are being shut down (#12).
 
 rclpy 7.1's own SIGINT handler makes a helper thread walk a global, unlocked list of every
 executor's SIGINT guard condition while the interrupted main thread shuts executors down,
@@ -7,6 +9,10 @@ widened on purpose: the process holds many executors (one guard condition each) 
 them all down at the interrupt: with rclpy's handler about one run in ten crashed here (so 20
 runs catch it most of the time; it is a race, not a certainty). ``run_nodes``
 installs no rclpy signal handler, so every run exits 0. No DDS traffic: no node is created.
+
+2. While a callback runs (#13): a node busy in its timer callback nearly all the time, as a
+lockstep loop is. A signal that raised there would be logged by the executor as FATAL with a
+traceback; ``run_nodes`` only sets the flag that :func:`slosh_common.spin.spinning` reads.
 """
 
 from __future__ import annotations
@@ -24,7 +30,7 @@ EXECUTORS = 500
 PROGRAM = f'''
 import sys
 from rclpy.executors import SingleThreadedExecutor
-from slosh_common.spin import run_nodes
+from slosh_common.spin import run_nodes, spinning
 
 extra = []
 
@@ -37,7 +43,7 @@ def make_nodes():
 def busy_until_interrupted(executor, nodes):
     print('ready', flush=True)
     try:
-        while True:
+        while spinning():
             pass
     finally:
         for each in extra:
@@ -63,3 +69,49 @@ def test_a_signal_while_executors_shut_down_is_a_clean_stop(number, ros_domain):
                 process.kill()
                 process.wait()
         assert code == 0, (run, code, process.stdout.read())
+
+
+BUSY_PROGRAM = '''
+import sys
+import time
+import rclpy
+from slosh_common.spin import run_nodes
+
+
+def make_nodes():
+    node = rclpy.create_node('busy_callbacks')
+    calls = []
+
+    def busy():
+        calls.append(1)
+        if len(calls) == 20:
+            print('ready', flush=True)
+        end = time.monotonic() + 0.009
+        while time.monotonic() < end:
+            pass
+
+    node.create_timer(0.01, busy)
+    return [node]
+
+
+sys.exit(run_nodes(make_nodes))
+'''
+
+
+@pytest.mark.parametrize('number', [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_during_a_callback_is_a_clean_stop_with_nothing_logged(number, ros_domain):
+    for run in range(5):
+        process = subprocess.Popen([sys.executable, '-c', BUSY_PROGRAM], text=True,
+                                   stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                   env=ros_environment(ros_domain))
+        try:
+            assert process.stdout.readline().strip() == 'ready', process.stdout.read()
+            process.send_signal(number)
+            code = process.wait(30.0)
+        finally:
+            if process.poll() is None:
+                process.kill()
+                process.wait()
+        output = process.stdout.read()
+        assert code == 0, (run, code, output)
+        assert 'Exception' not in output and 'Traceback' not in output, (run, output)

@@ -49,7 +49,7 @@ from slosh_common.gc_policy import GcPolicy
 from slosh_common.model_parameters import declare_model_parameters, describe
 from slosh_common.qos import STREAM_READER, STREAM_WRITER
 from slosh_common.ros_parameters import declare_parameters, parameter_changes
-from slosh_common.spin import SPIN_TIMEOUT, run_nodes, spin_until_shutdown
+from slosh_common.spin import SPIN_TIMEOUT, run_nodes, spin_until_shutdown, spinning
 from slosh_model.parameters import initial_state
 from slosh_msgs.srv import ResetPlant
 from slosh_plant_sim.loop_stats import LoopStats
@@ -246,7 +246,7 @@ class PlantSimNode(Node):
             self._stats.period_ns, time.monotonic_ns(), spin_margin_ns=SPIN_MARGIN_NS,
             max_catch_up_ns=round(self._settings.max_catch_up * 1e9))
         run_deadline_loop(self._schedule, lambda timeout: executor.spin_once(timeout),
-                          self._tick, self.context.ok,
+                          self._tick, spinning,
                           busy_wait_ns=round(self._settings.busy_wait * 1e9),
                           longest_spin_ns=round(SPIN_TIMEOUT * 1e9))
 
