@@ -2,7 +2,8 @@
 
 :meth:`StateTopics.sample` takes the plant's state after a step; :meth:`StateTopics.publish`
 sends it at the next deadline: ``/joint_states`` first (its stamp is the plant time the others
-repeat), then ``/clock`` in lockstep, ``~/load_cell`` when ``load_cell.enabled`` (a
+repeat), then ``/clock`` in lockstep (while a reader of it is matched: a message nobody reads
+still costs its serialization), ``~/load_cell`` when ``load_cell.enabled`` (a
 :class:`~slosh_plant_sim.load_cell.LoadCell` reading of the sampled volume), and a due
 ``~/liquid_state``. QoS: ``slosh_common.qos.STREAM_WRITER`` for all of them.
 """
@@ -82,7 +83,7 @@ class StateTopics:
         self._joint_pub.publish(fill_joint_state(self._joint_msg, joint))
         end = time.monotonic_ns()
         self._stats.joint_publish.add(end - begin)
-        if self._clock_pub is not None:
+        if self._clock_pub is not None and self._clock_pub.get_subscription_count():
             self._clock_pub.publish(fill_clock(self._clock_msg, joint.time))
             self._stats.clock_publish.add(time.monotonic_ns() - end)
         if self._load_cell_pub is not None:
