@@ -23,6 +23,7 @@ Usage::
     source env.sh
     python bench/bench_controller.py                        # 60 s realtime, 10 s lockstep
     python bench/bench_controller.py --duration 10 --lockstep-duration 5
+    python bench/bench_controller.py --plant-param realtime_priority:=0   # plant not FIFO
 """
 
 from __future__ import annotations
@@ -292,6 +293,19 @@ def _baseline_lockstep(args: argparse.Namespace, qos: str, workdir: Path, tools:
           f"({figures['resent']} resent after {rclpy_baseline.WATCHDOG_S * 1e3:.0f} ms)")
 
 
+def _plant_params(args: argparse.Namespace) -> list[str]:
+    """``-p`` arguments of the plant from ``--plant-param``."""
+    return [a for p in args.plant_param for a in ('-p', p)]
+
+
+def _controller_params(args: argparse.Namespace) -> list[str]:
+    """``-p`` arguments of the controller (``--executor``, ``--controller-param``, ...)."""
+    params = [f'executor:={args.executor}', *args.controller_param]
+    if args.status_decimation is not None:
+        params.append(f'status_decimation:={args.status_decimation}')
+    return [a for p in params for a in ('-p', p)]
+
+
 def _lockstep(args: argparse.Namespace, workdir: Path, tools: dict, results: dict) -> None:
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
@@ -299,13 +313,12 @@ def _lockstep(args: argparse.Namespace, workdir: Path, tools: dict, results: dic
     from rclpy.experimental import EventsExecutor
 
     env = tools['env']
-    decimation = ([] if args.status_decimation is None
-                  else ['-p', f'status_decimation:={args.status_decimation}'])
     plant = tools['ManagedProcess'](
-        [tools['plant'], '--ros-args', '-p', 'clock_mode:=lockstep'], env=env,
-        log_path=workdir / 'plant_lockstep.log', name='plant')
+        [tools['plant'], '--ros-args', '-p', 'clock_mode:=lockstep', *_plant_params(args)],
+        env=env, log_path=workdir / 'plant_lockstep.log', name='plant')
     controller = tools['ManagedProcess'](
-        [tools['controller'], '--ros-args', '-p', 'state_timeout:=1.0', *decimation], env=env,
+        [tools['controller'], '--ros-args', '-p', 'state_timeout:=1.0',
+         *_controller_params(args)], env=env,
         log_path=workdir / 'controller_lockstep.log', name='controller')
     samples: list[tuple[float, int]] = []
     context = Context()
@@ -410,17 +423,15 @@ def _main(args: argparse.Namespace) -> int:
             _lockstep(args, workdir, tools, results)
         if args.duration > 0:
             print('== realtime 1 kHz')
-            decimation = ([] if args.status_decimation is None
-                          else ['-p', f'status_decimation:={args.status_decimation}'])
             long = args.duration + 180.0  # the observer ends the window; stopped after it
             _realtime(args, 'baseline', [
                 ('baseline echo', rclpy_baseline.command('echo', 'realtime', 'project', long)),
                 ('baseline driver', rclpy_baseline.command('driver', 'realtime', 'project',
                                                            long))], workdir, tools, results)
             _realtime(args, 'slosh', [
-                ('plant', [plant, '--ros-args', '-p', 'clock_mode:=realtime']),
-                ('controller', [controller, '--ros-args', '-p',
-                                f'executor:={args.executor}', *decimation])],
+                ('plant', [plant, '--ros-args', '-p', 'clock_mode:=realtime',
+                           *_plant_params(args)]),
+                ('controller', [controller, '--ros-args', *_controller_params(args)])],
                 workdir, tools, results)
     finally:
         release_domain_id(domain)
@@ -440,6 +451,11 @@ def _parse(argv: list[str] | None = None) -> argparse.Namespace:
                         help="the controller's status_decimation (default: the node's)")
     parser.add_argument('--lockstep-duration', type=float, default=10.0,
                         help='s of lockstep measurement, each loop (0: skip)')
+    parser.add_argument('--plant-param', action='append', default=[], metavar='NAME:=VALUE',
+                        help='a parameter of the plant, both loops (repeatable)')
+    parser.add_argument('--controller-param', action='append', default=[],
+                        metavar='NAME:=VALUE',
+                        help='a parameter of the controller, both loops (repeatable)')
     parser.add_argument('--cycles', type=int, default=5000,
                         help='calls per compute figure (0: skip)')
     parser.add_argument('--role', default='main', choices=['main', 'observer'],
