@@ -60,6 +60,7 @@ def _compute(cycles: int, results: dict) -> None:
     import gc
 
     import rclpy
+    from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
 
     from slosh_controller.closed_loop import forward_tilt
@@ -104,8 +105,9 @@ def _compute(cycles: int, results: dict) -> None:
             for k in range(cycles + 200):
                 msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(
                     (node._cycles + 1) * 1_000_000, 10 ** 9)
+                data = serialize_message(msg)  # as the raw subscription hands it over
                 begin = time.perf_counter_ns()
-                node._on_joint_state(msg)
+                node._on_joint_state(data)
                 if k >= 200:
                     samples[k - 200] = time.perf_counter_ns() - begin
             print(f'node callback (hold), {label}: {_show(samples / 1e3)}')

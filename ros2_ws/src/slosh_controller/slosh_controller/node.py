@@ -17,11 +17,13 @@ law the offline closed loop runs). Interfaces (docs/INTERFACES.md):
   interval of the last two stamps, so lockstep repeats ``closed_loop.simulate_tilt``. A *late
   answer* is a cycle whose own cost (state taken to command sent) exceeded the state period.
 - The hot path allocates no numpy array (except a running pour's estimate) and formats no
-  log line. With no valid state for
-  ``state_timeout`` wall s the node stops commanding, aborts a goal, reports ``state_stale``
-  and resumes at the next valid state, whatever its stamp. A torque that is not finite or
-  beyond the limits is never published. The post-set parameter callback swaps the settings
-  in one assignment, effective at the next cycle (bumpless).
+  log line. Both 1 kHz topics skip rclpy's message conversion: the joint state arrives
+  serialized (a raw subscription, read by ``slosh_common.serialized.JointStateDecoder``;
+  malformed bytes are a rejected state) and the command goes out serialized. With no valid
+  state for ``state_timeout`` wall s the node stops commanding, aborts a goal, reports
+  ``state_stale`` and resumes at the next valid state, whatever its stamp. A torque that is
+  not finite or beyond the limits is never published. The post-set parameter callback swaps
+  the settings in one assignment, effective at the next cycle (bumpless).
 - The control subscription and the watchdog share a mutually exclusive callback group; the
   Tilt execute callback awaits a future the control side completes. ``executor``: the
   EventsExecutor (default) or a two-thread MultiThreadedExecutor.
@@ -54,6 +56,7 @@ from slosh_common.model_parameters import (
 )
 from slosh_common.qos import STREAM_READER, STREAM_WRITER
 from slosh_common.ros_parameters import declare_parameters, parameter_changes
+from slosh_common.serialized import Float64ArrayEncoder, JointStateDecoder
 from slosh_common.spin import events_executor, run_nodes
 from slosh_controller.law import ControlCycle
 from slosh_controller.parameters import PARAMETERS, ControllerSettings, validate
@@ -96,6 +99,8 @@ class ControllerNode(Node):
         self.add_post_set_parameters_callback(self._post_set_parameters)
         self._law = ControlCycle(self._config.system, s.law_settings())
         self._input = StateInput(s.joint_names, s.nominal_period)
+        self._decoder = JointStateDecoder()
+        self._encoder = Float64ArrayEncoder(3)
         self._supervisor = TiltSupervisor(self._law, self._config, lambda: self._settings,
                                           self.get_logger().info)
         self._warm_up()
@@ -115,7 +120,7 @@ class ControllerNode(Node):
                                history=STREAM_READER.history, depth=s.state_queue_depth,
                                durability=STREAM_READER.durability)
         self.create_subscription(JointState, '/joint_states', self._on_joint_state, state_qos,
-                                 callback_group=control)
+                                 callback_group=control, raw=True)
         self._tilt_server = TiltServer(self, self._supervisor, self._config,
                                        lambda: self._settings, lambda: self._stale)
         self._pour_server = PourServer(self, self._supervisor, self._config,
@@ -123,7 +128,6 @@ class ControllerNode(Node):
                                        self._input, control, self._use_model)
         self.create_timer(WATCHDOG_PERIOD, self._on_watchdog, callback_group=control,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self._command = Float64MultiArray(data=[0.0, 0.0, 0.0])
         self._status = ControllerStatus()
         self.get_logger().info(
             f'gains p={s.gain_p:g} i={s.gain_i:g} d={s.gain_d:g}, k1={s.k1:g}, k2={s.k2:g}, '
@@ -165,13 +169,14 @@ class ControllerNode(Node):
         self._settings = settings
 
     # -- the control cycle -------------------------------------------------------------------
-    def _on_joint_state(self, msg: JointState) -> None:
-        """Compute and publish one command for one joint state."""
+    def _on_joint_state(self, data: bytes) -> None:
+        """Compute and publish one command for one serialized joint state."""
         begin = time.perf_counter_ns()
-        stamp = msg.header.stamp
-        state = self._input
-        reason = state.read(msg.name, msg.position, msg.velocity,
-                            stamp.sec * 1_000_000_000 + stamp.nanosec)
+        state, decoded = self._input, self._decoder
+        reason = decoded.read(data)
+        if reason is None:
+            reason = state.read(decoded.names, decoded.position, decoded.velocity,
+                                decoded.stamp_ns)
         if reason is not None:
             self._rejected_states += 1
             self._last_rejection = reason
@@ -191,21 +196,20 @@ class ControllerNode(Node):
                                     f'({law.output}): no command sent',
                                     throttle_duration_sec=1.0)
             return
-        self._command.data = law.effort.tolist()
-        self._command_pub.publish(self._command)
+        self._command_pub.publish(self._encoder.encode(law.effort))
         cost = time.perf_counter_ns() - begin
         if state.period is not None and cost > state.period * 1e9:
             self._late += 1
         self._cycles += 1
         self._supervisor.end_cycle(phase_time, state.q_bar, state.q_bar_dot, state.dt)
         if resumed or self._cycles % self._settings.status_decimation == 0:
-            self._publish_status(stamp, phase_time)
+            self._publish_status(state.stamp_ns, phase_time)
         self._cycle_ns[self._cycles % CYCLE_WINDOW] = cost
         self._gc_policy.after_cycle()
 
-    def _publish_status(self, stamp: Any, phase_time: float) -> None:
+    def _publish_status(self, stamp_ns: int, phase_time: float) -> None:
         out, status = self._law.output, self._status
-        status.header.stamp = stamp
+        status.header.stamp.sec, status.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
         job = self._supervisor.job
         status.phase = job.request.direction if job is not None else 0
         status.phase_time = phase_time

@@ -39,7 +39,7 @@ class StateInput:
         self.period: float | None = None
         """s: the driver's state period as seen here (None before two states)."""
         self.skipped_states = 0
-        self._names: list[str] | None = None
+        self._names: tuple[str, ...] | None = None
         self._indices = (0, 0, 0)
 
     def restart(self) -> None:
@@ -50,13 +50,14 @@ class StateInput:
     def read(self, names: Sequence[str], position: Sequence[float],
              velocity: Sequence[float], stamp_ns: int) -> str | None:
         """Take one state; the reason to skip it, or None (then the fields are set)."""
-        if self._names is None or self._names != names:
+        names = tuple(names)
+        if names != self._names:  # the joints are mapped again only when the names change
             try:
                 self._indices = tuple(names.index(joint) for joint in self.joint_names)
             except ValueError:
                 missing = [joint for joint in self.joint_names if joint not in names]
                 return f'joint(s) {missing} missing from {list(names)}'
-            self._names = list(names)
+            self._names = names
         count = len(names)
         if len(position) != count or len(velocity) != count:
             return (f'{count} names but {len(position)} positions and {len(velocity)} '

@@ -1,9 +1,11 @@
 """Packing the plant's samples into its messages, in place (message types only, no rclpy node).
 
 The node preallocates one message per topic and refills it at every publication, so the hot
-path allocates no message objects. :func:`diagnostic_values` gathers the /diagnostics
-key-values from the plant's counters and the loop statistics, :func:`plant_condition` decides
-their level and :func:`diagnostic_array` wraps them.
+path allocates no message objects; ``/joint_states`` goes out serialized
+(:func:`serialize_joint_state`), without rclpy's message conversion.
+:func:`diagnostic_values` gathers the /diagnostics key-values from the plant's counters and
+the loop statistics, :func:`plant_condition` decides their level and
+:func:`diagnostic_array` wraps them.
 """
 
 from __future__ import annotations
@@ -14,8 +16,8 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
 
+from slosh_common.serialized import JointStateEncoder
 from slosh_msgs.msg import LiquidState
 from slosh_plant_sim.loop_stats import LoopStats
 from slosh_plant_sim.plant import JOINT_NAMES, JointSample, LiquidSample, PlantSimulator
@@ -27,20 +29,15 @@ def split_time(seconds: float) -> tuple[int, int]:
     return total // 1_000_000_000, total % 1_000_000_000
 
 
-def joint_state_message() -> JointState:
-    """Make a JointState with the plant's joint names, to be filled by :func:`fill_joint_state`."""
-    msg = JointState()
-    msg.name = list(JOINT_NAMES)
-    return msg
+def joint_state_encoder() -> JointStateEncoder:
+    """Make the serializer of the plant's JointStates (its joint names, in order)."""
+    return JointStateEncoder(JOINT_NAMES)
 
 
-def fill_joint_state(msg: JointState, sample: JointSample) -> JointState:
-    """Write ``sample`` into ``msg``: stamp = plant time, position/velocity/effort."""
-    msg.header.stamp.sec, msg.header.stamp.nanosec = split_time(sample.time)
-    msg.position = sample.position
-    msg.velocity = sample.velocity
-    msg.effort = sample.effort
-    return msg
+def serialize_joint_state(encoder: JointStateEncoder, sample: JointSample) -> bytes:
+    """Serialize the JointState of ``sample``: stamp = plant time, position/velocity/effort."""
+    sec, nanosec = split_time(sample.time)
+    return encoder.encode(sec, nanosec, sample.position, sample.velocity, sample.effort)
 
 
 def fill_liquid_state(msg: LiquidState, liquid: LiquidSample) -> LiquidState:

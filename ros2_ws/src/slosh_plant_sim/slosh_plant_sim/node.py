@@ -49,6 +49,7 @@ from slosh_common.gc_policy import GcPolicy
 from slosh_common.model_parameters import declare_model_parameters, describe
 from slosh_common.qos import STREAM_READER, STREAM_WRITER
 from slosh_common.ros_parameters import declare_parameters, parameter_changes
+from slosh_common.serialized import decode_float64_array
 from slosh_common.spin import SPIN_TIMEOUT, run_nodes, spin_until_shutdown, spinning
 from slosh_model.parameters import initial_state
 from slosh_msgs.srv import ResetPlant
@@ -123,7 +124,7 @@ class PlantSimNode(Node):
 
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(Float64MultiArray, '/effort_controller/commands',
-                                 self._on_command, COMMAND_QOS)
+                                 self._on_command, COMMAND_QOS, raw=True)
         self.create_service(ResetPlant, '~/reset', self._on_reset)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(DIAGNOSTICS_PERIOD, self._on_diagnostics_timer, clock=self._steady)
@@ -168,8 +169,15 @@ class PlantSimNode(Node):
         return self.create_timer(lockstep_check_period(self._settings.lockstep_timeout),
                                  self._on_lockstep_timer, clock=self._steady)
 
-    def _on_command(self, msg: Float64MultiArray) -> None:
-        if not self._plant.set_command(msg.data):
+    def _on_command(self, data: bytes) -> None:
+        """Take a serialized Float64MultiArray (raw subscription: no rclpy conversion)."""
+        values = decode_float64_array(data)
+        if isinstance(values, str):  # not a Float64MultiArray: the reason
+            self._plant.reject_command(values)
+            accepted = False
+        else:
+            accepted = self._plant.set_command(values)
+        if not accepted:
             self.get_logger().warn(
                 f'rejected command ({self._plant.last_rejection}); holding the last valid '
                 f'one ({self._plant.counters.rejected_commands} rejected so far)',

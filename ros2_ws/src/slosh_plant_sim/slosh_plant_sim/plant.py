@@ -366,8 +366,7 @@ class PlantSimulator:
         """
         tau, reason = validate_command(data, self._drive_limits)
         if tau is None:
-            self._rejected += 1
-            self._last_rejection = reason
+            self.reject_command(reason)
             return False
         self._command = tau
         self._generalized_command[:] = joint_space.generalized_force_components(*tau)
@@ -377,6 +376,11 @@ class PlantSimulator:
         if self._brake:
             self._brake = False
         return True
+
+    def reject_command(self, reason: str) -> None:
+        """Count a command that could not be read (``reason``); the held command stays."""
+        self._rejected += 1
+        self._last_rejection = reason
 
     def reset(self, q: Sequence[float] | np.ndarray | None = None,
               q_dot: Sequence[float] | np.ndarray | None = None,

@@ -25,11 +25,11 @@ from slosh_plant_sim.load_cell import LoadCell
 from slosh_plant_sim.loop_stats import LoopStats
 from slosh_plant_sim.messages import (
     fill_clock,
-    fill_joint_state,
     fill_liquid_state,
     fill_load_cell,
-    joint_state_message,
+    joint_state_encoder,
     load_cell_message,
+    serialize_joint_state,
 )
 from slosh_plant_sim.parameters import PlantSimSettings
 from slosh_plant_sim.plant import PlantSimulator
@@ -59,7 +59,7 @@ class StateTopics:
                            if lockstep else None)
         self._load_cell_pub = (node.create_publisher(WrenchStamped, '~/load_cell', STREAM_WRITER)
                                if load_cell is not None else None)
-        self._joint_msg = joint_state_message()
+        self._joint_encoder = joint_state_encoder()
         self._liquid_msg = LiquidState()
         self._clock_msg = ClockMsg()
         self._load_cell_msg = load_cell_message()
@@ -80,7 +80,7 @@ class StateTopics:
         """Publish the last sample: the joint state, then the other topics."""
         joint, liquid = self._joint, self._liquid
         begin = time.monotonic_ns()
-        self._joint_pub.publish(fill_joint_state(self._joint_msg, joint))
+        self._joint_pub.publish(serialize_joint_state(self._joint_encoder, joint))
         end = time.monotonic_ns()
         self._stats.joint_publish.add(end - begin)
         if self._clock_pub is not None and self._clock_pub.get_subscription_count():

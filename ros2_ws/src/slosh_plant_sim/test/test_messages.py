@@ -5,7 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
+from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
 
 from slosh_model.parameters import initial_state, load_config
 from slosh_msgs.msg import LiquidState
@@ -13,12 +15,12 @@ from slosh_plant_sim.loop_stats import LoopStats
 from slosh_plant_sim.messages import (
     diagnostic_values,
     fill_clock,
-    fill_joint_state,
     fill_liquid_state,
     fill_load_cell,
-    joint_state_message,
+    joint_state_encoder,
     load_cell_message,
     plant_condition,
+    serialize_joint_state,
     split_time,
 )
 from slosh_plant_sim.plant import JOINT_NAMES, PlantSimulator
@@ -45,8 +47,7 @@ def test_joint_state_carries_names_stamp_and_the_sample(plant):
     for _ in range(7):
         plant.step()
     sample = plant.joint_sample()
-    msg = joint_state_message()
-    assert fill_joint_state(msg, sample) is msg
+    msg = deserialize_message(serialize_joint_state(joint_state_encoder(), sample), JointState)
     assert list(msg.name) == list(JOINT_NAMES)
     assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (0, 7 * MS)
     np.testing.assert_array_equal(msg.position, sample.position)
