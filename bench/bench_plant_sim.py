@@ -64,14 +64,14 @@ def _baseline_publisher(args: argparse.Namespace) -> int:
 
     from slosh_common.gc_policy import GcPolicy
     from slosh_common.qos import STREAM_READER, STREAM_WRITER
-    from slosh_common.spin import SPIN_TIMEOUT, run_nodes
+    from slosh_common.scheduling import set_fifo_priority
+    from slosh_common.spin import SPIN_TIMEOUT, run_nodes, spinning
     from slosh_plant_sim.loop_stats import LoopStats
     from slosh_plant_sim.messages import diagnostic_array, split_time
     from slosh_plant_sim.node import SPIN_MARGIN_NS
     from slosh_plant_sim.realtime import (
         DeadlineSchedule,
         run_deadline_loop,
-        set_fifo_priority,
         set_timer_slack,
     )
 
@@ -124,7 +124,7 @@ def _baseline_publisher(args: argparse.Namespace) -> int:
         schedule = DeadlineSchedule(period_ns, time.monotonic_ns(),
                                     spin_margin_ns=SPIN_MARGIN_NS, max_catch_up_ns=100_000_000)
         run_deadline_loop(schedule, lambda timeout: executor.spin_once(timeout), tick,
-                          rclpy.ok, longest_spin_ns=round(SPIN_TIMEOUT * 1e9))
+                          spinning, longest_spin_ns=round(SPIN_TIMEOUT * 1e9))
 
     return run_nodes(make_nodes, [], spin=spin, gc_policy=policy)
 

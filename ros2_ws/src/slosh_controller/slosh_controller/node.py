@@ -56,8 +56,9 @@ from slosh_common.model_parameters import (
 )
 from slosh_common.qos import STREAM_READER, STREAM_WRITER
 from slosh_common.ros_parameters import declare_parameters, parameter_changes
+from slosh_common.scheduling import set_fifo_priority
 from slosh_common.serialized import Float64ArrayEncoder, JointStateDecoder
-from slosh_common.spin import events_executor, run_nodes
+from slosh_common.spin import events_executor, run_nodes, spin_until_shutdown
 from slosh_controller.law import ControlCycle
 from slosh_controller.parameters import PARAMETERS, ControllerSettings, validate
 from slosh_controller.pour_server import PourServer
@@ -110,6 +111,7 @@ class ControllerNode(Node):
         self._last_rejection = ''
         self._cycle_ns = np.zeros(CYCLE_WINDOW, dtype=np.int64)
         self._watchdog_ticks = 0
+        self._scheduling = 'normal'
 
         control = MutuallyExclusiveCallbackGroup()
         self._command_pub = self.create_publisher(Float64MultiArray,
@@ -134,6 +136,18 @@ class ControllerNode(Node):
             f'torque_limits={list(s.torque_limits)}, joints={list(s.joint_names)}, '
             f'executor={s.executor}')
         self.get_logger().info(describe(self._model))
+
+    def spin(self, executor: Executor) -> None:
+        """Take ``realtime_priority`` for the whole process, then serve callbacks until shutdown.
+
+        The node's spin hook for ``run_nodes``: every thread exists by now (the DDS threads
+        and the executor's), and threads started later inherit the policy.
+        """
+        self._scheduling, problem = set_fifo_priority(self._settings.realtime_priority,
+                                                      whole_process=True)
+        if problem:
+            self.get_logger().warn(f'{problem}: the node runs with normal scheduling')
+        spin_until_shutdown(executor)
 
     def _warm_up(self) -> None:
         """Run the 1 kHz path once (numba's cache is filled at setup), then reset it."""
@@ -264,6 +278,7 @@ class ControllerNode(Node):
                   'phase': job.request.name if job is not None else 'hold',
                   'cycle_p50_us': f'{p50 / 1e3:.1f}', 'cycle_p99_us': f'{p99 / 1e3:.1f}',
                   'cycle_max_us': f'{peak / 1e3:.1f}',
+                  'scheduling': self._scheduling,
                   'gc_collections': self._gc_policy.collections,
                   'gc_max_us': f'{self._gc_policy.max_ns / 1e3:.1f}'}
         level = DiagnosticStatus.WARN if self._stale else DiagnosticStatus.OK
@@ -293,7 +308,8 @@ def main(args: list[str] | None = None) -> None:
             return MultiThreadedExecutor(num_threads=2)
         return events_executor()
 
-    sys.exit(run_nodes(make_nodes, args, make_executor=make_executor, gc_policy=policy))
+    sys.exit(run_nodes(make_nodes, args, make_executor=make_executor,
+                       spin=lambda executor, nodes: nodes[0].spin(executor), gc_policy=policy))
 
 
 if __name__ == '__main__':

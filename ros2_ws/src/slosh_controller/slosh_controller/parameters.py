@@ -130,6 +130,14 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec('executor', str, 'events',
                   'Executor of the node process: the EventsExecutor (one thread) or a '
                   'two-thread MultiThreadedExecutor.', choices=EXECUTORS, read_only=True),
+    ParameterSpec('realtime_priority', int, 20,
+                  'SCHED_FIFO priority of every thread of the node process, the DDS threads '
+                  'that wake it on a joint state included (0 = normal scheduling). The node '
+                  'waits between states, so FIFO only makes it answer at once; measured on a '
+                  '2-core machine beside a 1 kHz plant and an observer it leaves fewer states '
+                  'unanswered (docs/BENCHMARKS.md). Without the privilege (CAP_SYS_NICE / '
+                  'rtprio limit) the node logs it and runs normally.',
+                  minimum=0, maximum=98, read_only=True),
     ParameterSpec('volume_feedback', str, 'model',
                   "A Pour goal's volume estimate: 'model' (the flow model along the observed "
                   "pendulum) or 'load_cell' (corrected by /slosh_plant_sim/load_cell). Live: "
@@ -181,6 +189,7 @@ class ControllerSettings:
     zvd_backward: tuple[float, float, float]
     state_queue_depth: int
     executor: str
+    realtime_priority: int
     volume_feedback: str
     load_cell_noise: float
     pour_flow_rate: float

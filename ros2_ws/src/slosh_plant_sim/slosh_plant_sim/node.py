@@ -49,6 +49,7 @@ from slosh_common.gc_policy import GcPolicy
 from slosh_common.model_parameters import declare_model_parameters, describe
 from slosh_common.qos import STREAM_READER, STREAM_WRITER
 from slosh_common.ros_parameters import declare_parameters, parameter_changes
+from slosh_common.scheduling import set_fifo_priority
 from slosh_common.serialized import decode_float64_array
 from slosh_common.spin import SPIN_TIMEOUT, run_nodes, spin_until_shutdown, spinning
 from slosh_model.parameters import initial_state
@@ -60,7 +61,6 @@ from slosh_plant_sim.plant import PlantSimulator, warm_up
 from slosh_plant_sim.realtime import (
     DeadlineSchedule,
     run_deadline_loop,
-    set_fifo_priority,
     set_timer_slack,
 )
 from slosh_plant_sim.state_topics import StateTopics

@@ -7,15 +7,13 @@ executor *blocks* in its wait, so the core is free for the controller and any ob
 sleep to the deadline, optionally spin the last ``busy_wait`` ns, and tick. When more than
 ``max_catch_up`` behind it re-anchors and counts the skipped periods.
 
-The thread settings are :func:`set_timer_slack` (1 µs, so a sleep ends on time instead of up
-to 50 µs late) and :func:`set_fifo_priority` (SCHED_FIFO: a sleeping loop that wakes first,
-not one that holds the core; docs/BENCHMARKS.md has the measurement with and without).
+The thread setting here is :func:`set_timer_slack` (1 µs, so a sleep ends on time instead of
+up to 50 µs late); SCHED_FIFO is ``slosh_common.scheduling.set_fifo_priority``.
 """
 
 from __future__ import annotations
 
 import ctypes
-import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -117,19 +115,3 @@ def set_timer_slack(nanoseconds: int) -> None:
     except (OSError, AttributeError):
         pass
 
-
-def set_fifo_priority(priority: int) -> tuple[str, str]:
-    """Put the calling thread under SCHED_FIFO at ``priority`` (0: leave it alone).
-
-    Returns
-    -------
-    (scheduling, problem) — ``scheduling`` names the policy now in force ('normal' or
-    'SCHED_FIFO <priority>'); ``problem`` says why FIFO was refused ('' if it was not).
-    """
-    if priority <= 0:
-        return 'normal', ''
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-    except (OSError, AttributeError) as error:
-        return 'normal', f'SCHED_FIFO {priority} not permitted ({error})'
-    return f'SCHED_FIFO {priority}', ''

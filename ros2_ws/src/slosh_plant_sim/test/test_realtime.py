@@ -8,7 +8,6 @@ from slosh_plant_sim.realtime import (
     DeadlineSchedule,
     Wait,
     run_deadline_loop,
-    set_fifo_priority,
     sleep_until,
 )
 
@@ -53,10 +52,6 @@ def test_sleep_until_ends_at_the_deadline_not_before():
         sleep_until(deadline, busy)
         assert time.monotonic_ns() >= deadline
     sleep_until(time.monotonic_ns() - MS, 0)  # a past deadline returns at once
-
-
-def test_priority_zero_leaves_the_scheduling_alone():
-    assert set_fifo_priority(0) == ('normal', '')
 
 
 def test_the_loop_runs_callbacks_between_deadlines_and_ticks_each_one_in_order():
