@@ -54,21 +54,27 @@ sys.exit(run_nodes(make_nodes, spin=busy_until_interrupted))
 '''
 
 
+def interrupted(program: str, number: int, domain: int) -> tuple[int, str]:
+    """Run ``program`` to its 'ready', send it ``number``; return (exit code, later output)."""
+    process = subprocess.Popen([sys.executable, '-c', program], text=True,
+                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                               env=ros_environment(domain))
+    try:
+        assert process.stdout.readline().strip() == 'ready', process.stdout.read()
+        process.send_signal(number)
+        code = process.wait(30.0)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+    return code, process.stdout.read()
+
+
 @pytest.mark.parametrize('number', [signal.SIGINT, signal.SIGTERM])
 def test_a_signal_while_executors_shut_down_is_a_clean_stop(number, ros_domain):
     for run in range(RUNS):
-        process = subprocess.Popen([sys.executable, '-c', PROGRAM], text=True,
-                                   stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                   env=ros_environment(ros_domain))
-        try:
-            assert process.stdout.readline().strip() == 'ready', process.stdout.read()
-            process.send_signal(number)
-            code = process.wait(30.0)
-        finally:
-            if process.poll() is None:
-                process.kill()
-                process.wait()
-        assert code == 0, (run, code, process.stdout.read())
+        code, output = interrupted(PROGRAM, number, ros_domain)
+        assert code == 0, (run, code, output)
 
 
 BUSY_PROGRAM = '''
@@ -101,17 +107,6 @@ sys.exit(run_nodes(make_nodes))
 @pytest.mark.parametrize('number', [signal.SIGINT, signal.SIGTERM])
 def test_a_signal_during_a_callback_is_a_clean_stop_with_nothing_logged(number, ros_domain):
     for run in range(5):
-        process = subprocess.Popen([sys.executable, '-c', BUSY_PROGRAM], text=True,
-                                   stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                   env=ros_environment(ros_domain))
-        try:
-            assert process.stdout.readline().strip() == 'ready', process.stdout.read()
-            process.send_signal(number)
-            code = process.wait(30.0)
-        finally:
-            if process.poll() is None:
-                process.kill()
-                process.wait()
-        output = process.stdout.read()
+        code, output = interrupted(BUSY_PROGRAM, number, ros_domain)
         assert code == 0, (run, code, output)
         assert 'Exception' not in output and 'Traceback' not in output, (run, output)
