@@ -43,6 +43,7 @@ from slosh_model import joint_space
 from slosh_model.parameters import initial_state, load_config
 from slosh_msgs.msg import ControllerStatus
 from slosh_msgs.srv import ResetPlant, TunePID
+from slosh_testing.processes import thread_scheduling
 
 pytestmark = pytest.mark.ros
 
@@ -126,17 +127,6 @@ def probe(ros_node: Callable[..., Any]) -> Probe:
 def controller_probe(ros_node: Callable[..., Any], module_domain: int) -> Probe:
     """A probe in the domain of the module's shared controller."""
     return Probe(ros_node('bad_input_test', domain_id=module_domain))
-
-
-def thread_policies(pid: int) -> set[int]:
-    """The scheduling policies of the threads of process ``pid``."""
-    policies = set()
-    for task in os.listdir(f'/proc/{pid}/task'):
-        try:
-            policies.add(os.sched_getscheduler(int(task)))
-        except ProcessLookupError:
-            pass  # the thread ended meanwhile
-    return policies
 
 
 def assert_torques_safe(tau: list[float], what: str) -> None:
@@ -324,14 +314,9 @@ def test_joint_states_of_any_shape_never_give_an_unsafe_torque(shared_controller
     for tau in probe.commands:
         assert_torques_safe(tau, 'controller command')
     assert controller.running(), controller.log_text()
-    # realtime_priority (default 20) holds for every thread of the process, or for none when
-    # the privilege is missing (then the log says so).
-    policies = thread_policies(controller.popen.pid)
-    if diagnostics['scheduling'] == 'normal':
-        assert policies == {os.SCHED_OTHER} and 'not permitted' in controller.log_text()
-    else:
-        assert diagnostics['scheduling'] == 'SCHED_FIFO 20' and policies == {os.SCHED_FIFO}, (
-            diagnostics['scheduling'], policies)
+    # realtime_priority (default 0) leaves every thread of the process normally scheduled.
+    assert diagnostics['scheduling'] == 'normal'
+    assert thread_scheduling(controller.popen.pid) == {(os.SCHED_OTHER, 0)}
     print(f"\nbad input: JointState -> controller: {counts['states']} generated states in "
           f"{counts['examples']} examples (+{counts['sentinels']} valid sentinels); "
           f'{oracle.valid} valid, {oracle.rejected} skipped {oracle.reasons}; '

@@ -419,7 +419,10 @@ STALE_TIMEOUT = 2.0
 
 def test_plant_killed_mid_tilt_controller_stops_then_resumes(start, rig):
     plant = start('slosh-plant-sim', name='plant', ros_args=LOCKSTEP)
-    args = [*CONTROLLER, '-p', f'state_timeout:={STALE_TIMEOUT}']
+    # A goal that cannot end before the kill, however fast lockstep runs: it never settles
+    # (a band no real tilt holds) and its timeout is an hour of plant time.
+    args = [*CONTROLLER, '-p', f'state_timeout:={STALE_TIMEOUT}',
+            '-p', 'settle_tolerance:=1e-9', '-p', 'default_tilt_timeout:=3600.0']
     controller = start('slosh-controller', name='controller', ros_args=args)
     handle, _ = start_forward_tilt(rig, controller)
     result_future = handle.get_result_async()

@@ -24,6 +24,7 @@ slosh_controller:
       backward: [-0.06, 0.4, 0.0] # the same, backward (delay < 0: a lead)
     state_queue_depth: 1          # /joint_states reader depth (read-only)
     executor: events              # 'events' | 'multi_threaded' (read-only)
+    realtime_priority: 0          # SCHED_FIFO of the whole process, 0 = off (read-only)
     volume_feedback: model        # 'model' | 'load_cell': a Pour goal's volume estimate
     load_cell:
       noise: 0.005                # load-cell sample sd / full-tank weight (the filter's)

@@ -130,13 +130,16 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec('executor', str, 'events',
                   'Executor of the node process: the EventsExecutor (one thread) or a '
                   'two-thread MultiThreadedExecutor.', choices=EXECUTORS, read_only=True),
-    ParameterSpec('realtime_priority', int, 20,
+    ParameterSpec('realtime_priority', int, 0,
                   'SCHED_FIFO priority of every thread of the node process, the DDS threads '
-                  'that wake it on a joint state included (0 = normal scheduling). The node '
-                  'waits between states, so FIFO only makes it answer at once; measured on a '
-                  '2-core machine beside a 1 kHz plant and an observer it leaves fewer states '
-                  'unanswered (docs/BENCHMARKS.md). Without the privilege (CAP_SYS_NICE / '
-                  'rtprio limit) the node logs it and runs normally.',
+                  'that wake it on a joint state included (0 = normal scheduling). For a '
+                  'realtime loop with a driver: the node waits between states, so FIFO only '
+                  'makes it answer at once; on a 2-core machine beside a 1 kHz plant and an '
+                  'observer, 20 leaves half the states unanswered that 0 does '
+                  '(docs/BENCHMARKS.md). Off by default: in lockstep there is no deadline, and '
+                  'a FIFO controller starves the normally scheduled recorder and tools on a '
+                  'small machine. Without the privilege (CAP_SYS_NICE / rtprio limit) the node '
+                  'logs it and runs normally.',
                   minimum=0, maximum=98, read_only=True),
     ParameterSpec('volume_feedback', str, 'model',
                   "A Pour goal's volume estimate: 'model' (the flow model along the observed "

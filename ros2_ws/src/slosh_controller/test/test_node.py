@@ -8,6 +8,7 @@ tests run the controller alone and feed it JointStates from the test node.
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable
 from typing import Any
 
@@ -28,6 +29,7 @@ from slosh_model import joint_space
 from slosh_model.parameters import initial_state, load_config
 from slosh_msgs.action import Tilt
 from slosh_msgs.msg import ControllerStatus, LiquidState
+from slosh_testing.processes import thread_scheduling
 
 pytestmark = pytest.mark.ros
 
@@ -287,6 +289,19 @@ def test_bad_states_are_skipped_and_stale_state_stops_commanding(lone_controller
     harness.spin_until(lambda: not last_status(harness).state_stale, 5.0,
                        'state_stale to clear')
     assert controller.running(), controller.log_text()
+
+
+def test_realtime_priority_puts_every_thread_of_the_process_under_fifo(launch, harness):
+    # From the spin hook, so the DDS threads that wake the node on a state are included; the
+    # hook has run once the watchdog publishes status. Without the privilege: none, and said.
+    controller = launch('slosh-controller', name='fifo_controller',
+                        ros_args=['-p', 'realtime_priority:=20'])
+    harness.wait_controller(controller)
+    scheduling = thread_scheduling(controller.popen.pid)
+    if 'not permitted' in controller.log_text():
+        assert scheduling == {(os.SCHED_OTHER, 0)}, scheduling
+    else:
+        assert scheduling == {(os.SCHED_FIFO, 20)}, scheduling
 
 
 def test_parameter_sets_are_checked(lone_controller, lone_harness):

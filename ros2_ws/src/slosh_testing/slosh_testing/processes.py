@@ -43,6 +43,7 @@ __all__ = [
     'release_domain_id',
     'ros_environment',
     'shm_files_in_use',
+    'thread_scheduling',
     'wait_until',
 ]
 
@@ -219,6 +220,18 @@ def _proc_stat(pid: int) -> tuple[str, int, int] | None:
         return None
     fields = text[text.rfind(')') + 2:].split()
     return fields[0], int(fields[1]), int(fields[2])
+
+
+def thread_scheduling(pid: int) -> set[tuple[int, int]]:
+    """Return the (policy, priority) pairs of the threads of process ``pid`` (os.SCHED_*)."""
+    found = set()
+    for task in os.listdir(f'/proc/{pid}/task'):
+        try:
+            found.add((os.sched_getscheduler(int(task)),
+                       os.sched_getparam(int(task)).sched_priority))
+        except ProcessLookupError:
+            pass  # the thread ended meanwhile
+    return found
 
 
 def group_members(pgid: int) -> list[int]:
