@@ -29,7 +29,7 @@ from slosh_model import joint_space
 from slosh_model.parameters import initial_state, load_config
 from slosh_msgs.action import Tilt
 from slosh_msgs.msg import ControllerStatus, LiquidState
-from slosh_testing.processes import thread_scheduling
+from slosh_testing.processes import allocate_domain_id, release_domain_id, thread_scheduling
 
 pytestmark = pytest.mark.ros
 
@@ -289,6 +289,47 @@ def test_bad_states_are_skipped_and_stale_state_stops_commanding(lone_controller
     harness.spin_until(lambda: not last_status(harness).state_stale, 5.0,
                        'state_stale to clear')
     assert controller.running(), controller.log_text()
+
+
+HOLD_STEPS = 1500
+
+
+def test_two_lockstep_loops_record_bit_identical_joint_states(launch, harness, ros_node):
+    # Two plant + controller pairs, each in a domain of its own, from start-up: the hold of
+    # the Section IV state, answered through the controller's decode, law and encode. Lockstep
+    # must make them one trajectory, bit for bit. Nothing may step without an answer: the
+    # plant waits 30 s (wall) for one, and the controller goes stale only after 30 s.
+    second_domain = allocate_domain_id()
+    try:
+        harnesses = [harness, Harness(ros_node('controller_test_2', domain_id=second_domain))]
+        envs = [None, {'ROS_DOMAIN_ID': str(second_domain)}]
+        for h in harnesses:
+            h.read_joint_states()
+        for k, (h, env) in enumerate(zip(harnesses, envs)):
+            launch('slosh-plant-sim', name=f'plant_{k}', env=env,
+                   ros_args=[*LOCKSTEP, '-p', 'lockstep_timeout:=30.0'])
+        for h in harnesses:  # state 0, republished until the first command: the reader matched
+            h.spin_until(lambda h=h: 0 in h.joint_states, 60.0, 'the plant\'s first state')
+        for k, env in enumerate(envs):
+            launch('slosh-controller', name=f'controller_{k}', env=env,
+                   ros_args=['-p', 'state_timeout:=30.0'])
+        end = HOLD_STEPS * 1_000_000
+        for h in harnesses:
+            h.spin_until(lambda h=h: max(h.joint_states) >= end, 120.0,
+                         f'{HOLD_STEPS} lockstep steps')
+    finally:
+        release_domain_id(second_domain)
+    runs = [{t: (tuple(m.position), tuple(m.velocity), tuple(m.effort))
+             for t, m in h.joint_states.items() if t <= end} for h in harnesses]
+    common = sorted(runs[0].keys() & runs[1].keys())
+    # A reader that falls a writer's history behind may miss states, never the comparison.
+    assert common[0] == 0 and len(common) >= HOLD_STEPS // 2, f'{len(common)} states in common'
+    differing = [t for t in common if runs[0][t] != runs[1][t]]
+    assert not differing, f'the runs differ first at {differing[0]} ns: ' + repr(
+        (runs[0][differing[0]], runs[1][differing[0]]))
+    first, last = runs[0][common[0]], runs[0][common[-1]]
+    assert max(abs(a - b) for a, b in zip(first[0], last[0])) > 1e-9, 'the hold should move'
+    assert any(last[2]), 'the controller should command'
 
 
 def test_realtime_priority_puts_every_thread_of_the_process_under_fifo(launch, harness):
