@@ -135,7 +135,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
                   'that wake it on a joint state included (0 = normal scheduling). For a '
                   'realtime loop with a driver: the node waits between states, so FIFO only '
                   'makes it answer at once; on a 2-core machine beside a 1 kHz plant and an '
-                  'observer, 20 leaves half the states unanswered that 0 does '
+                  'observer, 20 leaves a half to a quarter of the states unanswered that 0 does '
                   '(docs/BENCHMARKS.md). Off by default: in lockstep there is no deadline, and '
                   'a FIFO controller starves the normally scheduled recorder and tools on a '
                   'small machine. Without the privilege (CAP_SYS_NICE / rtprio limit) the node '
