@@ -244,14 +244,14 @@ def _run_goal(client: ActionClient, goal: Any, what: str, clients: PourClients,
     """
     check = _plant_clock(recorder, watchdog, options.stall_timeout, what)
     latest: dict[str, Any] = {}
-    send = client.send_goal_async(
-        goal, feedback_callback=lambda message: latest.__setitem__('feedback', message.feedback))
+    send = clients.session.in_spin_thread(lambda: client.send_goal_async(
+        goal, feedback_callback=lambda message: latest.__setitem__('feedback', message.feedback)))
     handle = clients.session.result(send, options.service_timeout,
                                     f'the {what} goal to be accepted', check)
     if not handle.accepted:
         raise RuntimeError(f'slosh_controller rejected the {what} goal')
     record.plant_start = recorder.plant_time
-    result_future = handle.get_result_async()
+    result_future = clients.session.in_spin_thread(handle.get_result_async)
     bar = ProgressBar(what)
     deadline = time.monotonic() + options.tilt_timeout
     try:

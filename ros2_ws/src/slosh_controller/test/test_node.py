@@ -22,6 +22,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from slosh_common.serialized import JointStateEncoder
 from slosh_common.spin import goal_result, send_goal, spin_for, spin_until
 from slosh_controller.closed_loop import forward_tilt, simulate_tilt
 from slosh_controller.law import PidGains
@@ -29,7 +30,8 @@ from slosh_model import joint_space
 from slosh_model.parameters import initial_state, load_config
 from slosh_msgs.action import Tilt
 from slosh_msgs.msg import ControllerStatus, LiquidState
-from slosh_testing.processes import allocate_domain_id, release_domain_id, thread_scheduling
+from slosh_plant_sim.plant import PlantSimulator
+from slosh_testing.processes import thread_scheduling
 
 pytestmark = pytest.mark.ros
 
@@ -291,45 +293,66 @@ def test_bad_states_are_skipped_and_stale_state_stops_commanding(lone_controller
     assert controller.running(), controller.log_text()
 
 
-HOLD_STEPS = 1500
+DETERMINISM_STEPS = 500
 
 
-def test_two_lockstep_loops_record_bit_identical_joint_states(launch, harness, ros_node):
-    # Two plant + controller pairs, each in a domain of its own, from start-up: the hold of
-    # the Section IV state, answered through the controller's decode, law and encode. Lockstep
-    # must make them one trajectory, bit for bit. Nothing may step without an answer: the
-    # plant waits 30 s (wall) for one, and the controller goes stale only after 30 s.
-    second_domain = allocate_domain_id()
+def spin_until_or_none(h: Harness, predicate: Callable[[], Any], timeout: float) -> Any:
+    """Spin until ``predicate()`` is truthy (its value) or ``timeout`` s pass (None)."""
     try:
-        harnesses = [harness, Harness(ros_node('controller_test_2', domain_id=second_domain))]
-        envs = [None, {'ROS_DOMAIN_ID': str(second_domain)}]
-        for h in harnesses:
-            h.read_joint_states()
-        for k, (h, env) in enumerate(zip(harnesses, envs)):
-            launch('slosh-plant-sim', name=f'plant_{k}', env=env,
-                   ros_args=[*LOCKSTEP, '-p', 'lockstep_timeout:=30.0'])
-        for h in harnesses:  # state 0, republished until the first command: the reader matched
-            h.spin_until(lambda h=h: 0 in h.joint_states, 60.0, 'the plant\'s first state')
-        for k, env in enumerate(envs):
-            launch('slosh-controller', name=f'controller_{k}', env=env,
-                   ros_args=['-p', 'state_timeout:=30.0'])
-        end = HOLD_STEPS * 1_000_000
-        for h in harnesses:
-            h.spin_until(lambda h=h: max(h.joint_states) >= end, 120.0,
-                         f'{HOLD_STEPS} lockstep steps')
-    finally:
-        release_domain_id(second_domain)
-    runs = [{t: (tuple(m.position), tuple(m.velocity), tuple(m.effort))
-             for t, m in h.joint_states.items() if t <= end} for h in harnesses]
-    common = sorted(runs[0].keys() & runs[1].keys())
-    # A reader that falls a writer's history behind may miss states, never the comparison.
-    assert common[0] == 0 and len(common) >= HOLD_STEPS // 2, f'{len(common)} states in common'
-    differing = [t for t in common if runs[0][t] != runs[1][t]]
-    assert not differing, f'the runs differ first at {differing[0]} ns: ' + repr(
-        (runs[0][differing[0]], runs[1][differing[0]]))
-    first, last = runs[0][common[0]], runs[0][common[-1]]
-    assert max(abs(a - b) for a, b in zip(first[0], last[0])) > 1e-9, 'the hold should move'
-    assert any(last[2]), 'the controller should command'
+        return h.spin_until(predicate, timeout, '')
+    except TimeoutError:
+        return None
+
+
+def answered_run(launch: Callable[..., Any], h: Harness, name: str) -> list[tuple]:
+    """Close the loop through one fresh controller process, the plant stepped in this process.
+
+    Lockstep paced by this node: state k (serialized, as the plant node sends it) goes out
+    only after the answer to state k - 1 came back on a reliable reader, so no state and no
+    answer can be lost however loaded the machine. State 0 is sent again until answered: the
+    controller's best-effort reader drops what arrives before it has matched this writer
+    (matching is not symmetric), and a copy it did take is refused by the stamp rule, with
+    no command. Returns (position, velocity, command) per step.
+    """
+    controller = launch('slosh-controller', name=name, ros_args=['-p', 'state_timeout:=30.0'])
+    commands: list[tuple[float, ...]] = []
+    reader = h.node.create_subscription(Float64MultiArray, '/effort_controller/commands',
+                                        lambda m: commands.append(tuple(m.data)), h.reliable)
+    h.spin_until(lambda: h.state_pub.get_subscription_count() >= 1
+                 and reader.get_publisher_count() >= 1, 30.0, f'{name} matched')
+    plant = PlantSimulator(CONFIG, 1e-3, *initial_state('section_iv'))
+    encoder = JointStateEncoder(JOINTS)
+    run = []
+    for k in range(DETERMINISM_STEPS):
+        sample = plant.joint_sample()
+        answered = len(commands)
+        state = encoder.encode(*divmod(k * 1_000_000, 1_000_000_000), sample.position,
+                               sample.velocity, sample.effort)
+        for _ in range(60 if k == 0 else 1):
+            h.state_pub.publish(state)
+            if spin_until_or_none(h, lambda: len(commands) > answered, 0.5 if k == 0 else 30.0):
+                break
+        assert len(commands) > answered, f'{name}: no answer to state {k}'
+        assert plant.set_command(commands[-1]), plant.last_rejection
+        plant.step()
+        run.append((sample.position, sample.velocity, commands[-1]))
+    controller.stop()
+    h.node.destroy_subscription(reader)
+    return run
+
+
+def test_two_lockstep_runs_through_the_controller_are_bit_identical(launch, harness):
+    # Two fresh controller processes, one after the other, each closing the loop from the
+    # Section IV state with the plant model: the same states, the same commands, bit for bit.
+    # It is the hold (eq. (3) with the arm's k1, k2; a change of k1 by 1e-7 shows at step 0):
+    # a goal would start at a step that depends on when its execute callback runs.
+    first = answered_run(launch, harness, 'controller_run_1')
+    second = answered_run(launch, harness, 'controller_run_2')
+    differing = [k for k, (a, b) in enumerate(zip(first, second)) if a != b]
+    assert not differing, (f'the runs differ first at step {differing[0]}: '
+                           f'{first[differing[0]]} vs {second[differing[0]]}')
+    assert len({command for _, _, command in first}) > 10, 'the controller should act'
+    assert max(abs(a - b) for a, b in zip(first[0][0], first[-1][0])) > 1e-9, 'it should move'
 
 
 def test_realtime_priority_puts_every_thread_of_the_process_under_fifo(launch, harness):

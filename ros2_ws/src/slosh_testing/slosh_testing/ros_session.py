@@ -3,14 +3,21 @@
 The main thread stays free for signals (Ctrl-C) and waits on futures by polling with a
 deadline, checking on each poll that the child processes still live (:class:`Watchdog`).
 Every spin passes a timeout (rclpy 7.1's EventsExecutor hangs without one).
+
+rclpy 7.1's ActionClient is not thread-safe: ``send_goal_async`` registers its future with the
+client only after the request is out, so a server that answers at once can have its response
+handled by the spin thread first, which then fails (``list.remove(x): x not in list``) and ends
+the session. :meth:`RosSession.in_spin_thread` runs such a call on the spin thread itself.
 """
 
 from __future__ import annotations
 
+import queue
 import threading
 import time
 from collections.abc import Callable, Mapping
-from typing import Any
+from concurrent.futures import Future
+from typing import Any, TypeVar
 
 import rclpy
 from rclpy.context import Context
@@ -21,6 +28,8 @@ from rclpy.signals import SignalHandlerOptions
 from slosh_testing.processes import ManagedProcess
 
 __all__ = ['NodeFailure', 'RosSession', 'Watchdog']
+
+T = TypeVar('T')
 
 SPIN_TIMEOUT = 0.05
 """s: the longest one spin_once blocks."""
@@ -103,6 +112,7 @@ class RosSession:
         """Called after the spin thread stopped, before the node is destroyed (e.g. to
         destroy action clients, which ``destroy_node`` leaves alive)."""
         self._stop = threading.Event()
+        self._calls: queue.SimpleQueue[tuple[Callable[[], Any], Future]] = queue.SimpleQueue()
         self.spin_error: BaseException | None = None
         self._thread = threading.Thread(target=self._spin, name='pour_spin', daemon=True)
         self._thread.start()
@@ -111,9 +121,34 @@ class RosSession:
         try:
             while not self._stop.is_set() and self.context.ok():
                 self.executor.spin_once(timeout_sec=SPIN_TIMEOUT)
+                self._run_calls()
         except BaseException as error:  # noqa: BLE001 - reported to the main thread
             if not self._stop.is_set():
                 self.spin_error = error
+
+    def _run_calls(self) -> None:
+        while not self._calls.empty():
+            call, done = self._calls.get()
+            try:
+                done.set_result(call())
+            except Exception as error:  # noqa: BLE001 - handed to the caller's thread
+                done.set_exception(error)
+
+    def in_spin_thread(self, call: Callable[[], T], timeout: float = 10.0) -> T:
+        """Run ``call`` on the spin thread, between two spins, and return what it returns.
+
+        For the action client's requests (module docstring). Raises what ``call`` raises, or
+        RuntimeError if the spin thread died or did not get to it within ``timeout`` s.
+        """
+        done: Future = Future()
+        self._calls.put((call, done))
+        deadline = time.monotonic() + timeout
+        while not done.done():
+            self.check()
+            if time.monotonic() >= deadline:
+                raise RuntimeError(f'the spin thread did not run {call!r} within {timeout:g} s')
+            time.sleep(POLL_INTERVAL)
+        return done.result()
 
     def check(self) -> None:
         """Raise if the spin thread died."""
