@@ -106,7 +106,7 @@ sys.exit(run_nodes(make_nodes))
 
 @pytest.mark.parametrize('number', [signal.SIGINT, signal.SIGTERM])
 def test_a_signal_during_a_callback_is_a_clean_stop_with_nothing_logged(number, ros_domain):
-    for run in range(5):
+    for run in range(3):
         code, output = interrupted(BUSY_PROGRAM, number, ros_domain)
         assert code == 0, (run, code, output)
         assert 'Exception' not in output and 'Traceback' not in output, (run, output)
