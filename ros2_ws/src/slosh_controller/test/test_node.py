@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Callable
+import struct
+from collections.abc import Callable, Iterator, Mapping
 from typing import Any
 
 import numpy as np
@@ -19,10 +20,11 @@ from rclpy.experimental import EventsExecutor
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from slosh_common.serialized import JointStateEncoder
+from slosh_common.serialized import LITTLE_ENDIAN_CDR, JointStateEncoder
 from slosh_common.spin import goal_result, send_goal, spin_for, spin_until
 from slosh_controller.closed_loop import forward_tilt, simulate_tilt
 from slosh_controller.law import PidGains
@@ -52,6 +54,39 @@ def stamp_ns(msg: Any) -> int:
     return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
 
+class SerializedByStamp(Mapping[int, Any]):
+    """Messages of a 1 kHz topic kept serialized, by header stamp (ns); deserialized on lookup.
+
+    A free-running lockstep loop outruns a test node that deserializes every state, and then
+    the node's own goal responses wait behind thousands of queued messages. Every message here
+    starts with its std_msgs/Header, so in little-endian CDR the stamp is the body's first 8
+    bytes.
+    """
+
+    def __init__(self, message_type: type) -> None:
+        self._type = message_type
+        self._data: dict[int, bytes] = {}
+
+    def add(self, data: bytes) -> None:
+        if data[:2] == LITTLE_ENDIAN_CDR[:2]:
+            sec, nanosec = struct.unpack_from('<iI', data, 4)
+            self._data[sec * 1_000_000_000 + nanosec] = data
+        else:
+            self._data[stamp_ns(deserialize_message(data, self._type))] = data
+
+    def __getitem__(self, stamp: int) -> Any:
+        return deserialize_message(self._data[stamp], self._type)
+
+    def __contains__(self, stamp: object) -> bool:
+        return stamp in self._data
+
+    def __iter__(self) -> Iterator[int]:
+        return iter(self._data)
+
+    def __len__(self) -> int:
+        return len(self._data)
+
+
 class Harness:
     """A test node that records the controller's and, on request, the plant's topics.
 
@@ -65,8 +100,8 @@ class Harness:
         self.executor = EventsExecutor(context=node.context)
         self.executor.add_node(node)
         self.reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-        self.joint_states: dict[int, JointState] = {}
-        self.liquid: dict[int, LiquidState] = {}
+        self.joint_states = SerializedByStamp(JointState)
+        self.liquid = SerializedByStamp(LiquidState)
         self.status: list[ControllerStatus] = []
         self.commands: list[list[float]] = []
         node.create_subscription(ControllerStatus, '/slosh_controller/status',
@@ -76,14 +111,12 @@ class Harness:
         self.parameters = AsyncParameterClient(node, 'slosh_controller')
 
     def read_joint_states(self) -> None:
-        self.node.create_subscription(
-            JointState, '/joint_states',
-            lambda m: self.joint_states.__setitem__(stamp_ns(m), m), self.reliable)
+        self.node.create_subscription(JointState, '/joint_states', self.joint_states.add,
+                                      self.reliable, raw=True)
 
     def read_liquid(self) -> None:
-        self.node.create_subscription(
-            LiquidState, '/slosh_plant_sim/liquid_state',
-            lambda m: self.liquid.__setitem__(stamp_ns(m), m), self.reliable)
+        self.node.create_subscription(LiquidState, '/slosh_plant_sim/liquid_state',
+                                      self.liquid.add, self.reliable, raw=True)
 
     def read_commands(self) -> Any:
         return self.node.create_subscription(Float64MultiArray, '/effort_controller/commands',
