@@ -62,8 +62,11 @@ class Interrupted(Exception):
     """SIGINT or SIGTERM arrived; ``signum`` says which."""
 
     def __init__(self, signum: int) -> None:
-        super().__init__(signal.Signals(signum).name)
+        super().__init__(signum)  # the number: what a copy or a pickle rebuilds it from
         self.signum = signum
+
+    def __str__(self) -> str:
+        return signal.Signals(self.signum).name
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import copy
+import pickle
+import signal
+
 import pytest
 
 from slosh_bringup.nodes import NODES, node_command
-from slosh_bringup.pour import Pour, build_parser
+from slosh_bringup.pour import Interrupted, Pour, build_parser
 
 
 def test_node_command_uses_overrides_and_ros_args() -> None:
@@ -63,3 +67,15 @@ def test_a_bad_volume_is_refused_before_anything_starts(capsys) -> None:
         main(['--volume', '1.0'])
     assert exit_info.value.code == 2
     assert '--volume must lie in (0, 0.002744) m^3' in capsys.readouterr().err
+
+
+@pytest.mark.parametrize('number', [signal.SIGINT, signal.SIGTERM])
+def test_an_interrupt_survives_a_copy_and_a_pickle_with_its_signal(number):
+    # Rebuilt from its arguments it used to take the signal's name for its number and raise
+    # ValueError ("'SIGTERM' is not a valid Signals"): the message with which a pour stopped
+    # early by SIGTERM once ended with exit 2 instead of 128 + 15.
+    interrupt = Interrupted(number)
+    for rebuilt in (copy.copy(interrupt), pickle.loads(pickle.dumps(interrupt)),
+                    type(interrupt)(*interrupt.args)):
+        assert isinstance(rebuilt, Interrupted) and rebuilt.signum == number
+        assert str(rebuilt) == signal.Signals(number).name
