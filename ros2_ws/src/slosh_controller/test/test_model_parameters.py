@@ -89,10 +89,22 @@ def test_level_between_goals_refused_during_one_and_forward_target(launch, ros_n
     latest = client.liquid[-1]
     assert latest.eta_margin + abs(latest.eta) == pytest.approx(0.4636476, abs=1e-6)
     assert client.wait(client.reset.call_async(ResetPlant.Request()), 'the reset').success
+    # States published before the reset may still be queued here (a free-running lockstep
+    # outruns this node): the first state at the new level must come, and none after it is
+    # at the old one.
     count = len(client.liquid)
-    spin_until(client.executor, lambda: len(client.liquid) > count + 5, 20.0, 'new states')
-    latest = client.liquid[-1]
-    assert latest.eta_margin + abs(latest.eta) == pytest.approx(eta_c, abs=1e-6)
+
+    def critical_angle(state: LiquidState) -> float:
+        return state.eta_margin + abs(state.eta)
+
+    spin_until(client.executor, lambda: any(
+        critical_angle(m) == pytest.approx(eta_c, abs=1e-6) for m in client.liquid[count:]),
+        20.0, 'a liquid state at the new level')
+    first = next(k for k in range(count, len(client.liquid))
+                 if critical_angle(client.liquid[k]) == pytest.approx(eta_c, abs=1e-6))
+    spin_until(client.executor, lambda: len(client.liquid) > first + 5, 20.0, 'new states')
+    assert all(critical_angle(m) == pytest.approx(eta_c, abs=1e-6)
+               for m in client.liquid[first:]), 'a state at the old level after the new one'
 
     # The controller: accepted between goals, refused during one.
     assert client.set_level('/slosh_controller', NEW_LEVEL).successful
