@@ -10,6 +10,8 @@ gets the serialized message as ``bytes``). This module makes and reads those byt
   list (array size), filled by a single ``struct`` call per message.
 - :class:`JointStateDecoder` and :func:`decode_float64_array`: check and read one message; bytes
   that are not a well-formed message give a one-line reason, never an exception.
+- :func:`header_stamp_ns`: the stamp of any message that starts with a ``std_msgs/Header``, read
+  without deserializing the rest (a recorder's or a test's index of a 1 kHz topic).
 
 Wire format. A serialized message is a 4-byte encapsulation header, then the XCDR1 body:
 primitives aligned to their size counted from the first byte of the body, a string as a uint32
@@ -341,6 +343,24 @@ class JointStateDecoder:
         stamp = message.header.stamp
         self.stamp_ns = _stamp_ns(stamp.sec, stamp.nanosec)
         self.position, self.velocity = tuple(message.position), tuple(message.velocity)
+
+
+def header_stamp_ns(data: bytes, message_type: type) -> int:
+    """Return the header stamp (ns) of one serialized `message_type` (a std_msgs/Header first).
+
+    Little-endian CDR is read in place (the stamp is the body's first 8 bytes); any other
+    encapsulation is deserialized with the rmw. Raises ValueError on bytes too short for a
+    stamp or that the rmw cannot read; nothing after the stamp is checked.
+    """
+    if data[:2] == _LITTLE_ENDIAN_ID:
+        if len(data) < _HEADER_SIZE + _STAMP.size:
+            raise ValueError(f'header.stamp: the message ends at byte {len(data)}')
+        return _stamp_ns(*_STAMP.unpack_from(data, _HEADER_SIZE))
+    try:
+        stamp = _deserialize_with_rmw(data, message_type).header.stamp
+    except _Malformed as malformed:
+        raise ValueError(str(malformed)) from None
+    return _stamp_ns(stamp.sec, stamp.nanosec)
 
 
 def decode_float64_array(data: bytes) -> tuple[float, ...] | str:

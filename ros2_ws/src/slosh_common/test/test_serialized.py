@@ -14,7 +14,7 @@ import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from rclpy.serialization import deserialize_message, serialize_message
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import JointState, Temperature
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
 from slosh_common.serialized import (
@@ -25,6 +25,7 @@ from slosh_common.serialized import (
     JointStateDecoder,
     JointStateEncoder,
     decode_float64_array,
+    header_stamp_ns,
 )
 
 PROPERTY = settings(deadline=None, derandomize=True, database=None)
@@ -340,6 +341,31 @@ def test_big_endian_joint_state_goes_through_rmw(msg):
 @given(float64_arrays())
 def test_big_endian_float64_array_goes_through_rmw(msg):
     assert bits(decode_float64_array(bytes(float64_array_cdr(msg, '>').data))) == bits(msg.data)
+
+
+# --- the header stamp alone --------------------------------------------------------------------
+
+@PROPERTY
+@given(SEC, NANOSEC, TEXT, FLOATS)
+def test_header_stamp_of_any_stamped_message_rmw_serializes(sec, nanosec, frame_id, value):
+    msg = Temperature(temperature=value)
+    msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+    msg.header.frame_id = frame_id
+    assert header_stamp_ns(serialize_message(msg), Temperature) == sec * 10**9 + nanosec
+
+
+@PROPERTY
+@given(joint_states())
+def test_header_stamp_of_a_big_endian_message_goes_through_rmw(msg):
+    stamp = msg.header.stamp
+    assert (header_stamp_ns(bytes(joint_state_cdr(msg, '>').data), JointState)
+            == stamp.sec * 10**9 + stamp.nanosec)
+
+
+@pytest.mark.parametrize('data', [b'', LITTLE_ENDIAN_CDR + bytes(7), b'\x00\x00\x00\x00'])
+def test_bytes_without_a_stamp_are_a_value_error(data):
+    with pytest.raises(ValueError):
+        header_stamp_ns(data, JointState)
 
 
 def test_an_encapsulation_rmw_rejects_is_a_reason():
