@@ -27,6 +27,7 @@ from slosh_model.outpouring import rest_volume
 from slosh_model.parameters import load_config
 from slosh_msgs.action import Pour, Tilt
 from slosh_msgs.msg import ControllerStatus, LiquidState
+from slosh_testing.by_stamp import SerializedByStamp
 
 pytestmark = pytest.mark.ros
 
@@ -43,14 +44,20 @@ class PourHarness:
         self.node = node
         self.executor = EventsExecutor(context=node.context)
         self.executor.add_node(node)
-        self.tank_angles: list[float] = []
-        self.joint_states = node.create_subscription(
-            JointState, '/joint_states',
-            lambda m: self.tank_angles.append(
-                float(joint_space.generalized_arm_tank(np.array(m.position))[2])),
-            QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+        # Kept serialized: a free-running lockstep pair outruns a reader that deserializes
+        # every state, and the goal responses would wait behind its queue.
+        self.joint_states = SerializedByStamp(JointState)
+        self.joint_state_reader = node.create_subscription(
+            JointState, '/joint_states', self.joint_states.add,
+            QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE), raw=True)
         self.tilt = ActionClient(node, Tilt, '/slosh_controller/tilt')
         self.pour = ActionClient(node, Pour, '/slosh_controller/pour')
+
+    def tank_angles(self, since: int = 0) -> np.ndarray:
+        """Return q_t (rad) of the received states, in stamp order, from the ``since``-th."""
+        stamps = sorted(self.joint_states)[since:]
+        return np.array([joint_space.generalized_arm_tank(
+            np.array(self.joint_states[s].position))[2] for s in stamps])
 
     def spin_until(self, predicate: Callable[[], Any], timeout: float, what: str) -> Any:
         return spin_until(self.executor, predicate, timeout, what)
@@ -74,9 +81,9 @@ def test_bad_pour_goals_are_refused_and_nothing_moves(launch, harness):
     controller = launch('slosh-controller', name='controller', ros_args=FAST)
     harness.spin_until(lambda: not controller.running() or (
         harness.pour.server_is_ready() and harness.tilt.server_is_ready()
-        and len(harness.tank_angles) > 50), 30.0, 'the controller and plant states')
+        and len(harness.joint_states) > 50), 30.0, 'the controller and plant states')
     assert controller.running(), controller.log_text()
-    before = harness.tank_angles[-1]
+    before = harness.tank_angles()[-1]
     refused = {
         'volume must be > 0': Pour.Goal(volume=0.0),
         'volume must be > 0 ': Pour.Goal(volume=-1e-4),
@@ -91,10 +98,10 @@ def test_bad_pour_goals_are_refused_and_nothing_moves(launch, harness):
         result = harness.result(harness.send(harness.pour, goal), 10.0)
         assert not result.success and reason.strip() in result.message, result.message
         assert result.estimated_poured_volume == 0.0
-    count = len(harness.tank_angles)
+    count = len(harness.joint_states)
     spin_for(harness.executor, 0.5)
-    assert len(harness.tank_angles) > count, 'the plant stopped'
-    moved = np.abs(np.array(harness.tank_angles[count - 1:]) - before)
+    assert len(harness.joint_states) > count, 'the plant stopped'
+    moved = np.abs(harness.tank_angles(count - 1) - before)
     assert moved.max() < 0.02, f'the tank moved by {moved.max():.4g} rad'
 
     # A Pour goal while a Tilt goal runs is refused; the tilt goes on and succeeds.
@@ -135,13 +142,13 @@ def test_a_pour_goal_pours_against_the_plant(launch, harness, feedback):
                                      QoSProfile(depth=1000,
                                                 reliability=ReliabilityPolicy.RELIABLE))
     harness.spin_until(lambda: not controller.running() or (
-        harness.pour.server_is_ready() and len(harness.tank_angles) > 50 and liquid), 30.0,
+        harness.pour.server_is_ready() and len(harness.joint_states) > 50 and liquid), 30.0,
         'the controller and plant states')
     assert controller.running(), controller.log_text()
     # From here on the test reads only the plant's truth at its default 100 Hz: a test
     # process that took every 1 kHz state would fall seconds behind on a loaded machine,
     # and answer the pour's feedback after the lockstep pour had ended.
-    harness.node.destroy_subscription(harness.joint_states)
+    harness.node.destroy_subscription(harness.joint_state_reader)
     forward = harness.result(harness.send(harness.tilt, Tilt.Goal(direction=Tilt.Goal.FORWARD)),
                              120.0)
     assert forward.success, forward.message
