@@ -39,6 +39,7 @@ from slosh_model.parameters import initial_state, load_config
 from slosh_msgs.action import Tilt
 from slosh_msgs.msg import ControllerStatus, LiquidState, TuneProgress
 from slosh_msgs.srv import ResetPlant, TunePID
+from slosh_testing.by_stamp import SerializedByStamp
 from slosh_testing.processes import allocate_domain_id, release_domain_id
 
 pytestmark = pytest.mark.ros
@@ -82,14 +83,15 @@ class Rig:
         self.executor = EventsExecutor(context=node.context)
         self.executor.add_node(node)
         reliable = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
-        self.joint_states: dict[int, JointState] = {}
-        self.liquid: dict[int, LiquidState] = {}
+        # The 1 kHz topics kept serialized: a lockstep pair outruns a reader that
+        # deserializes each message, and the goal responses would wait behind its queue.
+        self.joint_states = SerializedByStamp.subscribe(node, JointState, '/joint_states',
+                                                        reliable)
+        self.liquid = SerializedByStamp.subscribe(node, LiquidState,
+                                                  '/slosh_plant_sim/liquid_state', reliable)
         self.status: list[ControllerStatus] = []
         self.diagnostics: dict[str, dict[str, str]] = {}
         self.progress: list[TuneProgress] = []
-        node.create_subscription(JointState, '/joint_states', self._on_state, reliable)
-        node.create_subscription(LiquidState, '/slosh_plant_sim/liquid_state',
-                                 lambda m: self.liquid.__setitem__(stamp_ns(m), m), reliable)
         node.create_subscription(ControllerStatus, '/slosh_controller/status',
                                  self.status.append, reliable)
         node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 50)
@@ -104,18 +106,11 @@ class Rig:
         self._parameter_clients: dict[str, AsyncParameterClient] = {}
 
     # -- recording ---------------------------------------------------------------------------
-    def _on_state(self, msg: JointState) -> None:
-        self.joint_states[stamp_ns(msg)] = msg
-
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
             values = {kv.key: kv.value for kv in status.values}
             values['_stamp_ns'] = str(stamp_ns(msg))  # the node's clock (system time)
             self.diagnostics[status.hardware_id] = values
-
-    def latest_state(self) -> JointState | None:
-        """Return the joint state with the largest stamp received so far."""
-        return self.joint_states[max(self.joint_states)] if self.joint_states else None
 
     def plant_diagnostics(self) -> dict[str, str]:
         """Return the latest /diagnostics values of the plant ({} before the first)."""
@@ -179,8 +174,9 @@ class Rig:
             future = self.tilt.send_goal_async(
                 goal, feedback_callback=None if feedback is None else
                 (lambda m: feedback.append(m.feedback)))
-            try:
-                handle = self.call(future, GOAL_RESPONSE_WAIT, 'the goal response')
+            try:  # spin_until of slosh_common: self.spin_until fails the test at once
+                spin_until(self.executor, future.done, GOAL_RESPONSE_WAIT, 'the goal response')
+                handle = future.result()
                 break
             except TimeoutError:
                 # A restarted server that has not discovered this client yet answers into
@@ -290,9 +286,8 @@ def test_controller_killed_mid_tilt_brakes_then_restart_holds_without_jump(start
     assert rig.set('slosh_plant_sim', 'lockstep_timeout', FAST_LOCKSTEP_TIMEOUT).successful
 
     # The brakes engage: rates exactly 0, within command_timeout of plant time.
-    first_braked = rig.spin_until(
-        lambda: next((s for s in sorted(rig.joint_states) if braked(rig.joint_states[s])),
-                     None), STARTUP, 'the plant to brake')
+    rig.spin_until(lambda: braked(rig.joint_states.latest()), STARTUP, 'the plant to brake')
+    first_braked = next(s for s in sorted(rig.joint_states) if braked(rig.joint_states[s]))
     # The last command held: the effort of the last unbraked state. The held-command run is
     # the states showing it; the last command answered the state before the run. A sample the
     # test node missed near an edge widens the bounds of the delay; the plant's rule is
@@ -321,7 +316,7 @@ def test_controller_killed_mid_tilt_brakes_then_restart_holds_without_jump(start
 
     # The liquid while braked (the tank is held: only the liquid moves).
     end = first_braked + round(BRAKED_WINDOW * NS)
-    rig.spin_until(lambda: max(rig.joint_states) >= end, STARTUP,
+    rig.spin_until(lambda: rig.joint_states.newest >= end, STARTUP,
                    f'{BRAKED_WINDOW} s of braked plant time')
     window = [s for s in sorted(rig.joint_states) if first_braked <= s <= end]
     pose = np.array(rig.joint_states[first_braked].position)
@@ -346,10 +341,9 @@ def test_controller_killed_mid_tilt_brakes_then_restart_holds_without_jump(start
           'SIGKILL and restart (a killed participant lingers until its lease expires)')
     # The first released state carries the first new command; the state before it is the
     # last braked one, with the brake's holding torque.
-    released = rig.spin_until(
-        lambda: next((s for s in sorted(rig.joint_states)
-                      if s > end and not braked(rig.joint_states[s])), None), 10.0,
-        'the brakes to release')
+    rig.spin_until(lambda: not braked(rig.joint_states.latest()), 10.0, 'the brakes to release')
+    released = next(s for s in sorted(rig.joint_states)
+                    if s > end and not braked(rig.joint_states[s]))
     before = max(s for s in rig.joint_states if s < released)
     assert released - before == round(DT * NS), 'missed the last braked state'
     last_braked, first_free = rig.joint_states[before], rig.joint_states[released]
@@ -387,7 +381,7 @@ def test_controller_killed_mid_tilt_brakes_then_restart_holds_without_jump(start
 
     # The pose stays put under the hold (0.5 s of plant time, lockstep again).
     hold_end = released + round(0.5 * NS)
-    rig.spin_until(lambda: max(rig.joint_states) >= hold_end, STARTUP, '0.5 s of hold')
+    rig.spin_until(lambda: rig.joint_states.newest >= hold_end, STARTUP, '0.5 s of hold')
     hold = [np.array(rig.joint_states[s].position) for s in sorted(rig.joint_states)
             if released <= s <= hold_end]
     moved = max(np.max(np.abs(p - theta)) for p in hold)
