@@ -9,8 +9,7 @@ from __future__ import annotations
 
 import math
 import os
-import struct
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -20,11 +19,10 @@ from rclpy.experimental import EventsExecutor
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from slosh_common.serialized import LITTLE_ENDIAN_CDR, JointStateEncoder
+from slosh_common.serialized import JointStateEncoder
 from slosh_common.spin import goal_result, send_goal, spin_for, spin_until
 from slosh_controller.closed_loop import forward_tilt, simulate_tilt
 from slosh_controller.law import PidGains
@@ -33,6 +31,7 @@ from slosh_model.parameters import initial_state, load_config
 from slosh_msgs.action import Tilt
 from slosh_msgs.msg import ControllerStatus, LiquidState
 from slosh_plant_sim.plant import PlantSimulator
+from slosh_testing.by_stamp import SerializedByStamp
 from slosh_testing.processes import thread_scheduling
 
 pytestmark = pytest.mark.ros
@@ -52,39 +51,6 @@ TRAJECTORY_TOLERANCE = 1e-6  # rad, issue 4: "the plumbing adds no error"
 
 def stamp_ns(msg: Any) -> int:
     return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-
-
-class SerializedByStamp(Mapping[int, Any]):
-    """Messages of a 1 kHz topic kept serialized, by header stamp (ns); deserialized on lookup.
-
-    A free-running lockstep loop outruns a test node that deserializes every state, and then
-    the node's own goal responses wait behind thousands of queued messages. Every message here
-    starts with its std_msgs/Header, so in little-endian CDR the stamp is the body's first 8
-    bytes.
-    """
-
-    def __init__(self, message_type: type) -> None:
-        self._type = message_type
-        self._data: dict[int, bytes] = {}
-
-    def add(self, data: bytes) -> None:
-        if data[:2] == LITTLE_ENDIAN_CDR[:2]:
-            sec, nanosec = struct.unpack_from('<iI', data, 4)
-            self._data[sec * 1_000_000_000 + nanosec] = data
-        else:
-            self._data[stamp_ns(deserialize_message(data, self._type))] = data
-
-    def __getitem__(self, stamp: int) -> Any:
-        return deserialize_message(self._data[stamp], self._type)
-
-    def __contains__(self, stamp: object) -> bool:
-        return stamp in self._data
-
-    def __iter__(self) -> Iterator[int]:
-        return iter(self._data)
-
-    def __len__(self) -> int:
-        return len(self._data)
 
 
 class Harness:
@@ -212,13 +178,16 @@ def test_forward_tilt_matches_the_offline_closed_loop(launch, harness):
     assert feedback and feedback[-1].phase_time > 2.0
 
     # Phase start: any FORWARD status gives it (stamp - phase_time, both from stamps); the
-    # phase ends at the first state at least settle_dwell after settle_time.
-    forward = [s for s in harness.status if s.phase == ControllerStatus.FORWARD]
-    assert forward, 'no status of the forward phase'
+    # phase ends at the first state at least settle_dwell after settle_time. The result may
+    # overtake the statuses of the phase (another topic; a sample repaired after a loss on a
+    # loaded machine comes at the next heartbeat), so wait for one.
+    forward = harness.spin_until(
+        lambda: [s for s in harness.status if s.phase == ControllerStatus.FORWARD], 10.0,
+        'a status of the forward phase')
     start = stamp_ns(forward[0]) - round(forward[0].phase_time * 1e9)
     steps = math.ceil(round((result.settle_time + SETTLE_DWELL) * 1e9) / 1e6)
     end = start + steps * 1_000_000
-    harness.spin_until(lambda: max(harness.joint_states, default=0) >= end, 10.0,
+    harness.spin_until(lambda: (harness.joint_states.newest or 0) >= end, 10.0,
                        'the plant states of the whole phase')
     assert start in harness.joint_states and start in harness.liquid, (
         'the test node missed the plant state at the phase start (overloaded machine?)')
@@ -478,7 +447,7 @@ def test_forward_tilt_with_the_zvd_reference_holds_the_constraints(launch, harne
     forward = [s for s in harness.status if s.phase == ControllerStatus.FORWARD]
     start = stamp_ns(forward[0]) - round(forward[0].phase_time * 1e9)
     end = start + round((result.settle_time + SETTLE_DWELL) * 1e9)
-    harness.spin_until(lambda: max(harness.liquid, default=0) >= end, 10.0,
+    harness.spin_until(lambda: (harness.liquid.newest or 0) >= end, 10.0,
                        'the liquid states of the whole phase')
     # (8) on every liquid state received in the phase: a reader that falls a writer's history
     # behind on a loaded machine may miss some, so their count is no delivery measure.
