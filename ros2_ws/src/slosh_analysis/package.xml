@@ -15,6 +15,7 @@
   <exec_depend>slosh_msgs</exec_depend>
   <exec_depend>slosh_model</exec_depend>
   <exec_depend>slosh_controller</exec_depend>
+  <exec_depend>slosh_common</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <!-- mcap, mcap-ros2-support and foxglove-sdk come from pip (requirements/), not rosdep. -->

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import heapq
 import importlib
-import struct
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -30,8 +29,9 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from slosh_analysis.message_definitions import full_definition
+from slosh_common.serialized import leading_stamp_ns
 
-__all__ = ['RECORDED_TOPICS', 'Recorder', 'TopicSpec', 'message_class', 'stamp_ns']
+__all__ = ['RECORDED_TOPICS', 'Recorder', 'TopicSpec', 'message_class']
 
 
 @dataclass(frozen=True)
@@ -56,33 +56,18 @@ after the 4-byte CDR encapsulation header."""
 RECORDER_DEPTH = 1000
 """Reader history depth: room for a burst while the callback thread is busy."""
 
-_STAMP = struct.Struct('<iI')
-
-
 def message_class(type_name: str) -> type:
     """Import and return the Python class of ``pkg/msg/Type``."""
     package, kind, name = type_name.split('/')
     return getattr(importlib.import_module(f'{package}.{kind}'), name)
 
 
-def stamp_ns(data: bytes) -> int:
-    """Return the leading ``builtin_interfaces/Time`` of a CDR message, in ns.
-
-    Parameters
-    ----------
-    data : bytes
-        A serialized message whose first field is a Time or a Header (little-endian CDR).
-
-    Returns
-    -------
-    int
-        ``sec * 1e9 + nanosec``.
-    """
-    if data[1] == 1:  # CDR_LE
-        seconds, nanoseconds = _STAMP.unpack_from(data, 4)
-    else:
-        seconds, nanoseconds = struct.unpack_from('>iI', data, 4)
-    return seconds * 1_000_000_000 + nanoseconds
+def _stamp_or(data: bytes, default: int) -> int:
+    """Return the stamp (ns) a serialized message starts with, or ``default`` if unreadable."""
+    try:
+        return leading_stamp_ns(data)
+    except ValueError:
+        return default
 
 
 def _reader_qos(node: Node, topic: str) -> QoSProfile:
@@ -151,8 +136,11 @@ class Recorder:
 
     def _on_joint_state(self, data: bytes) -> None:
         received = time.time_ns()
-        stamp = stamp_ns(data)
         self.seen['/joint_states'] += 1
+        try:
+            stamp = leading_stamp_ns(data)
+        except ValueError:  # not XCDR1, or too short: no plant time, and nothing to keep
+            return
         self.latest['/joint_states'] = data
         if stamp != self.latest_plant_time_ns:
             self.latest_plant_time_ns = stamp
@@ -189,7 +177,7 @@ class Recorder:
         kept = list(self.messages['/joint_states'])
         if not kept:
             return np.asarray(plant_time_ns, dtype=np.int64)
-        stamps = np.array([stamp_ns(d) for _, d in kept], dtype=float)
+        stamps = np.array([leading_stamp_ns(d) for _, d in kept], dtype=float)  # all read
         received = np.array([t for t, _ in kept], dtype=float)
         order = np.argsort(stamps, kind='stable')
         return np.interp(np.asarray(plant_time_ns, dtype=float), stamps[order],
@@ -247,7 +235,7 @@ class Recorder:
                     schema_id=schema)
             for log_time, sequence, name, data, publish_time in self._ordered(extra_channels):
                 if publish_time is None:
-                    publish_time = stamp_ns(data) if stamped[name] else log_time
+                    publish_time = _stamp_or(data, log_time) if stamped[name] else log_time
                 writer.add_message(channel_id=channels[name], log_time=log_time, data=data,
                                    publish_time=publish_time, sequence=sequence)
                 written[name] += 1

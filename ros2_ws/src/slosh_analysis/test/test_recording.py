@@ -14,7 +14,7 @@ from slosh_analysis.message_definitions import (
     full_definition,
     ros2msg_dependencies,
 )
-from slosh_analysis.recorder import RECORDED_TOPICS, stamp_ns
+from slosh_analysis.recorder import RECORDED_TOPICS, Recorder
 from slosh_analysis.summary import format_table, json_ready, write_summary
 
 
@@ -37,12 +37,19 @@ def test_full_definitions_decode_with_mcap_ros2(topic) -> None:
         assert text.count('MSG: builtin_interfaces/Time') == 1
 
 
-def test_stamp_of_serialized_joint_state() -> None:
+def test_a_joint_state_without_a_readable_stamp_is_not_kept() -> None:
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
+    recorder = Recorder(node=None)  # the callbacks need no node; subscribe() does
+    recorder.start()
     msg = JointState(name=['a'], position=[1.0])
     msg.header.stamp.sec, msg.header.stamp.nanosec = 12, 345_000_000
-    assert stamp_ns(serialize_message(msg)) == 12_345_000_000
+    for data in (b'\x00\x01\x00\x00\x01', b'\x00\x07' + serialize_message(msg)[2:]):
+        recorder._on_joint_state(data)
+    assert recorder.counts()['/joint_states'] == 0 and recorder.plant_time is None
+    recorder._on_joint_state(serialize_message(msg))
+    assert recorder.counts()['/joint_states'] == 1 and recorder.plant_time == 12.345
+    assert recorder.seen['/joint_states'] == 3
 
 
 def _series(n: int = 2001, eta_peak: float = 0.3, saturate: bool = False) -> RunSeries:

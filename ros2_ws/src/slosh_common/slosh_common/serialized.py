@@ -10,8 +10,8 @@ gets the serialized message as ``bytes``). This module makes and reads those byt
   list (array size), filled by a single ``struct`` call per message.
 - :class:`JointStateDecoder` and :func:`decode_float64_array`: check and read one message; bytes
   that are not a well-formed message give a one-line reason, never an exception.
-- :func:`header_stamp_ns`: the stamp of any message that starts with a ``std_msgs/Header``, read
-  without deserializing the rest (a recorder's or a test's index of a 1 kHz topic).
+- :func:`leading_stamp_ns`: the stamp of any message that starts with one (a Header, Clock),
+  read without deserializing the rest (the recorder's and the tests' index of a topic).
 
 Wire format. A serialized message is a 4-byte encapsulation header, then the XCDR1 body:
 primitives aligned to their size counted from the first byte of the body, a string as a uint32
@@ -65,6 +65,7 @@ LITTLE_ENDIAN_CDR = b'\x00\x01\x00\x00'
 """The encapsulation header the encoders write: CDR, little-endian, no options."""
 
 _LITTLE_ENDIAN_ID = LITTLE_ENDIAN_CDR[:2]
+_BIG_ENDIAN_ID = b'\x00\x00'
 _HEADER_SIZE = len(LITTLE_ENDIAN_CDR)
 
 JOINT_STATE_SLACK = 12
@@ -76,6 +77,7 @@ FLOAT64_ARRAY_SLACK = 4
 _UINT32 = struct.Struct('<I')
 
 _STAMP = struct.Struct('<iI')  # builtin_interfaces/Time: sec, nanosec
+_STAMP_BIG_ENDIAN = struct.Struct('>iI')
 _SMALLEST_STRING = 5  # bytes: a length and the NUL
 _SMALLEST_DIMENSION = _SMALLEST_STRING + 8  # a label, size and stride
 
@@ -345,22 +347,19 @@ class JointStateDecoder:
         self.position, self.velocity = tuple(message.position), tuple(message.velocity)
 
 
-def header_stamp_ns(data: bytes, message_type: type) -> int:
-    """Return the header stamp (ns) of one serialized `message_type` (a std_msgs/Header first).
+def leading_stamp_ns(data: bytes) -> int:
+    """Return the builtin_interfaces/Time a serialized message starts with, in ns.
 
-    Little-endian CDR is read in place (the stamp is the body's first 8 bytes); any other
-    encapsulation is deserialized with the rmw. Raises ValueError on bytes too short for a
-    stamp or that the rmw cannot read; nothing after the stamp is checked.
+    That is a Header's stamp (JointState, LiquidState, ...) or Clock's ``clock``: the body's
+    first 8 bytes, read in place from little- or big-endian CDR; nothing after them is read.
+    Raises ValueError on another encapsulation or bytes too short for a stamp.
     """
-    if data[:2] == _LITTLE_ENDIAN_ID:
-        if len(data) < _HEADER_SIZE + _STAMP.size:
-            raise ValueError(f'header.stamp: the message ends at byte {len(data)}')
-        return _stamp_ns(*_STAMP.unpack_from(data, _HEADER_SIZE))
-    try:
-        stamp = _deserialize_with_rmw(data, message_type).header.stamp
-    except _Malformed as malformed:
-        raise ValueError(str(malformed)) from None
-    return _stamp_ns(stamp.sec, stamp.nanosec)
+    if len(data) < _HEADER_SIZE + _STAMP.size:
+        raise ValueError(f'no stamp: the message ends at byte {len(data)}')
+    layout = {_LITTLE_ENDIAN_ID: _STAMP, _BIG_ENDIAN_ID: _STAMP_BIG_ENDIAN}.get(data[:2])
+    if layout is None:
+        raise ValueError(f'encapsulation {data[:2].hex()}: not XCDR1, the stamp is not read')
+    return _stamp_ns(*layout.unpack_from(data, _HEADER_SIZE))
 
 
 def decode_float64_array(data: bytes) -> tuple[float, ...] | str:

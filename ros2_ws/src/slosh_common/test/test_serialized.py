@@ -25,7 +25,7 @@ from slosh_common.serialized import (
     JointStateDecoder,
     JointStateEncoder,
     decode_float64_array,
-    header_stamp_ns,
+    leading_stamp_ns,
 )
 
 PROPERTY = settings(deadline=None, derandomize=True, database=None)
@@ -347,25 +347,26 @@ def test_big_endian_float64_array_goes_through_rmw(msg):
 
 @PROPERTY
 @given(SEC, NANOSEC, TEXT, FLOATS)
-def test_header_stamp_of_any_stamped_message_rmw_serializes(sec, nanosec, frame_id, value):
+def test_the_stamp_of_any_stamped_message_rmw_serializes(sec, nanosec, frame_id, value):
     msg = Temperature(temperature=value)
     msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
     msg.header.frame_id = frame_id
-    assert header_stamp_ns(serialize_message(msg), Temperature) == sec * 10**9 + nanosec
+    assert leading_stamp_ns(serialize_message(msg)) == sec * 10**9 + nanosec
 
 
 @PROPERTY
 @given(joint_states())
-def test_header_stamp_of_a_big_endian_message_goes_through_rmw(msg):
+def test_the_stamp_of_a_big_endian_message(msg):
     stamp = msg.header.stamp
-    assert (header_stamp_ns(bytes(joint_state_cdr(msg, '>').data), JointState)
+    assert (leading_stamp_ns(bytes(joint_state_cdr(msg, '>').data))
             == stamp.sec * 10**9 + stamp.nanosec)
 
 
-@pytest.mark.parametrize('data', [b'', LITTLE_ENDIAN_CDR + bytes(7), b'\x00\x00\x00\x00'])
-def test_bytes_without_a_stamp_are_a_value_error(data):
+@pytest.mark.parametrize('data', [b'', LITTLE_ENDIAN_CDR + bytes(7),
+                                  b'\x00\x07\x00\x00' + bytes(8)])
+def test_bytes_without_a_readable_stamp_are_a_value_error(data):
     with pytest.raises(ValueError):
-        header_stamp_ns(data, JointState)
+        leading_stamp_ns(data)
 
 
 def test_an_encapsulation_rmw_rejects_is_a_reason():

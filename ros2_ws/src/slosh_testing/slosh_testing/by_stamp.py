@@ -15,7 +15,7 @@ from typing import Any
 from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message
 
-from slosh_common.serialized import header_stamp_ns
+from slosh_common.serialized import leading_stamp_ns
 
 
 class SerializedByStamp(Mapping[int, Any]):
@@ -50,7 +50,7 @@ class SerializedByStamp(Mapping[int, Any]):
     def add(self, data: bytes) -> None:
         """Keep one serialized message under its stamp."""
         try:
-            stamp = header_stamp_ns(data, self._type)
+            stamp = leading_stamp_ns(data)
         except ValueError:
             self.unreadable += 1
             return
