@@ -63,6 +63,7 @@ def stop_on_signals() -> None:
 
 
 _stop_requested = threading.Event()
+"""Set by SIGINT/SIGTERM and by the shutdown of rclpy's default context (run_nodes)."""
 
 
 def _request_stop(number: int, frame: Any) -> None:
@@ -70,8 +71,13 @@ def _request_stop(number: int, frame: Any) -> None:
 
 
 def spinning() -> bool:
-    """Tell whether the nodes keep spinning: rclpy is up and no SIGINT/SIGTERM arrived."""
-    return rclpy.ok() and not _stop_requested.is_set()
+    """Tell whether the nodes keep spinning: rclpy is up and no SIGINT/SIGTERM arrived.
+
+    A flag, read once per callback by the spin loops: ``rclpy.ok()`` costs ~5 us (a lock and
+    a call into rcl), half the controller's whole cycle, so the context's shutdown sets the
+    flag instead (``Context.on_shutdown``).
+    """
+    return not _stop_requested.is_set()
 
 
 SpinHook = Callable[[Executor, Sequence[Node]], None]
@@ -121,6 +127,7 @@ def run_nodes(make_nodes: Callable[[], Sequence[Node]], args: list[str] | None =
             return 0  # a signal before the nodes were up
         try:
             _stop_requested.clear()
+            rclpy.get_default_context().on_shutdown(_stop_requested.set)  # at once if down
             for number in STOP_SIGNALS:
                 signal.signal(number, _request_stop)
             policy.start()

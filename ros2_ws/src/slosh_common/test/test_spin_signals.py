@@ -13,6 +13,9 @@ installs no rclpy signal handler, so every run exits 0. No DDS traffic: no node 
 2. While a callback runs (#13): a node busy in its timer callback nearly all the time, as a
 lockstep loop is. A signal that raised there would be logged by the executor as FATAL with a
 traceback; ``run_nodes`` only sets the flag that :func:`slosh_common.spin.spinning` reads.
+
+3. Without a signal: a shutdown of rclpy's context by other code sets that flag too, so a spin
+hook that never touches the executor still ends.
 """
 
 from __future__ import annotations
@@ -110,3 +113,29 @@ def test_a_signal_during_a_callback_is_a_clean_stop_with_nothing_logged(number, 
         code, output = interrupted(BUSY_PROGRAM, number, ros_domain)
         assert code == 0, (run, code, output)
         assert 'Exception' not in output and 'Traceback' not in output, (run, output)
+
+
+SHUTDOWN_PROGRAM = '''
+import sys
+import threading
+import time
+import rclpy
+from slosh_common.spin import run_nodes, spinning
+
+
+def sleep_while_spinning(executor, nodes):
+    threading.Timer(0.2, rclpy.shutdown).start()
+    deadline = time.monotonic() + 10.0
+    while spinning() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    print('stopped by the flag' if time.monotonic() < deadline else 'still spinning')
+
+
+sys.exit(run_nodes(lambda: [], spin=sleep_while_spinning))
+'''
+
+
+def test_a_shutdown_of_the_context_by_other_code_ends_the_spin_hook(ros_domain):
+    result = subprocess.run([sys.executable, '-c', SHUTDOWN_PROGRAM], text=True,
+                            capture_output=True, timeout=60.0, env=ros_environment(ros_domain))
+    assert result.returncode == 0 and 'stopped by the flag' in result.stdout, result
