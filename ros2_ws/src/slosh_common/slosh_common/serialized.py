@@ -55,6 +55,7 @@ from __future__ import annotations
 import functools
 import struct
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 from rclpy.serialization import deserialize_message
@@ -254,6 +255,38 @@ def _float64_array(data: bytes, offset: int, field: str) -> tuple[tuple[float, .
     return _float64s(count).unpack_from(data, offset), end
 
 
+def _arrays_layout(offset: int, counts: Sequence[int]) -> struct.Struct:
+    """Return the little-endian layout of float64[] fields with `counts` from `offset` on.
+
+    Each is a uint32 count aligned to 4, then, if any, its float64s aligned to 8 (padding as
+    ``x``): what :func:`_float64_array` reads one field at a time.
+    """
+    layout = ['<']
+    for count in counts:
+        layout.append('x' * _padding(offset, 4) + 'I')
+        offset += _padding(offset, 4) + 4
+        if count:
+            layout.append('x' * _padding(offset, 8) + f'{count}d')
+            offset += _padding(offset, 8) + 8 * count
+    return struct.Struct(''.join(layout))
+
+
+@dataclass(frozen=True)
+class _JointStateShape:
+    """Where the arrays of one little-endian JointState are, for the next of the same shape.
+
+    A message of the same size whose bytes from the stamp to its arrays are ``prefix`` holds
+    the same frame_id and names and its arrays at ``arrays_offset``; if its counts are
+    ``counts``, ``arrays`` reads them all in one call, and it is well formed.
+    """
+
+    size: int
+    prefix: bytes
+    arrays_offset: int
+    arrays: struct.Struct
+    counts: tuple[int, int, int]
+
+
 def _check_end(data: bytes, end: int, slack: int) -> None:
     trailing = len(data) - end
     if trailing > slack:
@@ -277,7 +310,8 @@ class JointStateDecoder:
     contents; a malformed message changes nothing. While the bytes of the names are those of
     the last message, they are not decoded again, and while the names are equal, :attr:`names`
     stays the *same* tuple object: ``decoder.names is not mapped`` says that the joints must be
-    mapped again.
+    mapped again. A message shaped like the last one (a driver's stream: same size, frame_id,
+    names and array lengths) is read with one ``struct`` call, the stamp and the arrays.
 
     Attributes
     ----------
@@ -294,6 +328,8 @@ class JointStateDecoder:
         self.velocity: tuple[float, ...] = ()
         self._names_section: bytes | None = None
         """The little-endian bytes :attr:`names` was read from: count to the last NUL."""
+        self._shape: _JointStateShape | None = None
+        """The shape of the last little-endian message, for one read of the next."""
 
     def read(self, data: bytes) -> str | None:
         """Read one serialized JointState (``bytes``, as a raw subscription gives it).
@@ -305,13 +341,29 @@ class JointStateDecoder:
         if len(data) < _HEADER_SIZE:
             return f'malformed JointState: {len(data)} bytes, no encapsulation header'
         try:
-            if data[:2] == _LITTLE_ENDIAN_ID:
-                self._read_little_endian(data)
-            else:
+            if data[:2] != _LITTLE_ENDIAN_ID:
                 self._read_with_rmw(data)
+            elif not self._read_same_shape(data):
+                self._read_little_endian(data)
         except _Malformed as malformed:
             return f'malformed JointState: {malformed}'
         return None
+
+    def _read_same_shape(self, data: bytes) -> bool:
+        """Read a message shaped like the last one in one call; False if it is not."""
+        shape = self._shape
+        if (shape is None or len(data) != shape.size
+                or not data.startswith(shape.prefix, _HEADER_SIZE + _STAMP.size)):
+            return False
+        values = shape.arrays.unpack_from(data, shape.arrays_offset)
+        positions, velocities, efforts = shape.counts
+        velocity_at = positions + 2
+        if (values[0], values[velocity_at - 1], values[velocity_at + velocities]) != shape.counts:
+            return False
+        self.stamp_ns = _stamp_ns(*_STAMP.unpack_from(data, _HEADER_SIZE))
+        self.position = values[1:velocity_at - 1]
+        self.velocity = values[velocity_at:velocity_at + velocities]
+        return True
 
     def _read_little_endian(self, data: bytes) -> None:
         if len(data) < _HEADER_SIZE + _STAMP.size:
@@ -329,10 +381,15 @@ class JointStateDecoder:
             if names == self.names:
                 names = self.names
             section = data[start:offset]
+        arrays_offset = offset
         position, offset = _float64_array(data, offset, 'position')
         velocity, offset = _float64_array(data, offset, 'velocity')
-        _, offset = _float64_array(data, offset, 'effort')
+        effort, offset = _float64_array(data, offset, 'effort')
         _check_end(data, offset, JOINT_STATE_SLACK)
+        counts = (len(position), len(velocity), len(effort))
+        self._shape = _JointStateShape(
+            len(data), data[_HEADER_SIZE + _STAMP.size:arrays_offset], arrays_offset,
+            _arrays_layout(arrays_offset, counts), counts)
         self.names, self._names_section = names, section
         self.stamp_ns = _stamp_ns(sec, nanosec)
         self.position, self.velocity = position, velocity
@@ -340,6 +397,7 @@ class JointStateDecoder:
     def _read_with_rmw(self, data: bytes) -> None:
         message = _deserialize_with_rmw(data, JointState)
         names = tuple(message.name)
+        self._shape = None  # its prefix holds the names of before
         if names != self.names:
             self.names, self._names_section = names, None
         stamp = message.header.stamp

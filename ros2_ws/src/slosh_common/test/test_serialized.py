@@ -327,6 +327,48 @@ def test_names_read_by_rmw_replace_the_little_endian_ones():
     assert decoder.names == ('a',) and decoder.names is not first
 
 
+# One decoder reads a stream: a message shaped like the one before (same size, frame_id,
+# names and counts) is read in one call, anything else field by field. Shapes repeat here, and
+# (3, 0, 0), (0, 3, 0), (0, 0, 3) are the same size with the same names: only the counts differ.
+STREAM_NAMES = st.sampled_from([('a', 'b', 'c'), ('a', 'b', 'c'), ('x',), ()])
+STREAM_COUNTS = st.sampled_from([(3, 3, 3), (3, 3, 3), (3, 0, 0), (0, 3, 0), (0, 0, 3),
+                                 (2, 3, 1)])
+
+
+@st.composite
+def stream_items(draw) -> tuple[JointState, bytes, bool]:
+    """A message, its bytes (rmw's, ours, big-endian, or damaged), and whether it is valid."""
+    counts = draw(STREAM_COUNTS)
+    msg = joint_state(draw(STREAM_NAMES),
+                      *(draw(st.lists(FLOATS, min_size=c, max_size=c)) for c in counts),
+                      draw(SEC), draw(NANOSEC), draw(st.sampled_from(['', 'world'])))
+    form = draw(st.sampled_from(['rmw', 'rmw', 'ours', 'big-endian', 'truncated']))
+    if form == 'rmw':
+        return msg, serialize_message(msg), True
+    if form == 'big-endian':
+        return msg, bytes(joint_state_cdr(msg, '>').data), True
+    data = bytes(joint_state_cdr(msg).data)
+    if form == 'ours':
+        return msg, data, True
+    return msg, data[:-draw(st.integers(1, 8))], False
+
+
+@PROPERTY
+@given(st.lists(stream_items(), min_size=1, max_size=16))
+def test_one_decoder_reads_a_stream_of_shapes_as_rmw_does(items):
+    decoder = JointStateDecoder()
+    for msg, data, valid in items:
+        before = (decoder.names, decoder.stamp_ns, decoder.position, decoder.velocity)
+        reason = decoder.read(data)
+        if valid:
+            assert reason is None, reason
+            assert_read_as(decoder, msg)
+        else:
+            assert reason is not None
+            assert (decoder.names, decoder.stamp_ns, decoder.position,
+                    decoder.velocity) == before
+
+
 # --- big-endian: rmw's typesupport -----------------------------------------------------------
 
 @PROPERTY
