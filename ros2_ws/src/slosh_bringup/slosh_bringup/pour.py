@@ -325,11 +325,15 @@ class Pour:
 
         A lockstep plant waits for every answer, so a wall-clock pause between two states
         (a loaded machine makes them) is no fault there; a plant that stops is caught by the
-        stall check and the process watchdog. In realtime the parameter file's value stands.
+        stall check and the process watchdog. In realtime the parameter file's value stands,
+        and the controller runs under SCHED_FIFO (``realtime_priority``) as a realtime loop
+        with a driver should: it answers nearly every state where normal scheduling misses
+        some.
         """
         feedback = ['-p', 'volume_feedback:=load_cell'] if self.args.load_cell else []
         if self.args.clock_mode != 'lockstep':
-            return feedback
+            from slosh_controller.parameters import REALTIME_PRIORITY
+            return ['-p', f'realtime_priority:={REALTIME_PRIORITY}', *feedback]
         return ['-p', f'state_timeout:={float(min(self.args.stall_timeout, STATE_TIMEOUT_MAX))!r}',
                 *feedback]
 

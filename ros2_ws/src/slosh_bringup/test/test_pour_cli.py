@@ -10,6 +10,7 @@ import pytest
 
 from slosh_bringup.nodes import NODES, node_command
 from slosh_bringup.pour import Interrupted, Pour, build_parser
+from slosh_controller.parameters import REALTIME_PRIORITY
 
 
 def test_node_command_uses_overrides_and_ros_args() -> None:
@@ -30,13 +31,15 @@ def test_parser_defaults_and_modes() -> None:
         build_parser().parse_args(['--realtime', '--lockstep'])
 
 
-def test_lockstep_gives_the_controller_the_stall_timeout_as_state_timeout() -> None:
+def test_lockstep_gives_the_controller_the_stall_timeout_realtime_fifo() -> None:
     def controller_args(*argv: str) -> list[str]:
         return Pour(build_parser().parse_args(list(argv)))._controller_args()
     assert controller_args() == ['-p', 'state_timeout:=20.0']
     assert controller_args('--stall-timeout', '300') == ['-p', 'state_timeout:=60.0']
-    assert controller_args('--realtime') == []
-    assert controller_args('--realtime', '--load-cell') == ['-p', 'volume_feedback:=load_cell']
+    fifo = ['-p', f'realtime_priority:={REALTIME_PRIORITY}']
+    assert controller_args('--realtime') == fifo
+    assert controller_args('--realtime', '--load-cell') == [*fifo, '-p',
+                                                            'volume_feedback:=load_cell']
 
 
 def test_the_commanded_volume_of_phase_two() -> None:

@@ -39,6 +39,11 @@ _F1, _F2, _F3 = _DESIGN.paper_gains
 
 EXECUTORS: tuple[str, ...] = ('events', 'multi_threaded')
 VOLUME_FEEDBACKS: tuple[str, ...] = ('model', 'load_cell')
+REALTIME_PRIORITY = 20
+"""The ``realtime_priority`` for a realtime loop: above the plant's loop thread (10).
+
+Measured on 2 cores beside the 1 kHz plant and an observer (bench/bench_controller.py): 0.005 %
+of the states unanswered against 0.19 % with normal scheduling (docs/BENCHMARKS.md)."""
 
 PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec('gains.p', float, float(_F1),
@@ -133,13 +138,13 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec('realtime_priority', int, 0,
                   'SCHED_FIFO priority of every thread of the node process, the DDS threads '
                   'that wake it on a joint state included (0 = normal scheduling). For a '
-                  'realtime loop with a driver: the node waits between states, so FIFO only '
-                  'makes it answer at once; on a 2-core machine beside a 1 kHz plant and an '
-                  'observer, 20 leaves a half to a quarter of the states unanswered that 0 does '
-                  '(docs/BENCHMARKS.md). Off by default: in lockstep there is no deadline, and '
-                  'a FIFO controller starves the normally scheduled recorder and tools on a '
-                  'small machine. Without the privilege (CAP_SYS_NICE / rtprio limit) the node '
-                  'logs it and runs normally.',
+                  f'realtime loop with a driver, {REALTIME_PRIORITY} (slosh-pour --realtime '
+                  'uses it): the node waits between states, so FIFO only makes it answer at '
+                  'once; on a 2-core machine beside a 1 kHz plant and an observer it leaves a '
+                  'fraction of the states unanswered that 0 does (docs/BENCHMARKS.md). Off by '
+                  'default: in lockstep there is no deadline, and a FIFO controller starves the '
+                  'normally scheduled recorder and tools on a small machine. Without the '
+                  'privilege (CAP_SYS_NICE / rtprio limit) the node logs it and runs normally.',
                   minimum=0, maximum=98, read_only=True),
     ParameterSpec('volume_feedback', str, 'model',
                   "A Pour goal's volume estimate: 'model' (the flow model along the observed "
