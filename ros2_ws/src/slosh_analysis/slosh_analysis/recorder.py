@@ -62,7 +62,7 @@ def message_class(type_name: str) -> type:
     return getattr(importlib.import_module(f'{package}.{kind}'), name)
 
 
-def _stamp_or(data: bytes, default: int) -> int:
+def _stamp_or(data: bytes, default: int | None) -> int | None:
     """Return the stamp (ns) a serialized message starts with, or ``default`` if unreadable."""
     try:
         return leading_stamp_ns(data)
@@ -137,9 +137,8 @@ class Recorder:
     def _on_joint_state(self, data: bytes) -> None:
         received = time.time_ns()
         self.seen['/joint_states'] += 1
-        try:
-            stamp = leading_stamp_ns(data)
-        except ValueError:  # not XCDR1, or too short: no plant time, and nothing to keep
+        stamp = _stamp_or(data, None)
+        if stamp is None:  # not XCDR1, or too short: no plant time, and nothing to keep
             return
         self.latest['/joint_states'] = data
         if stamp != self.latest_plant_time_ns:

@@ -355,14 +355,16 @@ class JointStateDecoder:
         if (shape is None or len(data) != shape.size
                 or not data.startswith(shape.prefix, _HEADER_SIZE + _STAMP.size)):
             return False
+        # values: count, positions..., count, velocities..., count, efforts...
         values = shape.arrays.unpack_from(data, shape.arrays_offset)
-        positions, velocities, efforts = shape.counts
-        velocity_at = positions + 2
-        if (values[0], values[velocity_at - 1], values[velocity_at + velocities]) != shape.counts:
+        positions, velocities, _ = shape.counts
+        velocity_count = positions + 1
+        effort_count = velocity_count + 1 + velocities
+        if (values[0], values[velocity_count], values[effort_count]) != shape.counts:
             return False
         self.stamp_ns = _stamp_ns(*_STAMP.unpack_from(data, _HEADER_SIZE))
-        self.position = values[1:velocity_at - 1]
-        self.velocity = values[velocity_at:velocity_at + velocities]
+        self.position = values[1:velocity_count]
+        self.velocity = values[velocity_count + 1:effort_count]
         return True
 
     def _read_little_endian(self, data: bytes) -> None:
