@@ -2,8 +2,10 @@
 
 A description is one YAML file (docs/INTERFACES.md, "The pouring-system description"):
 ``table1`` (Table I plus ``tank_depth``, ``liquid_density``, ``discharge_coefficient``),
-``design``, ``initial_values`` and ``grasp_path``. Four quantities may be left out and are
-then derived, each by a named equation (:data:`DERIVATIONS`); a value that is given wins.
+``design``, ``initial_values``, ``grasp_path`` and, optionally, ``joint_map`` (the robot's own
+joint names, signs and offsets; the identity over the model's joints without it). Some
+quantities may be left out and are then derived, each by a named equation
+(:data:`DERIVATIONS`); a value that is given wins.
 
 Every problem is a :class:`DescriptionError` that names the key and the reason: a missing
 or unknown key, a non-number, a non-finite or negative value, a liquid level not below the
@@ -23,6 +25,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from slosh_model.joint_space import motor_torques
 from slosh_model.outpouring import (
     check_volume,
     critical_angle_at_volume,
@@ -33,6 +36,7 @@ from slosh_model.parameters import (
     DesignConstants,
     GraspPath,
     InitialValues,
+    JointMap,
     ModelConfig,
     PouringSystem,
     critical_angle,
@@ -57,6 +61,7 @@ DERIVATIONS = {
     'design.critical_angle': 'eq. (7): eta_c = atan(2 (h_t - h_s) / R)',
     'design.torque_limits': (f'gravity-load rule: u_p,i = {TORQUE_SAFETY_FACTOR:g} g '
                              'sum_(j>=i) w_j (docs/DYNAMICS.md)'),
+    'design.motor_limits': 'the motors the u limits need: (u_p,1 + u_p,3, u_p,2 + u_p,3, u_p,3)',
     'initial_values.tuning.arm_start': "default: Section III's (pi/4, -pi/5)",
     'initial_values.tuning.arm_end': "default: Section III's (pi/2, 0)",
 }
@@ -68,10 +73,13 @@ _TABLE1_NON_NEGATIVE = ('lc1', 'lc2', 'l_t', 'l_ct', 'I_t', 'c')
 _TABLE1_KEYS = ('m1', 'm2', 'l1', 'l2', 'I1', 'I2', 'lc1', 'lc2', 'm_t', 'l_t', 'l_ct', 'I_t',
                 'R', 'h_t', 'h_s', 'm_p', 'l_p', 'c', 'g', 'tank_depth', 'liquid_density',
                 'discharge_coefficient')
-_DESIGN_KEYS = ('critical_angle', 'torque_limits', 'k1', 'k2', 'max_imag', 'paper_gains')
+_DESIGN_KEYS = ('critical_angle', 'torque_limits', 'motor_limits', 'k1', 'k2', 'max_imag',
+                'paper_gains')
 _TUNING_KEYS = ('tank_offset_fraction', 'liquid_angle_fraction', 'tank_rate', 'liquid_rate',
                 'arm_start', 'arm_end')
 _SECTIONS = ('table1', 'design', 'initial_values', 'grasp_path')
+_OPTIONAL_SECTIONS = ('joint_map',)
+_JOINT_MAP_KEYS = ('name', 'sign', 'offset')
 
 
 class DescriptionError(ValueError):
@@ -132,6 +140,10 @@ def description_dict(config: ModelConfig) -> dict[str, Any]:
                        'arm_end': list(values.tuning_arm_end)},
         },
         'grasp_path': {key: _plain(value) for key, value in asdict(config.grasp_path).items()},
+        'joint_map': [{'name': name, 'sign': sign, 'offset': offset}
+                      for name, sign, offset in zip(config.joint_map.names,
+                                                    config.joint_map.signs,
+                                                    config.joint_map.offsets)],
     }
 
 
@@ -161,7 +173,8 @@ def load_description(path: str | Path) -> Description:
 
 def resolve_description(raw: Any, source: str = '<mapping>') -> Description:
     """Validate a parsed description and derive what it leaves out (:data:`DERIVATIONS`)."""
-    document = _mapping(raw, '(document)', required=_SECTIONS, allowed=_SECTIONS)
+    document = _mapping(raw, '(document)', required=_SECTIONS,
+                        allowed=_SECTIONS + _OPTIONAL_SECTIONS)
     derived: list[str] = []
     system = _resolve_system(_mapping(document['table1'], 'table1',
                                       allowed=_TABLE1_KEYS), derived)
@@ -170,8 +183,10 @@ def resolve_description(raw: Any, source: str = '<mapping>') -> Description:
                              system, derived)
     initial_values = _resolve_initial_values(document['initial_values'], derived)
     grasp_path = _resolve_grasp_path(document['grasp_path'])
+    joint_map = (_resolve_joint_map(document['joint_map']) if 'joint_map' in document
+                 else JointMap())
     config = ModelConfig(system=system, design=design, initial_values=initial_values,
-                         grasp_path=grasp_path)
+                         grasp_path=grasp_path, joint_map=joint_map)
     check_grasp_path(config)
     return Description(config=config, derived=tuple(derived), source=source)
 
@@ -232,8 +247,54 @@ def _resolve_design(design: Mapping[str, Any], system: PouringSystem,
     else:
         limits = gravity_load_torque_limits(system)
         derived.append('design.torque_limits')
-    return DesignConstants(critical_angle=eta_c, torque_limits=limits,
+    needed = tuple(float(value) for value in motor_torques(np.asarray(limits)))
+    if 'motor_limits' in design:
+        motors = _vector(design, 'motor_limits', 'design', 3)
+        if min(motors) <= 0.0:
+            raise DescriptionError('design.motor_limits', f'must be > 0, got {list(motors)}')
+        check_motor_limits(limits, motors)
+    else:
+        motors = needed
+        derived.append('design.motor_limits')
+    return DesignConstants(critical_angle=eta_c, torque_limits=limits, motor_limits=motors,
                            paper_gains=paper_gains, **gains)
+
+
+def check_motor_limits(torque_limits: Sequence[float], motor_limits: Sequence[float]) -> None:
+    """Refuse u limits that need more torque than a motor has, naming the joint.
+
+    With ``|u_i| <= u_p,i`` the motor torques tau = (u1 + u3, u2 + u3, u3) reach
+    ``(u_p,1 + u_p,3, u_p,2 + u_p,3, u_p,3)`` (docs/CONVENTIONS.md, "Joint space").
+    """
+    needed = motor_torques(np.asarray(torque_limits, dtype=float))
+    for joint, (need, motor) in enumerate(zip(needed, motor_limits), start=1):
+        if need > motor:
+            raise DescriptionError(
+                'design.torque_limits', f'joint {joint} would need {need:.6g} N m '
+                f'(tau = (u1 + u3, u2 + u3, u3) at the u limits {list(torque_limits)}), more '
+                f'than its motor limit design.motor_limits[{joint - 1}] = {motor:.6g} N m')
+
+
+def _resolve_joint_map(raw: Any) -> JointMap:
+    if not isinstance(raw, Sequence) or isinstance(raw, str) or len(raw) != 3:
+        raise DescriptionError('joint_map', 'must be a list of three {name, sign, offset} '
+                               f'(arm joint 1, arm joint 2, tank joint), got {raw!r}')
+    names, signs, offsets = [], [], []
+    for index, entry in enumerate(raw):
+        key = f'joint_map[{index}]'
+        joint = _mapping(entry, key, required=_JOINT_MAP_KEYS, allowed=_JOINT_MAP_KEYS)
+        name = joint['name']
+        if not isinstance(name, str) or not name:
+            raise DescriptionError(f'{key}.name', f'must be a non-empty string, got {name!r}')
+        if name in names:
+            raise DescriptionError(f'{key}.name', f'{name!r} is named twice')
+        sign = _number(joint, 'sign', key)
+        if sign not in (1.0, -1.0):
+            raise DescriptionError(f'{key}.sign', f'must be 1 or -1, got {joint["sign"]!r}')
+        names.append(name)
+        signs.append(sign)
+        offsets.append(_number(joint, 'offset', key))
+    return JointMap(names=tuple(names), signs=tuple(signs), offsets=tuple(offsets))
 
 
 def _resolve_initial_values(raw: Any, derived: list[str]) -> InitialValues:
@@ -453,7 +514,13 @@ def show(description: Description) -> str:
         notes.setdefault(key, f'given ({name} gives {shown})')
     lines = [f'# pouring-system description resolved from {description.source}',
              f'# model_id: {description.model_id}']
-    _emit(description.as_dict(), '', 0, notes, lines)
+    document = description.as_dict()
+    joint_map = document.pop('joint_map')
+    _emit(document, '', 0, notes, lines)
+    lines.append('joint_map:  # model angle = sign * robot angle + offset; '
+                 'robot torque = sign * tau')
+    lines += [f"  - {{name: {json.dumps(joint['name'])}, sign: {_format(joint['sign'])}, "
+              f"offset: {_format(joint['offset'])}}}" for joint in joint_map]
     return '\n'.join(lines) + '\n'
 
 

@@ -191,6 +191,8 @@ class DesignConstants:
     """i_m, rad/s: bound on |Im| of the closed-loop poles, constraint (b)."""
     paper_gains: tuple[float, float, float]
     """(f1, f2, f3) of eq. (4) as found by the paper: p, d, i."""
+    motor_limits: tuple[float, float, float]
+    """N m: bounds on the motor torques tau = (u1 + u3, u2 + u3, u3) of each joint."""
 
     @property
     def torque_limit_array(self) -> np.ndarray:
@@ -223,6 +225,48 @@ class GraspPath:
     duration: float
 
 
+DEFAULT_JOINT_NAMES = ('arm_joint_1', 'arm_joint_2', 'tank_joint')
+"""The joints of the model's own convention (docs/CONVENTIONS.md, "Joint space")."""
+
+
+@dataclass(frozen=True)
+class JointMap:
+    """A robot's own joint convention against the model's joint space.
+
+    For joint i the model angle is ``theta_i = sign_i * theta_robot_i + offset_i`` (the joint
+    space of docs/CONVENTIONS.md: ``(q1, q2, q_t - q1 - q2)``), so the rates map by the sign
+    alone and the robot's torque is ``tau_robot_i = sign_i * tau_i``.
+    """
+
+    names: tuple[str, str, str] = DEFAULT_JOINT_NAMES
+    """The robot's names of (arm joint 1, arm joint 2, tank joint)."""
+    signs: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    """+1 or -1 per joint."""
+    offsets: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """rad per joint: the model angle at the robot's zero."""
+
+    def to_model(self, position: np.ndarray, velocity: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray]:
+        """Map the robot's joint angles and rates, (3,) each, to the model's joint space."""
+        signs = np.asarray(self.signs)
+        return signs * position + np.asarray(self.offsets), signs * velocity
+
+    def to_robot(self, position: np.ndarray, velocity: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray]:
+        """Map the model's joint angles and rates, (3,) each, to the robot's convention."""
+        signs = np.asarray(self.signs)
+        return signs * (position - np.asarray(self.offsets)), signs * velocity
+
+    def torque_to_robot(self, effort: np.ndarray) -> np.ndarray:
+        """Map the model's motor torques to the robot's: tau_robot = sign * tau."""
+        return np.asarray(self.signs) * effort
+
+    @property
+    def is_identity(self) -> bool:
+        """True for the model's own names, signs +1 and zero offsets."""
+        return self == JointMap()
+
+
 @dataclass(frozen=True)
 class ModelConfig:
     """Everything in ``pouring_system.yaml``."""
@@ -231,6 +275,7 @@ class ModelConfig:
     design: DesignConstants
     initial_values: InitialValues
     grasp_path: GraspPath
+    joint_map: JointMap = JointMap()
 
 
 def load_config(path: str | Path | None = None) -> ModelConfig:

@@ -234,3 +234,60 @@ def test_compact_arm_is_shipped_and_derives_its_tank_quantities():
     assert design.critical_angle == pytest.approx(math.atan(0.5), rel=1e-14)  # 2 * 0.03 / 0.12
     assert design.torque_limits == gravity_load_torque_limits(s)
     assert description.model_id != load_description(parameter_file_path()).model_id
+
+
+def test_joint_map_defaults_to_the_identity_and_reads_a_robot_convention(packaged_raw):
+    assert load_config().joint_map.is_identity
+    raw = copy.deepcopy(packaged_raw)
+    raw['joint_map'] = [{'name': 'shoulder', 'sign': -1, 'offset': 0.5},
+                        {'name': 'elbow', 'sign': 1, 'offset': 0.0},
+                        {'name': 'wrist', 'sign': -1, 'offset': -1.5}]
+    description = resolve_description(raw)
+    joint_map = description.config.joint_map
+    assert joint_map.names == ('shoulder', 'elbow', 'wrist')
+    robot = np.array([0.1, 0.2, 0.3])
+    model, rate = joint_map.to_model(robot, robot)
+    np.testing.assert_allclose(model, [-0.1 + 0.5, 0.2, -0.3 - 1.5])
+    np.testing.assert_allclose(rate, [-0.1, 0.2, -0.3])
+    back, back_rate = joint_map.to_robot(model, rate)
+    np.testing.assert_allclose(back, robot)
+    np.testing.assert_allclose(back_rate, robot)
+    np.testing.assert_allclose(joint_map.torque_to_robot(np.array([1.0, 2.0, 3.0])),
+                               [-1.0, 2.0, -3.0])
+    shown = resolve_description(yaml.safe_load(show(description)))
+    assert shown.config.joint_map == joint_map
+    assert shown.model_id == description.model_id != model_id(load_config())
+
+
+@pytest.mark.parametrize('joint_map, message', [
+    ('arm', 'must be a list of three'),
+    ([{'name': 'a', 'sign': 1, 'offset': 0}] * 2, 'must be a list of three'),
+    ([{'name': 'a', 'sign': 1, 'offset': 0}, {'name': 'a', 'sign': 1, 'offset': 0},
+      {'name': 'b', 'sign': 1, 'offset': 0}], "joint_map[1].name: 'a' is named twice"),
+    ([{'name': 'a', 'sign': 2, 'offset': 0}, {'name': 'b', 'sign': 1, 'offset': 0},
+      {'name': 'c', 'sign': 1, 'offset': 0}], 'joint_map[0].sign: must be 1 or -1'),
+    ([{'name': '', 'sign': 1, 'offset': 0}, {'name': 'b', 'sign': 1, 'offset': 0},
+      {'name': 'c', 'sign': 1, 'offset': 0}], 'joint_map[0].name: must be a non-empty'),
+    ([{'name': 'a', 'sign': 1}, {'name': 'b', 'sign': 1, 'offset': 0},
+      {'name': 'c', 'sign': 1, 'offset': 0}], 'joint_map[0].offset: missing'),
+    ([{'name': 'a', 'sign': 1, 'offset': float('nan')}, {'name': 'b', 'sign': 1, 'offset': 0},
+      {'name': 'c', 'sign': 1, 'offset': 0}], 'joint_map[0].offset: must be finite'),
+])
+def test_bad_joint_map_is_refused_naming_the_entry(packaged_raw, joint_map, message):
+    raw = copy.deepcopy(packaged_raw)
+    raw['joint_map'] = joint_map
+    with pytest.raises(DescriptionError, match=re.escape(message)):
+        resolve_description(raw)
+
+
+def test_motor_limits_are_what_the_u_limits_need_unless_given(packaged_raw):
+    design = load_config().design
+    u1, u2, u3 = design.torque_limits
+    assert design.motor_limits == (u1 + u3, u2 + u3, u3)
+    raw = copy.deepcopy(packaged_raw)
+    raw['design']['motor_limits'] = [600.0, 250.0, 20.0]
+    assert resolve_description(raw).config.design.motor_limits == (600.0, 250.0, 20.0)
+    raw['design']['motor_limits'] = [600.0, 200.0, 20.0]  # u2 + u3 = 204.65 > 200
+    with pytest.raises(DescriptionError, match=re.escape(
+            'design.torque_limits: joint 2 would need 204.65 N m')):
+        resolve_description(raw)
