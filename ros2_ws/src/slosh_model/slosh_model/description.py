@@ -342,15 +342,8 @@ def check_grasp_path(config: ModelConfig) -> None:
     :func:`slosh_model.kinematics.inverse_kinematics` follows.
     """
     system, path = config.system, config.grasp_path
-    start, end = np.asarray(path.start), np.asarray(path.end)
-    inner, outer = abs(system.l1 - system.l2), system.l1 + system.l2
-    farthest = max(np.hypot(*start), np.hypot(*end))
-    nearest = _distance_to_segment(np.zeros(2), start, end)
-    if farthest >= outer or nearest <= inner:
-        raise DescriptionError(
-            'grasp_path', f'unreachable: the line {list(path.start)} -> {list(path.end)} '
-            f'passes {nearest:.4g} to {farthest:.4g} m from the base, but the arm '
-            f'(l1 = {system.l1:g}, l2 = {system.l2:g}) reaches only ({inner:g}, {outer:g}) m')
+    check_reach(system.l1, system.l2, path.start, path.end)
+    start = np.asarray(path.start)
     q1, q2 = config.initial_values.section_iv_q[:2]
     point = np.array([system.l1 * math.cos(q1) + system.l2 * math.cos(q1 + q2),
                       system.l1 * math.sin(q1) + system.l2 * math.sin(q1 + q2)])
@@ -360,6 +353,25 @@ def check_grasp_path(config: ModelConfig) -> None:
             'initial_values.section_iv.q', f'(q1, q2) = ({q1:.6g}, {q2:.6g}) puts the grasp '
             f'point at ({point[0]:.6g}, {point[1]:.6g}), not at grasp_path.start '
             f'{list(path.start)} on the elbow branch q2 < 0')
+
+
+def check_reach(l1: float, l2: float, start: Sequence[float], end: Sequence[float]) -> None:
+    """Refuse a straight grasp path that leaves the annulus ``|l1 - l2| < r < l1 + l2``.
+
+    Raises
+    ------
+    DescriptionError
+        ``grasp_path``, with how near and far the line passes and the arm's reach.
+    """
+    begin, finish = np.asarray(start, dtype=float), np.asarray(end, dtype=float)
+    inner, outer = abs(l1 - l2), l1 + l2
+    farthest = max(np.hypot(*begin), np.hypot(*finish))
+    nearest = _distance_to_segment(np.zeros(2), begin, finish)
+    if farthest >= outer or nearest <= inner:
+        raise DescriptionError(
+            'grasp_path', f'unreachable: the line {list(start)} -> {list(end)} '
+            f'passes {nearest:.4g} to {farthest:.4g} m from the base, but the arm '
+            f'(l1 = {l1:g}, l2 = {l2:g}) reaches only ({inner:g}, {outer:g}) m')
 
 
 def _distance_to_segment(point: np.ndarray, start: np.ndarray, end: np.ndarray) -> float:
