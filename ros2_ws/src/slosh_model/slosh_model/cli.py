@@ -1,43 +1,74 @@
 """``slosh-model``: print a pouring-system description resolved, or write one from a URDF.
 
     slosh-model show [FILE]                  # FILE: a path or a shipped name (compact_arm)
-    slosh-model from-urdf ROBOT.urdf --joints J1 J2 J3 [--template FILE] [-o OUT]
+    slosh-model from-urdf ROBOT.urdf --joints J1 J2 J3 [--lock JOINT=ANGLE ...]
+        [--grasp-path X0 Y0 X1 Y1] [--duration T] [--elbow up|down] [--template FILE] [-o OUT]
     slosh-model list                         # the shipped descriptions
 
-Also ``ros2 run slosh_model model ...``. Errors name the key and the reason, exit code 2.
+Also ``ros2 run slosh_model model ...``. Exit codes: 0 done (from-urdf: the description was
+written and resolves); 2 refused (nothing written), with one line naming the key or option
+and the reason.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
-from typing import Any
 
 import yaml
 
-from slosh_model.description import DescriptionError, load_description, resolve_description, show
+from slosh_model.description import DescriptionError, load_description, show
 from slosh_model.parameters import parameter_file_path, shipped_systems, system_file_path
+from slosh_model.urdf_description import (
+    ELBOWS,
+    URDF_KEYS,
+    GraspRequest,
+    description_from_urdf,
+)
 
-URDF_KEYS = ('m1', 'm2', 'l1', 'l2', 'I1', 'I2', 'lc1', 'lc2', 'm_t', 'I_t')
-"""Table I keys that ``from-urdf`` writes; ``l_ct`` follows from the tank's centre of mass."""
+FROM_URDF_HELP = """\
+The URDF gives the arm and the tank body at the robot's zero of J1 J2 J3: every other movable
+joint is locked (--lock), and everything J3 then carries (wrist, flange, tool, tank) is the
+tank body. The model's world is the tilting plane: origin at J1, y up, x the horizontal
+direction in the plane nearest to the forward (x) axis of the link that carries J1. Upright
+(q_t = 0) is the tank body's centre of mass straight below J3: mount the tank so that its
+axis passes through J3 and that centre of mass, and upright is the tank standing upright.
+joint_map: sign +1 where a joint's axis points along the plane normal (counter-clockwise
+positive, x away from the base, y up), -1 otherwise; offset = the model angle at the robot's
+zero. design.motor_limits: the joints' <limit effort>. --grasp-path (m, in the model's world)
+gives grasp_path and Section IV's arm start. Every value it cannot derive is named on stderr.
+Exit codes: 0 written (the description resolves); 2 refused, nothing written."""
 
 
 def build_parser() -> argparse.ArgumentParser:
     """Build the command line of ``slosh-model``."""
-    parser = argparse.ArgumentParser(prog='slosh-model', description=__doc__.split('\n')[0])
+    parser = argparse.ArgumentParser(prog='slosh-model', description=__doc__.split('\n')[0],
+                                     epilog='exit codes: 0 done, 2 refused (the key and the '
+                                     'reason on stderr)')
     commands = parser.add_subparsers(dest='command', required=True)
     show_parser = commands.add_parser('show', help='print a description resolved, with the '
                                       'derived values and their equations')
     show_parser.add_argument('file', nargs='?', default='',
                              help='YAML file or shipped name (default: the packaged Table I)')
     urdf = commands.add_parser('from-urdf', help="write a description whose arm and tank are "
-                               "a URDF's (needs Pinocchio)")
+                               "a URDF's (needs Pinocchio)", description=FROM_URDF_HELP,
+                               formatter_class=argparse.RawDescriptionHelpFormatter)
     urdf.add_argument('urdf', type=Path, help='the robot (URDF)')
     urdf.add_argument('--joints', nargs=3, required=True, metavar=('J1', 'J2', 'J3'),
                       help='shoulder, elbow and tank joints: parallel, horizontal axes')
-    urdf.add_argument('--template', default='', help='description whose other keys (tank '
-                      'interior, liquid, design, paths) are kept (default: the packaged one)')
+    urdf.add_argument('--lock', action='append', default=[], metavar='JOINT=ANGLE',
+                      help='hold a movable joint at ANGLE (rad; m if prismatic); repeat for '
+                      'every movable joint not in --joints')
+    urdf.add_argument('--grasp-path', nargs=4, type=float, metavar=('X0', 'Y0', 'X1', 'Y1'),
+                      help="the grasp point's straight path, m from J1 in the tilting plane")
+    urdf.add_argument('--duration', type=float, help="the path's duration, s (default: the "
+                      "template's)")
+    urdf.add_argument('--elbow', choices=ELBOWS, default='up', help='elbow branch of the '
+                      'inverse kinematics: up = q2 < 0 (default; down is not supported yet)')
+    urdf.add_argument('--template', default='', help='description whose tank, liquid and '
+                      'design keys are kept; may be partial (the rest: the packaged one)')
     urdf.add_argument('-o', '--output', type=Path, help='write here (default: stdout)')
     commands.add_parser('list', help='names of the shipped descriptions')
     return parser
@@ -61,36 +92,28 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
 
-def description_from_urdf(urdf: Path, joints: tuple[str, str, str],
-                          template: str | Path = '') -> tuple[dict[str, Any], list[str]]:
-    """Return the template's raw description with the URDF's arm and tank, and the notes.
+def parse_locks(entries: list[str]) -> dict[str, float]:
+    """``JOINT=ANGLE`` options as {joint: angle}.
 
-    ``design.torque_limits`` is dropped (it belonged to the template's arm), so the
-    gravity-load rule derives it for this one; ``l_ct`` is the tank's centre-of-mass depth
-    below the joint minus the template's ``l_t``.
+    Raises
+    ------
+    DescriptionError
+        ``--lock <entry>``: not JOINT=ANGLE, a non-finite angle, or a joint locked twice.
     """
-    from slosh_model.urdf import read_arm
-    arm = read_arm(urdf, joints)
-    path = system_file_path(template or parameter_file_path())
-    try:
-        raw = yaml.safe_load(path.read_text(encoding='utf-8'))
-    except (OSError, yaml.YAMLError) as error:
-        raise DescriptionError(str(path), f'cannot read the template ({error})') from None
-    resolve_description(raw, source=str(path))  # the template itself must be valid
-    table = raw['table1']
-    for key in URDF_KEYS:
-        table[key] = arm.values[key]
-    l_ct = arm.values['tank_center_of_mass'] - float(table['l_t'])
-    if l_ct < 0.0:
-        raise DescriptionError('table1.l_ct', f"the tank's centre of mass lies "
-                               f"{arm.values['tank_center_of_mass']:.6g} m below the joint, "
-                               f"above the free surface (l_t = {table['l_t']}): edit l_t")
-    table['l_ct'] = l_ct
-    notes = list(arm.notes)
-    if raw['design'].pop('torque_limits', None) is not None:
-        notes.append("design.torque_limits: dropped (the template's arm); derived by the "
-                     'gravity-load rule')
-    return raw, notes
+    locks: dict[str, float] = {}
+    for entry in entries:
+        name, separator, text = entry.partition('=')
+        try:
+            angle = float(text)
+        except ValueError:
+            angle = math.nan
+        if not separator or not name or not math.isfinite(angle):
+            raise DescriptionError(f'--lock {entry}', 'must be JOINT=ANGLE with a finite '
+                                   'angle (rad)')
+        if name in locks:
+            raise DescriptionError(f'--lock {entry}', f'{name} is locked twice')
+        locks[name] = angle
+    return locks
 
 
 class _DescriptionDumper(yaml.SafeDumper):
@@ -103,24 +126,26 @@ _DescriptionDumper.add_representer(
 
 
 def _from_urdf(args: argparse.Namespace) -> int:
-    raw, notes = description_from_urdf(args.urdf, tuple(args.joints), args.template)
-    header = [f'# Written by slosh-model from-urdf {args.urdf} --joints {" ".join(args.joints)}',
-              f'# table1.{", ".join(URDF_KEYS)} and l_ct come from the URDF; the rest from '
-              f'the template {args.template or "(packaged)"}.']
+    path = args.grasp_path
+    grasp = GraspRequest(start=tuple(path[:2]) if path else None,
+                         end=tuple(path[2:]) if path else None,
+                         duration=args.duration, elbow=args.elbow)
+    raw, notes = description_from_urdf(args.urdf, args.joints, args.template,
+                                       parse_locks(args.lock), grasp)
+    command = ' '.join(['slosh-model from-urdf', str(args.urdf), '--joints', *args.joints,
+                        *(f'--lock {entry}' for entry in args.lock)])
+    header = [f'# Written by {command}',
+              f'# table1.{", ".join(URDF_KEYS)}, l_ct, joint_map and design.motor_limits come '
+              f'from the URDF; the rest from the template {args.template or "(packaged)"}.']
     header += [f'# note: {note}' for note in notes]
     text = '\n'.join(header) + '\n' + yaml.dump(raw, Dumper=_DescriptionDumper,
-                                                sort_keys=False)
+                                                 sort_keys=False)
     if args.output:
         args.output.write_text(text, encoding='utf-8')
     else:
         sys.stdout.write(text)
     for note in notes:
-        print(f'slosh-model: note: {note}', file=sys.stderr)
-    try:
-        resolve_description(yaml.safe_load(text), source=str(args.output or '<stdout>'))
-    except DescriptionError as error:
-        print(f'slosh-model: the written description needs an edit: {error}', file=sys.stderr)
-        return 1
+        print(f'slosh-model: warning: {note}', file=sys.stderr)
     return 0
 
 

@@ -9,9 +9,10 @@ from pathlib import Path
 import pytest
 import yaml
 
-from slosh_model.cli import description_from_urdf, main
+from slosh_model.cli import main
 from slosh_model.description import DescriptionError, load_description, resolve_description
-from slosh_model.parameters import load_config
+from slosh_model.parameters import JointMap, load_config
+from slosh_model.urdf_description import description_from_urdf
 
 JOINTS = ('arm_joint_1', 'arm_joint_2', 'tank_joint')
 
@@ -24,14 +25,23 @@ def table1_urdf() -> Path:
 
 
 def test_table1_urdf_round_trips_to_table_one(table1_urdf):
-    """from-urdf on the shipped URDF with the packaged template gives Table I to 1e-12."""
+    """from-urdf on the shipped URDF with the packaged template gives Table I to 1e-12.
+
+    The joint map is the identity (the URDF follows the model's convention), the motor limits
+    are the URDF's efforts, the paper's u limits (the packaged arm's) are left to the
+    loader, and nothing was rounded off: every note is about what the template gave.
+    """
     raw, notes = description_from_urdf(table1_urdf, JOINTS)
-    system = resolve_description(raw).config.system
+    config = resolve_description(raw).config
     table = dataclasses.asdict(load_config().system)
-    for key, value in dataclasses.asdict(system).items():
+    for key, value in dataclasses.asdict(config.system).items():
         assert value == pytest.approx(table[key], abs=1e-12, rel=0), key
-    assert notes == ["design.torque_limits: dropped (the template's arm); derived by the "
-                     'gravity-load rule']
+    assert config.joint_map == dataclasses.replace(JointMap(), names=JOINTS)
+    assert config.design.motor_limits == (585.75, 204.65, 12.96)
+    assert 'torque_limits' not in raw['design']
+    assert all(note.startswith(('design.max_imag', 'grasp_path', 'from the template'))
+               for note in notes), notes
+    assert 'table1.l_t' in notes[-1] and 'table1.m1' not in notes[-1]
 
 
 def _edited(urdf: Path, tmp_path: Path, old: str, new: str) -> Path:
@@ -79,7 +89,8 @@ def test_off_axis_centre_of_mass_is_reported_and_kept_in_the_joint_inertia(table
     raw, notes = description_from_urdf(path, JOINTS)
     assert raw['table1']['lc1'] == pytest.approx(0.5, abs=1e-12)
     assert raw['table1']['I1'] == pytest.approx(2.0 + 10.0 * 0.1 ** 2, abs=1e-12)
-    assert any(note.startswith('lc1: the centre of mass is 0.1 m off') for note in notes)
+    assert any(note.startswith('table1.lc1: the centre of mass is 0.1 m off')
+               for note in notes)
 
 
 def test_cli_writes_a_loadable_description(table1_urdf, tmp_path, capsys):
