@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import shlex
 import sys
 from pathlib import Path
 
@@ -63,19 +64,22 @@ def build_parser() -> argparse.ArgumentParser:
                       'every movable joint not in --joints')
     urdf.add_argument('--grasp-path', nargs=4, type=float, metavar=('X0', 'Y0', 'X1', 'Y1'),
                       help="the grasp point's straight path, m from J1 in the tilting plane")
-    urdf.add_argument('--duration', type=float, help="the path's duration, s (default: the "
-                      "template's)")
+    urdf.add_argument('--duration', type=float, metavar='T',
+                      help="the path's duration, s (default: the template's)")
     urdf.add_argument('--elbow', choices=ELBOWS, default='up', help='elbow branch of the '
                       'inverse kinematics: up = q2 < 0 (default; down is not supported yet)')
-    urdf.add_argument('--template', default='', help='description whose tank, liquid and '
-                      'design keys are kept; may be partial (the rest: the packaged one)')
-    urdf.add_argument('-o', '--output', type=Path, help='write here (default: stdout)')
+    urdf.add_argument('--template', default='', metavar='FILE',
+                      help='description whose tank, liquid and design keys are kept; may be '
+                      'partial (the rest: the packaged one)')
+    urdf.add_argument('-o', '--output', type=Path, metavar='OUT',
+                      help='write here (default: stdout)')
     commands.add_parser('list', help='names of the shipped descriptions')
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run ``slosh-model``; returns the exit code."""
+    argv = sys.argv[1:] if argv is None else argv
     args = build_parser().parse_args(argv)
     try:
         if args.command == 'show':
@@ -86,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
             for name in shipped_systems():
                 print(f'{name}\t{system_file_path(name)}')
             return 0
-        return _from_urdf(args)
+        return _from_urdf(args, argv)
     except DescriptionError as error:
         print(f'slosh-model: error: {error}', file=sys.stderr)
         return 2
@@ -117,26 +121,26 @@ def parse_locks(entries: list[str]) -> dict[str, float]:
 
 
 class _DescriptionDumper(yaml.SafeDumper):
-    """Block mappings, inline lists: the layout of the packaged description."""
+    """Block mappings, inline lists of numbers: the layout of the packaged description."""
 
 
 _DescriptionDumper.add_representer(
-    list, lambda dumper, data: dumper.represent_sequence('tag:yaml.org,2002:seq', data,
-                                                         flow_style=True))
+    list, lambda dumper, data: dumper.represent_sequence(
+        'tag:yaml.org,2002:seq', data,
+        flow_style=not any(isinstance(item, dict) for item in data)))
 
 
-def _from_urdf(args: argparse.Namespace) -> int:
+def _from_urdf(args: argparse.Namespace, argv: list[str]) -> int:
     path = args.grasp_path
     grasp = GraspRequest(start=tuple(path[:2]) if path else None,
                          end=tuple(path[2:]) if path else None,
                          duration=args.duration, elbow=args.elbow)
     raw, notes = description_from_urdf(args.urdf, args.joints, args.template,
                                        parse_locks(args.lock), grasp)
-    command = ' '.join(['slosh-model from-urdf', str(args.urdf), '--joints', *args.joints,
-                        *(f'--lock {entry}' for entry in args.lock)])
-    header = [f'# Written by {command}',
+    header = [f'# Written by slosh-model {shlex.join(argv)}',
               f'# table1.{", ".join(URDF_KEYS)}, l_ct, joint_map and design.motor_limits come '
-              f'from the URDF; the rest from the template {args.template or "(packaged)"}.']
+              f'from the URDF; the rest from the template {args.template or "(packaged)"} over the '
+              'packaged description.']
     header += [f'# note: {note}' for note in notes]
     text = '\n'.join(header) + '\n' + yaml.dump(raw, Dumper=_DescriptionDumper,
                                                  sort_keys=False)

@@ -105,7 +105,8 @@ def description_from_urdf(urdf: str | Path, joints: Sequence[str], template: str
     if grasp.duration is not None:
         written.add('grasp_path.duration')
     taken = [key for key in _dotted(raw) if key not in written]
-    notes.append(f'from the template, not the URDF: {", ".join(taken)}')
+    notes.append('from the template or the packaged description, not the URDF: '
+                 f'{", ".join(taken)}')
     resolve_description(raw, source=str(urdf))
     return raw, notes
 

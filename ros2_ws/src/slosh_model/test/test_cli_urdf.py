@@ -124,9 +124,9 @@ def test_a_joint_without_an_effort_limit_is_named_and_left_to_the_loader(table1_
     """A continuous tank joint without <limit>: a warning names it; motor_limits are derived."""
     limit = '<limit lower="-1.5708" upper="1.5708" effort="12.96" velocity="3.0"/>'
     path = _edited(table1_urdf, tmp_path, limit, '')
+    revolute = '<joint name="tank_joint" type="revolute">'
     path.write_text(path.read_text(encoding='utf-8').replace(
-        '<joint name="tank_joint" type="revolute">', '<joint name="tank_joint" type="continuous">'),
-        encoding='utf-8')
+        revolute, revolute.replace('revolute', 'continuous')), encoding='utf-8')
     raw, notes = description_from_urdf(path, JOINTS)
     assert 'motor_limits' not in raw['design']
     assert 'design.motor_limits: tank_joint has no <limit effort>; left to the loader' in ' '.join(
