@@ -139,8 +139,8 @@ def _from_urdf(args: argparse.Namespace, argv: list[str]) -> int:
                                        parse_locks(args.lock), grasp)
     header = [f'# Written by slosh-model {shlex.join(argv)}',
               f'# table1.{", ".join(URDF_KEYS)}, l_ct, joint_map and design.motor_limits come '
-              f'from the URDF; the rest from the template {args.template or "(packaged)"} over the '
-              'packaged description.']
+              f'from the URDF; the rest from the template {args.template or "(packaged)"} '
+              'over the packaged description.']
     header += [f'# note: {note}' for note in notes]
     text = '\n'.join(header) + '\n' + yaml.dump(raw, Dumper=_DescriptionDumper,
                                                  sort_keys=False)
