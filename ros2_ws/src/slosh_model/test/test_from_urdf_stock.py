@@ -218,12 +218,14 @@ def test_dynamics_match_the_full_model(written, robot, rng):
                                    atol=TOLERANCE)
 
 
-def test_off_axis_link_centres_of_mass_are_named(robot, tmp_path, capsys):
-    """The Panda's off-axis link centres of mass are warned about by key; the UR5 has none."""
+def test_what_was_not_derived_is_named(robot, tmp_path, capsys):
+    """The template's values are named; so are the Panda's off-axis link centres of mass."""
     code, _ = from_urdf(robot, with_tank(robot, tmp_path), tmp_path, '--grasp-path',
                         *map(str, robot.grasp_path))
     assert code == 0
     error = capsys.readouterr().err
+    assert ('slosh-model: warning: from the template or the packaged description, not the '
+            'URDF: table1.l_t, table1.R, table1.h_t, table1.h_s') in error
     for key in ('lc1', 'lc2'):
         assert (f'slosh-model: warning: table1.{key}: the centre of mass is' in error) is (
             not robot.links_on_axis)
@@ -266,6 +268,11 @@ def test_motor_limits_and_the_grasp_path_are_the_robots(written, robot):
     np.testing.assert_allclose(grasp_point(q1, q2, config.system), robot.grasp_path[:2],
                                rtol=0, atol=1e-12)
     assert config.joint_map.names == robot.joints
+    # The partial template's derivable keys are derived for this tank, and the u limits are
+    # the loader's rule unless the template gives them.
+    assert {'table1.m_p', 'table1.l_p', 'design.critical_angle'} <= set(description.derived)
+    assert config.system.m_p == pytest.approx(1000.0 * 0.08 * 0.08 * 0.03, rel=1e-12)
+    assert ('design.torque_limits' in description.derived) is (robot.design is None)
 
 
 def test_the_reduced_bodies_are_the_merged_subtrees(robot, tmp_path):
