@@ -158,22 +158,14 @@ done
 
 # 6. Compile the numba kernels once (numba caches them in __pycache__), so that no node or
 #    test pays for it. numba's cache does not notice changes in functions that a kernel
-#    calls from another file, so the whole cache is dropped whenever a kernel source changes.
-#    The kernel sources are the package modules that import numba (not tests, not builds):
-#    *kernel*.py and the compiled scalars they call (slosh_model/outpouring.py).
-kernels_key=$(find "$ws/src" \( -name build -o -name install -o -name test \) -prune \
-                  -o -name '*.py' ! -name 'test_*' -print0 \
-              | xargs -0 grep -lZ '^from numba import' | hash_files)
-if ! stamp_ok kernels "$kernels_key"; then
-    log "compiling the numba kernels"
-    find "$ws/src" -path '*__pycache__*' \( -name '*.nbi' -o -name '*.nbc' \) -delete
-    (
-        set +u
-        # shellcheck disable=SC1091
-        source "$root/env.sh" >/dev/null
-        python "$root/tools/warm_numba_cache.py"
-    )
-    stamp_write kernels "$kernels_key"
-fi
+#    calls from another file, so the whole cache is dropped whenever a kernel source (a
+#    package module that imports numba) changes: slosh_testing.kernel_cache keeps their hash
+#    in $stamps/kernels, and the test session runs the same check (slosh_testing's plugin).
+(
+    set +u
+    # shellcheck disable=SC1091
+    source "$root/env.sh" >/dev/null
+    python -m slosh_testing.kernel_cache "$root"
+) || die "compiling the numba kernels failed (see above)"
 
 log "ok"

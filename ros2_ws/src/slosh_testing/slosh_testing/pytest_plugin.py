@@ -28,6 +28,9 @@ ros_node : callable
     ``rclpy.context.Context`` of the session's domain, shut down in teardown.
 wait_for : callable
     ``wait_for(predicate, timeout, what)``: polls, fails the test naming ``what``.
+
+Before anything is collected, the plugin drops numba's cache of the kernels if their sources
+changed since it was filled (:mod:`slosh_testing.kernel_cache`, as ``make setup`` does).
 """
 
 from __future__ import annotations
@@ -38,12 +41,13 @@ import sys
 import time
 import uuid
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from pathlib import Path
 from typing import Any
 
 import pytest
 
+from slosh_testing import kernel_cache
 from slosh_testing.processes import (
     DOMAIN_RANGE_ENV,
     ManagedProcess,
@@ -220,6 +224,37 @@ def ros_node(ros_domain: int) -> Iterator[Callable[..., Any]]:
     for context, node in reversed(made):
         node.destroy_node()
         context.try_shutdown()
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_load_initial_conftests(early_config: pytest.Config) -> None:
+    """Drop numba's cache if a kernel source changed, before any conftest imports a kernel.
+
+    The check of ``tools/setup.sh`` (:func:`slosh_testing.kernel_cache.refresh`), for a
+    developer who edits a kernel source and runs pytest directly: the stale cache is dropped
+    and the kernels compiled again, so no test runs the old code. Only the controlling
+    process checks (pytest-xdist starts its workers after this hook), and only in the slosh
+    workspace (the root with ``ros2_ws/src``). Should the compilation fail, the session goes
+    on without a cache (each process compiles what it runs) and the next one tries again.
+    """
+    root = early_config.rootpath
+    if os.environ.get('PYTEST_XDIST_WORKER') or not kernel_cache.sources_dir(root).is_dir():
+        return
+    capture = early_config.pluginmanager.getplugin('capturemanager')
+
+    def say(line: str) -> None:
+        with capture.global_and_fixture_disabled() if capture else nullcontext():
+            print(f'slosh: {line}', file=sys.stderr, flush=True)
+    outcome = kernel_cache.refresh(root, progress=say)
+    if outcome.stale:
+        _state['kernel_cache'] = kernel_cache.describe(outcome)
+        if outcome.problem:
+            say(_state['kernel_cache'])
+
+
+def pytest_report_header(config: pytest.Config) -> list[str]:
+    """Say when the session dropped numba's cache of the kernels (their sources changed)."""
+    return [f'slosh: {_state["kernel_cache"]}'] if 'kernel_cache' in _state else []
 
 
 def pytest_configure(config: pytest.Config) -> None:
