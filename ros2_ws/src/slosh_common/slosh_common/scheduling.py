@@ -44,3 +44,17 @@ def set_fifo_priority(priority: int, whole_process: bool = False) -> tuple[str, 
     except (OSError, AttributeError) as error:
         return 'normal', f'SCHED_FIFO {priority} not permitted ({error})'
     return f'SCHED_FIFO {priority}', ''
+
+
+def fifo_refusal(priority: int) -> str:
+    """Return why SCHED_FIFO at ``priority`` is refused here ('' if it is permitted).
+
+    Tried with :func:`set_fifo_priority` on a throwaway thread, which ends at once, so the
+    caller's own scheduling is untouched (e.g. a test that skips without the privilege).
+    """
+    problem: list[str] = []
+    probe = threading.Thread(target=lambda: problem.append(set_fifo_priority(priority)[1]),
+                             name='fifo-probe')
+    probe.start()
+    probe.join()
+    return problem[0]

@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-from slosh_common.scheduling import set_fifo_priority
+from slosh_common.scheduling import fifo_refusal, set_fifo_priority
 
 PROGRAM = '''
 import json, os, sys, threading
@@ -18,7 +18,7 @@ stop = threading.Event()
 workers = [threading.Thread(target=stop.wait) for _ in range(3)]
 for worker in workers:
     worker.start()
-scheduling, problem = set_fifo_priority(3, whole_process=sys.argv[1] == 'process')
+scheduling, problem = set_fifo_priority(int(sys.argv[2]), whole_process=sys.argv[1] == 'process')
 policies = {task: os.sched_getscheduler(int(task)) for task in os.listdir('/proc/self/task')}
 stop.set()
 print(json.dumps({'scheduling': scheduling, 'problem': problem,
@@ -31,18 +31,39 @@ def test_priority_zero_leaves_the_scheduling_alone():
     assert set_fifo_priority(0, whole_process=True) == ('normal', '')
 
 
+def run_program(scope: str, priority: int) -> dict:
+    return json.loads(subprocess.run([sys.executable, '-c', PROGRAM, scope, str(priority)],
+                                     check=True, capture_output=True, text=True,
+                                     timeout=60).stdout)
+
+
+def test_the_probe_leaves_the_caller_alone_and_names_a_refusal():
+    assert fifo_refusal(0) == ''
+    assert 'SCHED_FIFO 100 not permitted' in fifo_refusal(100)  # beyond FIFO's 99
+    fifo_refusal(3)
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER
+
+
 @pytest.mark.parametrize('scope', ['thread', 'process'])
-def test_fifo_takes_the_caller_or_every_thread_or_nothing_when_refused(scope):
-    result = json.loads(subprocess.run([sys.executable, '-c', PROGRAM, scope], check=True,
-                                       capture_output=True, text=True, timeout=60).stdout)
+def test_fifo_takes_the_caller_or_every_thread(scope):
+    refusal = fifo_refusal(3)
+    if refusal:
+        pytest.skip(f'no SCHED_FIFO privilege here (CAP_SYS_NICE or an rtprio limit): {refusal}')
+    result = run_program(scope, 3)
     policies = result['policies']
     assert len(policies) >= 4
-    if result['problem']:  # no privilege here: refused, and nothing changed
-        assert result['scheduling'] == 'normal' and 'not permitted' in result['problem']
-        assert set(policies.values()) == {os.SCHED_OTHER}, policies
-        return
-    assert result['scheduling'] == 'SCHED_FIFO 3'
+    assert (result['scheduling'], result['problem']) == ('SCHED_FIFO 3', '')
     expected_others = os.SCHED_FIFO if scope == 'process' else os.SCHED_OTHER
     for task, policy in policies.items():
         assert policy == (os.SCHED_FIFO if task == result['main'] else expected_others), (
             scope, policies)
+
+
+@pytest.mark.parametrize('scope', ['thread', 'process'])
+def test_a_refused_fifo_changes_nothing(scope):
+    # Priority 100 lies beyond SCHED_FIFO's 99: refused with the privilege or without, and
+    # the refusal is the one a missing privilege takes (the caller's thread fails first).
+    result = run_program(scope, 100)
+    assert result['scheduling'] == 'normal' and 'not permitted' in result['problem'], result
+    assert len(result['policies']) >= 4
+    assert set(result['policies'].values()) == {os.SCHED_OTHER}, result['policies']

@@ -22,6 +22,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from slosh_common.scheduling import fifo_refusal
 from slosh_common.serialized import JointStateEncoder
 from slosh_common.spin import goal_result, send_goal, spin_for, spin_until
 from slosh_controller.closed_loop import forward_tilt, simulate_tilt
@@ -359,15 +360,15 @@ def test_two_lockstep_runs_through_the_controller_are_bit_identical(launch, harn
 
 def test_realtime_priority_puts_every_thread_of_the_process_under_fifo(launch, harness):
     # From the spin hook, so the DDS threads that wake the node on a state are included; the
-    # hook has run once the watchdog publishes status. Without the privilege: none, and said.
+    # hook has run once the watchdog publishes status. (A refusal: test_scheduling.py.)
+    refusal = fifo_refusal(20)
+    if refusal:
+        pytest.skip(f'no SCHED_FIFO privilege here (CAP_SYS_NICE or an rtprio limit): {refusal}')
     controller = launch('slosh-controller', name='fifo_controller',
                         ros_args=['-p', 'realtime_priority:=20'])
     harness.wait_controller(controller)
-    scheduling = thread_scheduling(controller.popen.pid)
-    if 'not permitted' in controller.log_text():
-        assert scheduling == {(os.SCHED_OTHER, 0)}, scheduling
-    else:
-        assert scheduling == {(os.SCHED_FIFO, 20)}, scheduling
+    assert thread_scheduling(controller.popen.pid) == {(os.SCHED_FIFO, 20)}, \
+        controller.log_text()
 
 
 def test_parameter_sets_are_checked(lone_controller, lone_harness):
