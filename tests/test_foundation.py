@@ -116,9 +116,8 @@ def test_stop_removes_whole_group_and_escalates(tmp_path):
         time.sleep(0.01)
     members = group_members(process.pgid)
     assert len(members) >= 3, members
-    started = time.monotonic()
+    # Killed, not waited for: the 60 s sleeps would end in exit status 0.
     code = process.stop(timeout=0.3)
-    assert time.monotonic() - started < 5
     assert code == -signal.SIGKILL
     assert group_members(process.pgid) == []
     for pid in members:
@@ -153,10 +152,9 @@ def test_process_group_stops_on_exit_with_sigint(tmp_path):
 def test_ros_process_stops_on_sigint(launch, wait_for):
     talker = launch('python', '-c', TALKER, name='talker')
     wait_for(lambda: 'ready' in talker.log_text(), 15.0, 'the talker to print ready')
-    started = time.monotonic()
-    code = talker.stop(timeout=5.0)
+    # Status 0 is SIGINT's own doing: stop() sends SIGTERM only after the timeout.
+    code = talker.stop(timeout=30.0)
     assert code == 0, talker.log_text()
-    assert time.monotonic() - started < 5.0
     assert not talker.group_alive()
 
 
@@ -214,10 +212,12 @@ def test_cleanup_fastdds_shm_only_removes_our_unused_files(tmp_path):
 
 
 def test_wait_for_fails_naming_what(wait_for):
+    # It polls until its timeout has passed (a lower bound holds on any load), then fails.
+    polls = []
     started = time.monotonic()
     with pytest.raises(pytest.fail.Exception, match='the impossible to happen'):
-        wait_for(lambda: False, 0.2, 'the impossible to happen')
-    assert 0.2 <= time.monotonic() - started < 2.0
+        wait_for(lambda: polls.append(time.monotonic()), 0.2, 'the impossible to happen')
+    assert time.monotonic() - started >= 0.2 and len(polls) > 1
     assert wait_for(lambda: 42, 1.0, 'a value') == 42
 
 

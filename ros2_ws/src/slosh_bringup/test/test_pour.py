@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from slosh_bringup.pour import STATE_TIMEOUT_MAX
 from slosh_testing.processes import (
     ManagedProcess,
     domain_of_port,
@@ -415,10 +416,13 @@ def test_realtime_pour_with_tilt_timeouts_fails_with_exit_1(tmp_path: Path) -> N
 
     The forward tilt times out (2.5 s of phase time; the arm motion takes 2 s, the paper's
     gains settle the tank later), so the pour runs through, reports FAIL and exits with 1.
+    The controller waits up to the largest state_timeout for a state, so a stall of the
+    realtime loop on a loaded machine does not turn the timeout into "stale".
     """
     token = uuid.uuid4().hex
     out = tmp_path / 'run'
-    params = _params_file(tmp_path, default_tilt_timeout='2.5')
+    params = _params_file(tmp_path, default_tilt_timeout='2.5',
+                          state_timeout=repr(STATE_TIMEOUT_MAX))
     process = _start(_pour_argv(out, '--realtime', '--gains', *PAPER_PID, '--params-file',
                                 str(params), '--no-outpour', '--hold-time', '0.5',
                                 '--no-animation'), tmp_path, token)

@@ -326,13 +326,18 @@ def test_brakes_hold_in_realtime_until_a_controller_streams_commands(launch, har
                        '50 ms of plant time with the brakes engaged')
     braked = [m for m in harness.joint_states if stamp(m) >= braked_at]
     assert braked and all(not any(m.velocity) for m in braked)
-    timer = harness.node.create_timer(
-        0.002, lambda: harness.send(gravity_command(harness.joint_states[-1].position)))
+    # A controller's stream: every state answered, at whatever rate this process keeps up
+    # (no wall-clock rate: a loaded machine may not keep one).
+    released = len(harness.joint_states)
+    harness.answer = lambda m: gravity_command(m.position)
     try:
-        harness.wait_diagnostics('brake_engaged', lambda v: v == 'False', 10.0,
-                                 'the brakes to release under a 500 Hz command stream')
+        harness.send(gravity_command(harness.joint_states[-1].position))
+        harness.spin_until(lambda: 'brakes released' in plant.log_text(), 10.0,
+                           'the brakes to release under a stream of commands')
+        harness.spin_until(lambda: any(any(m.velocity) for m in harness.joint_states[released:]),
+                           10.0, 'the arm to move under the commands')
     finally:
-        harness.node.destroy_timer(timer)
+        harness.answer = None
     assert plant.running()
 
 
