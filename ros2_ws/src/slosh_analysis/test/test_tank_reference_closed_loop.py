@@ -28,8 +28,11 @@ CONFIG = load_config()
 PAPER = PidGains.from_paper(*CONFIG.design.paper_gains)
 STIFF_INTEGRAL = PidGains.from_paper(8.0, 2.4191, 10.0)
 """The gains of the 0-spill forward study (docs/BENCHMARKS.md, "Tank reference")."""
-STEP_FIGURES = {
-    # settling time (s), max |eta|, min q_t, max |u3| demanded: the paper's gains, a step.
+REGRESSION_STEP_FIGURES = {
+    # Regression values: the offline loop's own output for the paper's gains and a step
+    # (settling time (s), max |eta|, min q_t, max |u3| demanded), kept to 1e-9 to show that
+    # the shaped reference changed nothing of the step path. Checked independently: the
+    # constraints (8), (9) and eta by geometry (slosh_controller test_closed_loop.py).
     'forward': (8.404, 0.4036545151366337, -0.4036548314611785, 1.294024180543979),
     'backward': (12.336, 0.404, -0.404, 1.2402064750513693),
 }
@@ -52,7 +55,7 @@ def _shaped(scenario: TiltScenario, gains: PidGains, start: float) -> TiltScenar
 @pytest.mark.parametrize('name', ['forward', 'backward'])
 def test_step_mode_keeps_todays_figures(name):
     result = simulate_tilt(PAPER, _scenario(name), config=CONFIG)
-    settling, max_eta, min_tank, max_u3 = STEP_FIGURES[name]
+    settling, max_eta, min_tank, max_u3 = REGRESSION_STEP_FIGURES[name]
     assert float(result.settling_time) == pytest.approx(settling, abs=1e-9)
     assert float(result.max_abs_eta) == pytest.approx(max_eta, abs=1e-9)
     assert float(result.min_tank_angle) == pytest.approx(min_tank, abs=1e-9)
@@ -65,7 +68,7 @@ def test_shaped_tilt_settles_faster_within_the_constraints(name):
     result = simulate_tilt(PAPER, _shaped(scenario, PAPER, float(scenario.q0[2])),
                            config=CONFIG)
     assert bool(result.constraints_held), (result.eta_margin, result.tank_margin)
-    assert float(result.settling_time) <= 0.5 * STEP_FIGURES[name][0]
+    assert float(result.settling_time) <= 0.5 * REGRESSION_STEP_FIGURES[name][0]
 
 
 def test_reference_is_designed_from_the_model_and_the_joints_only():

@@ -15,7 +15,9 @@ def test_paper_gains_pass_the_nonlinear_tilts(default_tune):
     for report in (default_tune.paper_nonlinear_forward, default_tune.paper_nonlinear_backward):
         assert report.feasible, report.violations
         assert math.isnan(report.max_abs_imag) and math.isnan(report.slowest_real_part)
-    # Lead's figures: forward settles at 8.4 s, backward at 12.3 s.
+    # Regression values (the lead's run of the offline loop: forward settles at 8.4 s,
+    # backward at 12.3 s), as in slosh_controller's test_closed_loop.py; checked
+    # independently there by the constraints, not by another settling time.
     assert default_tune.paper_nonlinear_forward.settling_time == pytest.approx(8.4, abs=0.02)
     assert default_tune.paper_nonlinear_backward.settling_time == pytest.approx(12.33, abs=0.02)
     assert default_tune.paper_linear.feasible

@@ -22,7 +22,9 @@ def problem(config):
 def test_paper_gains_are_feasible_on_the_linear_model(config, problem):
     result = evaluate_linear(problem, np.array([config.design.paper_gains]))
     assert result.feasible[0], result.violations(0)
-    # Figures of the lead's brief: poles -0.266 (slowest) and |Im| 14.89 < i_m = 15.
+    # Regression values (the lead's run of this evaluation, no closed form): poles -0.266
+    # (slowest) and |Im| 14.89 < i_m = 15. The constraint they stand for, stability and
+    # |Im| < i_m, is checked on its own by feasible[0] above.
     assert result.slowest_real_part[0] == pytest.approx(-0.266, abs=1e-3)
     assert result.max_abs_imag[0] == pytest.approx(14.894, abs=1e-3)
     assert 0.0 <= result.eta_margin[0] < 0.01

@@ -48,7 +48,12 @@ def test_the_result_holds_the_constraints_on_an_independent_run(shaped_tune):
 
 
 def test_the_result_is_no_worse_than_the_studied_start(shaped_tune):
-    """The start point (docs/BENCHMARKS.md) is screened first: 3.79 s forward there."""
+    """The start point (docs/BENCHMARKS.md) is screened first: 3.79 s forward there.
+
+    Regression values: 3.79 s (the benchmark's run) and the paper gains' 8.4 s are the
+    code's own output, no closed form; the result's settling times are checked against an
+    independent run of the offline closed loop in the test above.
+    """
     assert shaped_tune.nonlinear_forward.settling_time <= 3.80
     assert shaped_tune.nonlinear_backward.settling_time <= 3.0
     assert shaped_tune.evaluations == 9
