@@ -235,6 +235,7 @@ def test_smoke_set_names_existing_tests():
     assert ids
     for node_id in ids:
         path, _, name = node_id.partition('::')
+        name = name.partition('[')[0]  # a parametrized test: its function's name
         assert (ROOT / path).is_file(), node_id
         assert re.search(rf'^def {re.escape(name)}\(', (ROOT / path).read_text(), re.M), node_id
 
@@ -246,4 +247,7 @@ def test_smoke_set_covers_every_package_with_a_node_and_a_pour():
     covered = {Path(i).parts[2] for i in ids if i.startswith('ros2_ws/src/')}
     assert with_nodes <= covered, f'add a node test of {sorted(with_nodes - covered)} to {SMOKE}'
     assert any('pour' in i for i in ids)
+    # Phase II, the model-designed tank reference and the URDF import (issue 26).
+    for what in ('test_pour_action.py::', 'zvd', 'urdf'):
+        assert any(what in i for i in ids), f'add a test of {what!r} to {SMOKE}'
 
