@@ -29,6 +29,9 @@ after it. The supervisor owns what the law runs (:class:`~slosh_controller.law.C
   node switches its model to it). Stale state aborts a pour too; its hold then commands the
   tank below the onset of the volume left. While a pour waits or runs, :attr:`pouring` is
   True.
+- :meth:`~TiltSupervisor.stop` (the node stops commanding: lifecycle deactivation) ends the
+  waiting job and the running one, and the next cycle holds the pose it measures, whatever
+  an aborted pour would hold: the first command after a restart is bumpless.
 """
 
 from __future__ import annotations
@@ -220,6 +223,15 @@ class TiltSupervisor:
                 self._hold_tank = pour.plan.end_angle_for(max(pour.estimator.remaining, 1e-9))
             self._end(ABORTED, self.phase.outcome(False, message))
         self._holding = False
+
+    def stop(self, message: str) -> None:
+        """End the waiting and the running job; the next cycle holds the pose it measures."""
+        with self._lock:
+            waiting, self._pending = self._pending, None
+        if waiting is not None:
+            waiting.finish(ABORTED, no_phase_outcome(message))
+        self.abort(message)
+        self._hold_tank = None
 
     def _start_pending(self, stamp_ns: int, q_bar: tuple[float, float, float],
                        period: float) -> None:

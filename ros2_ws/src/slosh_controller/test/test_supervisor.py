@@ -157,3 +157,23 @@ def test_a_zvd_goal_runs_the_model_designed_reference_of_its_start(make_loop):
         scenario.horizon), config=CONFIG, settings=loop.settings.law_settings())
     assert np.abs(np.array(states) - offline.q).max() <= 1e-6
     assert bool(offline.constraints_held)
+
+
+def test_stop_ends_the_waiting_and_the_running_goal_and_holds_the_measured_pose(make_loop):
+    """A deactivation: both goals end with the reason, the next cycle holds where it is."""
+    loop = make_loop()
+    loop.supervisor.submit(loop.job(label='running'))
+    loop.run(300)
+    loop.supervisor.submit(loop.job(BACKWARD, label='waiting'))
+    loop.supervisor.stop('controller deactivated: goal aborted')
+    for label in ('running', 'waiting'):
+        status, outcome = loop.endings[label]
+        assert status == ABORTED and outcome.message == 'controller deactivated: goal aborted'
+    assert not loop.supervisor.busy
+    loop.cycle()
+    held = loop.table()
+    assert len(held) == 1 and held[0]['tank_pid'] == 0
+    # The hold's references are the pose this cycle measured, not the goal's path.
+    np.testing.assert_array_equal(held[0]['arm_position'], loop.input.q_bar[:2])
+    assert held[0]['tank_command'] == loop.input.q_bar[2]
+    assert loop.supervisor.job is None
