@@ -25,6 +25,8 @@ slosh_controller:
     state_queue_depth: 1          # /joint_states reader depth (read-only)
     executor: events              # 'events' | 'multi_threaded' (read-only)
     realtime_priority: 0          # SCHED_FIFO of the whole process, 0 = off (read-only)
+    autostart: false              # true: configure + activate at start; false: wait for
+                                  # `ros2 lifecycle set /slosh_controller configure`, `activate`
     volume_feedback: model        # 'model' | 'load_cell': a Pour goal's volume estimate
     load_cell:
       noise: 0.005                # load-cell sample sd / full-tank weight (the filter's)

@@ -1,5 +1,26 @@
 """``/slosh_controller``: the law of eqs. (3)-(4) as an event-driven node with the Tilt action.
 
+A managed node (``rclpy.lifecycle.LifecycleNode``, like ros2_control's controllers), driven by
+the standard ``lifecycle_msgs`` services ``~/change_state``, ``~/get_state`` and
+``~/get_available_transitions`` (``ros2 lifecycle set /slosh_controller configure``):
+
+- at start (*unconfigured*) it declares its parameters (the description gives their defaults;
+  a bad one stops the process) and serves only them: they may be set in every state, the
+  tuner's ``set_parameters_atomically`` included;
+- *configure* builds from the description in force (``model_file`` at ``liquid_level``) and the
+  parameters: the law, the state reader, the supervisor, the topics, the Tilt and Pour servers
+  and the watchdog; *cleanup* (and *shutdown*) destroys them again;
+- *activate* starts commanding at the next valid joint state with a bumpless hold: the pose
+  that state measures (gravity compensation plus the PD, no PID, the integral term zeroed), on
+  a new time base. *deactivate* stops commanding at once (nothing is published, so a real
+  driver's command timeout brakes) and aborts a waiting or running goal with the reason;
+- while not active, states are not answered, ``~/status`` is not published, and Tilt and Pour
+  goals are refused with the state named. ``autostart`` (read-only) configures and activates
+  at start.
+
+The lifecycle services share the control callback group, so a transition never runs beside a
+control cycle; the cycle's only lifecycle cost is one attribute check per state.
+
 A thin adapter: :class:`~slosh_controller.state_input.StateInput` checks each joint state,
 :class:`~slosh_controller.supervisor.TiltSupervisor` runs the goals and
 :class:`~slosh_controller.law.ControlCycle` computes the command in one compiled call (the
@@ -33,7 +54,8 @@ from __future__ import annotations
 
 import sys
 import time
-from typing import Any
+from collections.abc import Callable
+from typing import Any, TypeVar
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -41,6 +63,8 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import Executor, MultiThreadedExecutor
+from rclpy.lifecycle import LifecycleNode, LifecycleNodeMixin, LifecycleState
+from rclpy.lifecycle import TransitionCallbackReturn as Return
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
@@ -78,13 +102,27 @@ CYCLE_WINDOW = 4096
 GC_PERIOD = 1.0
 """s (wall): the shortest time between two young-generation collections (manual GC)."""
 
+Owned = TypeVar('Owned')
 
-class ControllerNode(Node):
+
+INACTIVE_REFUSAL = ('controller is inactive: activate it first (ros2 lifecycle set '
+                    f'/{NODE_NAME} activate)')
+"""The reason a goal is refused while the node is configured but not active."""
+
+
+class ControllerNode(LifecycleNode):
     """The controller node; see the module docstring for interfaces and behaviour."""
 
     def __init__(self, gc_policy: GcPolicy | None = None, **kwargs: Any) -> None:
-        super().__init__(NODE_NAME, **kwargs)
+        Node.__init__(self, NODE_NAME, **kwargs)
+        # The lifecycle services in the control group: no transition beside a cycle.
+        self._control = MutuallyExclusiveCallbackGroup()
+        LifecycleNodeMixin.__init__(self, callback_group=self._control)
         self._gc_policy = GcPolicy.manual(GC_PERIOD) if gc_policy is None else gc_policy
+        self._configured = self._active = False
+        self._supervisor: TiltSupervisor | None = None
+        self._owned: list[tuple[Any, Callable[[Any], Any]]] = []
+        """What configure made, each with the call that destroys it."""
         # The pouring-system description (model_file, liquid_level between goals, model_id)
         # first: it gives the defaults of gains.*, k1, k2 and torque_limits.
         self._model = declare_model_parameters(self, refuse=self._level_refusal,
@@ -98,6 +136,82 @@ class ControllerNode(Node):
         self._settings = s = ControllerSettings.from_values(values)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._post_set_parameters)
+        self._scheduling = 'normal'
+        self.get_logger().info(
+            f'gains p={s.gain_p:g} i={s.gain_i:g} d={s.gain_d:g}, k1={s.k1:g}, k2={s.k2:g}, '
+            f'torque_limits={list(s.torque_limits)}, joints={list(s.joint_names)}, '
+            f'executor={s.executor}')
+        self.get_logger().info(describe(self._model))
+        if s.autostart:
+            for transition in (self.trigger_configure, self.trigger_activate):
+                if transition() != Return.SUCCESS:
+                    raise RuntimeError(f'autostart: {transition.__name__} failed (see above)')
+        else:
+            self.get_logger().info(f'unconfigured: ros2 lifecycle set /{NODE_NAME} configure, '
+                                   'then activate (or autostart:=true)')
+
+    # -- lifecycle ---------------------------------------------------------------------------
+    def on_configure(self, state: LifecycleState) -> Return:
+        """Build the law, state input, supervisor, topics, servers and watchdog."""
+        try:
+            self._build()
+        except Exception as error:  # a failed configure leaves the node unconfigured
+            self.get_logger().error(f'configure failed: {error}')
+            self._release()
+            return Return.FAILURE
+        self.get_logger().info('configured (inactive): activate to command')
+        return Return.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> Return:
+        """Command from the next valid state on, holding the pose it measures (bumpless)."""
+        # A goal that slipped in while deactivating never starts now.
+        self._supervisor.stop('the controller was deactivated before the goal started')
+        self._law.i_term = 0.0
+        self._input.restart()  # a new time base: dt never spans the inactive time
+        self._last_valid_wall = time.monotonic()
+        self._stale = True
+        self._active = True
+        self.get_logger().info('active: commanding from the next joint state, holding its pose')
+        return Return.SUCCESS
+
+    def on_deactivate(self, state: LifecycleState) -> Return:
+        """Stop commanding (publish nothing) and abort any goal with the reason."""
+        self._stop_commanding('deactivated')
+        return Return.SUCCESS
+
+    def on_cleanup(self, state: LifecycleState) -> Return:
+        """Release what configure built."""
+        self._release()
+        self.get_logger().info('cleaned up (unconfigured)')
+        return Return.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> Return:
+        """Stop commanding and release everything (from any state)."""
+        self._stop_commanding('shut down')
+        self._release()
+        self.get_logger().info('shut down (finalized)')
+        return Return.SUCCESS
+
+    def on_error(self, state: LifecycleState) -> Return:
+        """Stop and release after a transition raised; back to unconfigured."""
+        self._stop_commanding('in error')
+        self._release()
+        return Return.SUCCESS
+
+    def _lifecycle_refusal(self) -> str:
+        """'' while active, else why a goal is refused (the state named)."""
+        return '' if self._active else INACTIVE_REFUSAL
+
+    def _stop_commanding(self, why: str) -> None:
+        if self._active:
+            self._active = False
+            self._supervisor.stop(f'controller {why}: goal aborted')
+            self.get_logger().info(f'{why}: no more commands')
+
+    def _build(self) -> None:
+        """Create what configure makes, from the description and the parameters in force."""
+        s = self._settings
+        self._config = self._model.config
         self._law = ControlCycle(self._config.system, s.law_settings())
         self._input = StateInput(s.joint_names, s.nominal_period)
         self._decoder = JointStateDecoder()
@@ -111,31 +225,46 @@ class ControllerNode(Node):
         self._last_rejection = ''
         self._cycle_ns = np.zeros(CYCLE_WINDOW, dtype=np.int64)
         self._watchdog_ticks = 0
-        self._scheduling = 'normal'
 
-        control = MutuallyExclusiveCallbackGroup()
-        self._command_pub = self.create_publisher(Float64MultiArray,
-                                                  '/effort_controller/commands', STREAM_WRITER)
-        self._status_pub = self.create_publisher(ControllerStatus, '~/status', STREAM_WRITER)
-        self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        control, own = self._control, self._own
+        self._command_pub = own(self.create_publisher(
+            Float64MultiArray, '/effort_controller/commands', STREAM_WRITER),
+            self.destroy_publisher)
+        self._status_pub = own(self.create_publisher(ControllerStatus, '~/status',
+                                                     STREAM_WRITER), self.destroy_publisher)
+        self._diagnostics_pub = own(self.create_publisher(DiagnosticArray, '/diagnostics', 10),
+                                    self.destroy_publisher)
         state_qos = QoSProfile(reliability=STREAM_READER.reliability,
                                history=STREAM_READER.history, depth=s.state_queue_depth,
                                durability=STREAM_READER.durability)
-        self.create_subscription(JointState, '/joint_states', self._on_joint_state, state_qos,
-                                 callback_group=control, raw=True)
-        self._tilt_server = TiltServer(self, self._supervisor, self._config,
-                                       lambda: self._settings, lambda: self._stale)
-        self._pour_server = PourServer(self, self._supervisor, self._config,
-                                       lambda: self._settings, lambda: self._stale,
-                                       self._input, control, self._use_model)
-        self.create_timer(WATCHDOG_PERIOD, self._on_watchdog, callback_group=control,
-                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        own(self.create_subscription(JointState, '/joint_states', self._on_joint_state,
+                                     state_qos, callback_group=control, raw=True),
+            self.destroy_subscription)
+        self._tilt_server = own(TiltServer(self, self._supervisor, self._config,
+                                           lambda: self._settings, lambda: self._stale,
+                                           self._lifecycle_refusal), TiltServer.destroy)
+        self._pour_server = own(PourServer(self, self._supervisor, self._config,
+                                           lambda: self._settings, lambda: self._stale,
+                                           self._input, control, self._use_model,
+                                           self._lifecycle_refusal), PourServer.destroy)
+        own(self.create_timer(WATCHDOG_PERIOD, self._on_watchdog, callback_group=control,
+                              clock=Clock(clock_type=ClockType.STEADY_TIME)),
+            self.destroy_timer)
         self._status = ControllerStatus()
-        self.get_logger().info(
-            f'gains p={s.gain_p:g} i={s.gain_i:g} d={s.gain_d:g}, k1={s.k1:g}, k2={s.k2:g}, '
-            f'torque_limits={list(s.torque_limits)}, joints={list(s.joint_names)}, '
-            f'executor={s.executor}')
-        self.get_logger().info(describe(self._model))
+        self._configured = True
+
+    def _own(self, entity: Owned, destroy: Callable[[Owned], Any]) -> Owned:
+        """Keep ``entity`` for :meth:`_release`, which calls ``destroy(entity)``."""
+        self._owned.append((entity, destroy))
+        return entity
+
+    def _release(self) -> None:
+        """Destroy what :meth:`_build` made (as far as it got), the last first: unconfigured."""
+        self._configured = False
+        while self._owned:
+            entity, destroy = self._owned.pop()
+            destroy(entity)
+        self._supervisor = None
 
     def spin(self, executor: Executor) -> None:
         """Take ``realtime_priority`` for the whole process, then serve callbacks until shutdown.
@@ -160,11 +289,19 @@ class ControllerNode(Node):
     # -- parameters --------------------------------------------------------------------------
     def _level_refusal(self) -> str:
         """Refuse a new liquid_level during a Tilt or Pour goal (the reason, or '')."""
-        kind = 'Pour' if self._supervisor.pouring else 'Tilt'
-        return f'a {kind} goal is running; set it between goals' if self._supervisor.busy else ''
+        supervisor = self._supervisor
+        if supervisor is None or not supervisor.busy:
+            return ''
+        kind = 'Pour' if supervisor.pouring else 'Tilt'
+        return f'a {kind} goal is running; set it between goals'
 
     def _use_model(self, config: ModelConfig) -> None:
-        """Take a new liquid level or, after a pour, the volume left: m_p, l_p, l_t, eta_c."""
+        """Take a new liquid level or, after a pour, the volume left: m_p, l_p, l_t, eta_c.
+
+        Unconfigured, the next configure takes the level from the description.
+        """
+        if not self._configured:
+            return
         self._law.use_system(config.system)
         self._supervisor.config = self._tilt_server.config = self._config = config
         self._pour_server.config = config
@@ -179,12 +316,15 @@ class ControllerNode(Node):
     def _post_set_parameters(self, parameters: list[Parameter]) -> None:
         """Swap in the new settings; the law's integral term is kept (bumpless)."""
         settings = self._settings.merged(parameter_changes(parameters))
-        self._law.settings = settings.law_settings()
+        if self._configured:
+            self._law.settings = settings.law_settings()
         self._settings = settings
 
     # -- the control cycle -------------------------------------------------------------------
     def _on_joint_state(self, data: bytes) -> None:
-        """Compute and publish one command for one serialized joint state."""
+        """Compute and publish one command for one serialized joint state (active only)."""
+        if not self._active:
+            return
         begin = time.perf_counter_ns()
         state, decoded = self._input, self._decoder
         reason = decoded.read(data)
@@ -246,22 +386,22 @@ class ControllerNode(Node):
 
     # -- watchdog ----------------------------------------------------------------------------
     def _on_watchdog(self) -> None:
-        """Detect stale state (no commands computed here); 1 Hz diagnostics."""
+        """Detect stale state (no commands computed here; active only); 1 Hz diagnostics."""
         self._watchdog_ticks += 1
         age = time.monotonic() - self._last_valid_wall
-        if not self._stale and age > self._settings.state_timeout:
+        if self._active and not self._stale and age > self._settings.state_timeout:
             self._stale = True
             # A driver that comes back may have restarted its clock: a new time base.
             self._input.restart()
             self.get_logger().warn(f'no valid joint state for {age:.3f} s (state_timeout '
                                    f'{self._settings.state_timeout:g} s): commanding stopped')
             self._supervisor.abort(f'joint states stale for {age:.3f} s: tilt aborted')
-        if self._stale and self._watchdog_ticks % 5 == 0:
+        if self._active and self._stale and self._watchdog_ticks % 5 == 0:
             status = ControllerStatus(state_stale=True)
             status.header.stamp = self.get_clock().now().to_msg()
             self._publish_counts(status)
-        if self._stale:
-            self._gc_policy.after_cycle()  # no cycles run while stale: collect from here
+        if self._stale or not self._active:
+            self._gc_policy.after_cycle()  # no cycles run: collect from here
         if self._watchdog_ticks % DIAGNOSTICS_EVERY == 0:
             self._publish_diagnostics()
 
@@ -275,15 +415,18 @@ class ControllerNode(Node):
                   'skipped_states': self._input.skipped_states, 'late_answers': self._late,
                   'last_rejection': self._last_rejection,
                   'unsafe_outputs': self._unsafe_outputs, 'state_stale': self._stale,
+                  'active': self._active,
                   'phase': job.request.name if job is not None else 'hold',
                   'cycle_p50_us': f'{p50 / 1e3:.1f}', 'cycle_p99_us': f'{p99 / 1e3:.1f}',
                   'cycle_max_us': f'{peak / 1e3:.1f}',
                   'scheduling': self._scheduling,
                   'gc_collections': self._gc_policy.collections,
                   'gc_max_us': f'{self._gc_policy.max_ns / 1e3:.1f}'}
-        level = DiagnosticStatus.WARN if self._stale else DiagnosticStatus.OK
+        level = DiagnosticStatus.WARN if self._stale and self._active else DiagnosticStatus.OK
+        message = ('inactive' if not self._active else
+                   'state stale' if self._stale else 'running')
         status = DiagnosticStatus(level=level, name=f'{NODE_NAME}: control loop',
-                                  message='state stale' if self._stale else 'running',
+                                  message=message,
                                   hardware_id=NODE_NAME,
                                   values=[KeyValue(key=k, value=str(v))
                                           for k, v in values.items()])

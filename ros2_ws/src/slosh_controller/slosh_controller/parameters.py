@@ -146,6 +146,12 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
                   'normally scheduled recorder and tools on a small machine. Without the '
                   'privilege (CAP_SYS_NICE / rtprio limit) the node logs it and runs normally.',
                   minimum=0, maximum=98, read_only=True),
+    ParameterSpec('autostart', bool, False,
+                  'true: configure and activate the node at start, so it commands from the '
+                  'first joint state. false (a managed controller, as in ros2_control): it '
+                  'waits unconfigured for `ros2 lifecycle set /slosh_controller configure`, '
+                  'then `activate` (lifecycle_msgs ChangeState on ~/change_state), and sends '
+                  'nothing until active.', read_only=True),
     ParameterSpec('volume_feedback', str, 'model',
                   "A Pour goal's volume estimate: 'model' (the flow model along the observed "
                   "pendulum) or 'load_cell' (corrected by /slosh_plant_sim/load_cell). Live: "
@@ -198,6 +204,7 @@ class ControllerSettings:
     state_queue_depth: int
     executor: str
     realtime_priority: int
+    autostart: bool
     volume_feedback: str
     load_cell_noise: float
     pour_flow_rate: float

@@ -1,7 +1,8 @@
 """The ``~/pour`` action server of ``/slosh_controller`` and its load cell: ROS glue.
 
 Like ``~/tilt``, every goal is accepted and an invalid one is aborted at once with the reason
-in ``result.message``; nothing moves. Invalid: a volume <= 0, not finite, or not less than
+in ``result.message``; nothing moves. Invalid: a goal while the node is not active (its
+lifecycle state named), a volume <= 0, not finite, or not less than
 the contents; a goal while a Tilt or Pour goal waits or runs; no valid joint state; the tank
 not at rest at the lip (:func:`~slosh_controller.pour_action.design_pour`); with
 ``volume_feedback: load_cell``, no load-cell samples to tare with. A valid goal is designed
@@ -56,10 +57,12 @@ class PourServer:
     def __init__(self, node: Node, supervisor: TiltSupervisor, config: ModelConfig,
                  settings: Callable[[], ControllerSettings], stale: Callable[[], bool],
                  state: StateInput, control_group: CallbackGroup,
-                 use_model: Callable[[ModelConfig], None]) -> None:
+                 use_model: Callable[[ModelConfig], None], inactive: Callable[[], str]
+                 ) -> None:
         self._node, self._supervisor, self.config = node, supervisor, config
         """The model in force: its volume is the contents."""
         self._settings, self._stale, self._state = settings, stale, state
+        self._inactive = inactive
         # After a pour the node's model switches to the volume left (parameters, eta_c(V)).
         supervisor.on_volume = lambda volume: use_model(at_volume(self.config, volume))
         self._control_group = control_group
@@ -74,6 +77,13 @@ class PourServer:
         self._server = ActionServer(node, Pour, '~/pour', execute_callback=self._execute,
                                     cancel_callback=self._on_cancel,
                                     callback_group=ReentrantCallbackGroup())
+
+    def destroy(self) -> None:
+        """Destroy the action server and the load-cell reader (the node's cleanup)."""
+        self._server.destroy()
+        if self._load_cell is not None:
+            self._node.destroy_subscription(self._load_cell)
+            self._load_cell = None
 
     def _subscribe(self) -> None:
         if self._load_cell is None:
@@ -97,6 +107,9 @@ class PourServer:
 
     def _prepare(self, goal: Any) -> PourPhase:
         """Check and design the goal; raises ValueError with the reason."""
+        refusal = self._inactive()
+        if refusal:
+            raise ValueError(refusal)
         settings = self._settings()
         request = resolve_pour_request(goal.volume, goal.flow_rate, goal.timeout,
                                        contents=contents(self.config),

@@ -1,7 +1,8 @@
 """The ``~/tilt`` action server of ``/slosh_controller``: ROS glue around the supervisor.
 
-Every goal is accepted; the execute callback checks it
-(:func:`~slosh_controller.tilt_action.resolve_request`) and aborts an invalid one at once
+Every goal is accepted; the execute callback checks it (a goal while the node is not active
+is refused with its lifecycle state named;
+:func:`~slosh_controller.tilt_action.resolve_request`) and aborts an invalid one at once
 with the reason in ``result.message`` (a rejected goal could not tell the client why), so
 an invalid goal leaves a running one alone. A valid goal becomes a
 :class:`~slosh_controller.supervisor.Job`; the execute coroutine awaits the future that the
@@ -40,15 +41,19 @@ class TiltServer:
     """The Tilt action server of ``node``, feeding ``supervisor``."""
 
     def __init__(self, node: Node, supervisor: TiltSupervisor, config: ModelConfig,
-                 settings: Callable[[], ControllerSettings], stale: Callable[[], bool]
-                 ) -> None:
+                 settings: Callable[[], ControllerSettings], stale: Callable[[], bool],
+                 inactive: Callable[[], str]) -> None:
         self._node, self._supervisor, self.config = node, supervisor, config
         """The description in force: goal defaults (-eta_c, the grasp path) come from it."""
-        self._settings, self._stale = settings, stale
+        self._settings, self._stale, self._inactive = settings, stale, inactive
         self._goal_count = 0
         self._server = ActionServer(node, Tilt, '~/tilt', execute_callback=self._execute,
                                     cancel_callback=self._on_cancel,
                                     callback_group=ReentrantCallbackGroup())
+
+    def destroy(self) -> None:
+        """Destroy the action server (the node's cleanup)."""
+        self._server.destroy()
 
     def _on_cancel(self, goal_handle: Any) -> CancelResponse:
         """Accept; the control side ends the goal and holds the pose at its next cycle."""
@@ -60,6 +65,11 @@ class TiltServer:
         goal = goal_handle.request
         self._goal_count += 1
         label = f'goal {self._goal_count}'
+        refusal = self._inactive()
+        if refusal:
+            self._node.get_logger().warn(f'{label} refused: {refusal}')
+            goal_handle.abort()
+            return _result(no_phase_outcome(refusal))
         try:
             settings = self._settings()
             request = resolve_request(goal.direction, goal.target_angle, goal.grasp_start,

@@ -20,6 +20,8 @@ from slosh_model.description import at_liquid_level, load_description
 from slosh_msgs.action import Tilt
 from slosh_msgs.msg import LiquidState
 from slosh_msgs.srv import ResetPlant
+from slosh_testing.lifecycle import activate_node
+from slosh_testing.ros_session import Watchdog
 
 pytestmark = pytest.mark.ros
 
@@ -67,6 +69,9 @@ def test_level_between_goals_refused_during_one_and_forward_target(launch, ros_n
     controller = launch('slosh-controller', name='controller',
                         ros_args=['-p', f'model_file:={SYSTEM}', *FAST])
     client = Client(ros_node('model_test'))
+    activate_node(client.node, 'slosh_controller', 60.0,
+                  spin_once=lambda: client.executor.spin_once(timeout_sec=0.01),
+                  check=Watchdog({'slosh_controller': controller}).check)
     spin_until(client.executor, lambda: not controller.running() or (
         client.tilt.server_is_ready() and client.reset.service_is_ready()
         and all(p.services_are_ready() for p in client.parameters.values())

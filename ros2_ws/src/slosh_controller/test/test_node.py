@@ -32,7 +32,9 @@ from slosh_msgs.action import Tilt
 from slosh_msgs.msg import ControllerStatus, LiquidState
 from slosh_plant_sim.plant import PlantSimulator
 from slosh_testing.by_stamp import SerializedByStamp
+from slosh_testing.lifecycle import activate_node
 from slosh_testing.processes import thread_scheduling
+from slosh_testing.ros_session import Watchdog
 
 pytestmark = pytest.mark.ros
 
@@ -97,6 +99,10 @@ class Harness:
         spin_for(self.executor, seconds)
 
     def wait_controller(self, controller: Any, timeout: float = 30.0) -> None:
+        """Configure and activate the controller, then wait for its servers and a status."""
+        activate_node(self.node, 'slosh_controller', timeout,
+                      spin_once=lambda: self.executor.spin_once(timeout_sec=0.01),
+                      check=Watchdog({'slosh_controller': controller}).check)
         self.spin_until(lambda: not controller.running() or (
             self.tilt.server_is_ready() and self.parameters.wait_for_services(0.0)
             and self.status), timeout, 'the controller to come up')
@@ -316,7 +322,8 @@ def answered_run(launch: Callable[..., Any], h: Harness, name: str) -> list[tupl
     (matching is not symmetric), and a copy it did take is refused by the stamp rule, with
     no command. Returns (position, velocity, command) per step.
     """
-    controller = launch('slosh-controller', name=name, ros_args=['-p', 'state_timeout:=30.0'])
+    controller = launch('slosh-controller', name=name,
+                        ros_args=['-p', 'state_timeout:=30.0', '-p', 'autostart:=true'])
     commands: list[tuple[float, ...]] = []
     reader = h.node.create_subscription(Float64MultiArray, '/effort_controller/commands',
                                         lambda m: commands.append(tuple(m.data)), h.reliable)

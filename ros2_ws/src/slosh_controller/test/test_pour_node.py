@@ -28,6 +28,8 @@ from slosh_model.parameters import load_config
 from slosh_msgs.action import Pour, Tilt
 from slosh_msgs.msg import ControllerStatus, LiquidState
 from slosh_testing.by_stamp import SerializedByStamp
+from slosh_testing.lifecycle import activate_node
+from slosh_testing.ros_session import Watchdog
 
 pytestmark = pytest.mark.ros
 
@@ -62,6 +64,12 @@ class PourHarness:
     def spin_until(self, predicate: Callable[[], Any], timeout: float, what: str) -> Any:
         return spin_until(self.executor, predicate, timeout, what)
 
+    def activate(self, controller: Any) -> None:
+        """Configure and activate the managed controller (it commands nothing before)."""
+        activate_node(self.node, 'slosh_controller', 60.0,
+                      spin_once=lambda: self.executor.spin_once(timeout_sec=0.01),
+                      check=Watchdog({'slosh_controller': controller}).check)
+
     def send(self, client: ActionClient, goal: Any, feedback: list | None = None) -> Any:
         handle = send_goal(self.executor, client, goal, feedback)
         assert handle.accepted
@@ -79,6 +87,7 @@ def harness(ros_node: Callable[..., Any]) -> PourHarness:
 def test_bad_pour_goals_are_refused_and_nothing_moves(launch, harness):
     plant = launch('slosh-plant-sim', name='plant', ros_args=LOCKSTEP)
     controller = launch('slosh-controller', name='controller', ros_args=FAST)
+    harness.activate(controller)
     harness.spin_until(lambda: not controller.running() or (
         harness.pour.server_is_ready() and harness.tilt.server_is_ready()
         and len(harness.joint_states) > 50), 30.0, 'the controller and plant states')
@@ -136,6 +145,7 @@ def test_a_pour_goal_pours_against_the_plant(launch, harness, feedback):
     plant = launch('slosh-plant-sim', name='plant', ros_args=plant_args)
     controller = launch('slosh-controller', name='controller',
                         ros_args=FAST + SHAPED + ['-p', f'volume_feedback:={feedback}'])
+    harness.activate(controller)
     liquid: list[LiquidState] = []
     harness.node.create_subscription(LiquidState, '/slosh_plant_sim/liquid_state',
                                      liquid.append,
