@@ -340,9 +340,10 @@ class Pour:
     def connect(self) -> None:
         """Create the ROS session and wait until every node is reachable."""
         from slosh_analysis.recorder import Recorder
-        from slosh_bringup.scenario import PourClients
+        from slosh_bringup.scenario import CONTROLLER, PourClients
+        from slosh_testing.lifecycle import LifecycleClient
         from slosh_testing.readiness import Requirement, wait_until_ready
-        from slosh_testing.ros_session import RosSession
+        from slosh_testing.ros_session import RosSession, Watchdog
 
         self.session = RosSession(self.domain_id, executor=self.args.executor)
         node = self.session.node
@@ -356,29 +357,40 @@ class Pour:
 
         plant_topics = ['/joint_states', '/slosh_plant_sim/liquid_state'] + (
             ['/clock'] if lockstep else [])
+        lifecycle = LifecycleClient(node, CONTROLLER, check=Watchdog(self.processes).check)
+        self.session.on_close.append(lifecycle.destroy)
         requirements = [
             Requirement('slosh_plant_sim', 'service /slosh_plant_sim/reset',
                         self.clients.reset.service_is_ready),
             *(Requirement('slosh_plant_sim', f'topic {t}', publishes(t)) for t in plant_topics),
-            Requirement('slosh_controller', 'action /slosh_controller/tilt',
-                        self.clients.tilt.server_is_ready),
-            Requirement('slosh_controller', 'parameter services of /slosh_controller',
+            Requirement('slosh_controller', f'lifecycle services of {CONTROLLER}',
+                        lifecycle.services_are_ready),
+            Requirement('slosh_controller', f'parameter services of {CONTROLLER}',
                         self.clients.controller_parameters.services_are_ready),
-            *(Requirement('slosh_controller', f'topic {t}', publishes(t))
-              for t in ('/slosh_controller/status', '/effort_controller/commands')),
             Requirement('slosh_tuner', 'service /slosh_tuner/tune_pid',
                         self.clients.tune.service_is_ready),
         ]
+        # What the controller offers once configured and active.
+        managed = [
+            Requirement('slosh_controller', f'action {CONTROLLER}/tilt',
+                        self.clients.tilt.server_is_ready),
+            *(Requirement('slosh_controller', f'topic {t}', publishes(t))
+              for t in (f'{CONTROLLER}/status', '/effort_controller/commands')),
+        ]
         if self.volume is not None:
-            requirements.append(Requirement('slosh_controller', 'action /slosh_controller/pour',
-                                            self.clients.pour.server_is_ready))
+            managed.append(Requirement('slosh_controller', f'action {CONTROLLER}/pour',
+                                       self.clients.pour.server_is_ready))
 
         def ready(requirement: Any, elapsed: float) -> None:
-            if requirement.what.startswith(('service', 'action')):
+            if requirement.what.startswith(('service', 'action', 'lifecycle')):
                 step_line(f'{requirement.node}: {requirement.what} ready after {elapsed:.1f} s')
 
         timeout = self.args.startup_timeout
         wait_until_ready(self.session, requirements, self.processes, timeout, ready)
+        # A managed controller sends nothing until active: configure and activate it.
+        lifecycle.activate(timeout)
+        step_line(f'{CONTROLLER} configured and activated (lifecycle_msgs ChangeState)')
+        wait_until_ready(self.session, managed, self.processes, timeout, ready)
         if self.args.live:
             self.start_live()
         self.recorder.subscribe()

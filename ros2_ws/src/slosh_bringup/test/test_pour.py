@@ -261,6 +261,12 @@ def _check_run(out: Path, code: int, log: str, tuned: bool, eta_c: float = 0.404
         _check_animation(out, summary, span)
     for node in ('slosh_plant_sim', 'slosh_controller', 'slosh_tuner'):
         assert (out / 'logs' / f'{node}.log').is_file(), node
+    # The controller started unconfigured, and the pour configured and activated it (#27).
+    controller_log = (out / 'logs' / 'slosh_controller.log').read_text()
+    steps = ['unconfigured: ros2 lifecycle set', 'configured (inactive)', 'active: commanding']
+    assert all(step in controller_log for step in steps), controller_log[-3000:]
+    assert sorted(steps, key=controller_log.index) == steps, controller_log[-3000:]
+    assert '/slosh_controller configured and activated' in log
     assert 'verdict' in log and 'PASS' in log
     assert bool(re.search(r'^pour error [+-]\d+\.\d+ %', log, re.MULTILINE)) == outpour
     assert not _port_files_of(_domain(log)), 'Fast DDS port files of the run remain'
