@@ -59,6 +59,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from lifecycle_msgs.srv import ChangeState
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
@@ -118,6 +119,7 @@ class ControllerNode(LifecycleNode):
         # The lifecycle services in the control group: no transition beside a cycle.
         self._control = MutuallyExclusiveCallbackGroup()
         LifecycleNodeMixin.__init__(self, callback_group=self._control)
+        self._refuse_unavailable_transitions()
         self._gc_policy = GcPolicy.manual(GC_PERIOD) if gc_policy is None else gc_policy
         self._configured = self._active = False
         self._supervisor: TiltSupervisor | None = None
@@ -197,6 +199,28 @@ class ControllerNode(LifecycleNode):
         self._stop_commanding('in error')
         self._release()
         return Return.SUCCESS
+
+    def _refuse_unavailable_transitions(self) -> None:
+        """Answer a ChangeState by id that the state does not offer with success false.
+
+        rclpy's handler raises on such a request (a transition id without a label), and the
+        exception would end the process; by label it already refuses.
+        """
+        service = self._service_change_state
+        handle = service.callback
+
+        def change_state(request: ChangeState.Request,
+                         response: ChangeState.Response) -> ChangeState.Response:
+            offered = {transition[0] for transition in
+                       self._state_machine.available_transitions}
+            if not request.transition.label and request.transition.id not in offered:
+                self.get_logger().warn(f'refused transition id {request.transition.id}: not '
+                                       f'offered in this state (offered: {sorted(offered)})')
+                response.success = False
+                return response
+            return handle(request, response)
+
+        service.callback = change_state
 
     def _lifecycle_refusal(self) -> str:
         """'' while active, else why a goal is refused (the state named)."""

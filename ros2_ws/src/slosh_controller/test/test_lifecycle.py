@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 import pytest
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState
 from rclpy.action import ActionClient
 from rclpy.experimental import EventsExecutor
 from rclpy.parameter import Parameter
@@ -85,6 +87,7 @@ class Rig:
         self.tilt = ActionClient(node, Tilt, '/slosh_controller/tilt')
         self.parameters = AsyncParameterClient(node, '/slosh_controller')
         self.reset = node.create_client(ResetPlant, '/slosh_plant_sim/reset')
+        self.change_state = node.create_client(ChangeState, '/slosh_controller/change_state')
 
     def spin_once(self) -> None:
         self.executor.spin_once(timeout_sec=0.01)
@@ -106,6 +109,21 @@ class Rig:
         values = self.call(self.parameters.get_parameters(['gains.p', 'gains.i', 'gains.d']),
                            'get_parameters').values
         assert [v.double_value for v in values] == [p, i, d]
+
+    def refused_by_id(self, transition: int) -> bool:
+        """Request a transition by id alone, as a raw client may; True if it was refused.
+
+        Sent again until answered (a refusal changes nothing, and an answer to a client the
+        server has not matched yet is lost).
+        """
+        request = ChangeState.Request(transition=Transition(id=transition))
+        for _ in range(10):
+            future = self.change_state.call_async(request)
+            answer = spin_until_or_none(self.executor, future.done, 5.0)
+            if answer:
+                return not future.result().success
+            self.change_state.remove_pending_request(future)
+        raise AssertionError('change_state never answered')
 
     def rest_at(self, pose: tuple[float, float, float]) -> None:
         """Reset the plant to ``pose`` at rest, and wait for its state here."""
@@ -141,6 +159,11 @@ def test_every_transition_commands_only_while_active_and_starts_bumpless(rig):
     lifecycle, commands = rig.lifecycle, rig.commands
     # Unconfigured: no Tilt server, no command, gains still settable (the tuner's way).
     assert lifecycle.state(30.0) == 'unconfigured'
+    # A transition this state does not offer, by id alone (rclpy's own handler raises on it):
+    # refused, and the node lives on, unconfigured.
+    assert rig.refused_by_id(Transition.TRANSITION_ACTIVATE)
+    assert rig.refused_by_id(99)
+    assert lifecycle.state(30.0) == 'unconfigured' and rig.controller.running()
     rig.set_gains(2.0, 0.5, 2.5)
     rig.rest_at(POSE_FIRST)
     rig.states_arrive(3, 'plant states while unconfigured')
