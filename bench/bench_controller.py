@@ -90,7 +90,8 @@ def _compute(cycles: int, results: dict) -> None:
                 samples[k - 200] = time.perf_counter_ns() - begin
         print(f'ControlCycle call, {label}: {_show(samples / 1e3)} ({cycles} calls)')
 
-    rclpy.init(args=['--ros-args', '-r', '__node:=bench_controller_compute'])
+    rclpy.init(args=['--ros-args', '-r', '__node:=bench_controller_compute',
+                     '-p', 'autostart:=true'])
     try:
         node = ControllerNode()
         default = node._settings.status_decimation
@@ -301,8 +302,11 @@ def _plant_params(args: argparse.Namespace) -> list[str]:
 
 
 def _controller_params(args: argparse.Namespace) -> list[str]:
-    """``-p`` arguments of the controller (``--executor``, ``--controller-param``, ...)."""
-    params = [f'executor:={args.executor}', *args.controller_param]
+    """``-p`` arguments of the controller (``--executor``, ``--controller-param``, ...).
+
+    ``autostart``: the controller commands from its first state, as a bench needs.
+    """
+    params = ['autostart:=true', f'executor:={args.executor}', *args.controller_param]
     if args.status_decimation is not None:
         params.append(f'status_decimation:={args.status_decimation}')
     return [a for p in params for a in ('-p', p)]

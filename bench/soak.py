@@ -198,7 +198,8 @@ def run(args: argparse.Namespace) -> dict:
         plant_params = ['clock_mode:=realtime', f'rate:={args.rate}', *args.plant_param]
         plant = group.start([shutil.which('slosh-plant-sim'), '--ros-args',
                              *[a for p in plant_params for a in ('-p', p)]], name='plant')
-        controller = group.start([shutil.which('slosh-controller')], name='controller')
+        controller = group.start([shutil.which('slosh-controller'), '--ros-args', '-p',
+                                  'autostart:=true'], name='controller')
         processes = {'plant': plant, 'controller': controller}
         observer = Observer(args.duration, args.hold)
         observer.spin_until(lambda: observer.tilt.server_is_ready()

@@ -213,7 +213,8 @@ def shared_controller(module_launch: Callable[..., Any]) -> Any:
     its state_timeout; each reads what it compares with from the node.
     """
     return module_launch('slosh-controller', name='controller',
-                         ros_args=['-p', f'state_timeout:={STATE_TIMEOUT}', '-p',
+                         ros_args=['-p', 'autostart:=true',
+                                   '-p', f'state_timeout:={STATE_TIMEOUT}', '-p',
                                    'state_queue_depth:=100'])
 
 

@@ -56,7 +56,9 @@ FAST_LOCKSTEP_TIMEOUT = 0.001  # s (wall): braked plant time passes at about 1 k
 SLOW_LOCKSTEP_TIMEOUT = 0.5  # s (wall): the default, every step answers a command
 # Fast settle (|e_t| <= 0.05 rad for 0.1 s); lockstep pauses on a loaded machine can exceed
 # the default state_timeout, so the controller is patient unless a test needs it otherwise.
-CONTROLLER = ['-p', 'settle_tolerance:=0.05', '-p', 'settle_dwell:=0.1',
+# autostart: the controller commands from its first state (no lifecycle calls here).
+AUTOSTART = ['-p', 'autostart:=true']
+CONTROLLER = [*AUTOSTART, '-p', 'settle_tolerance:=0.05', '-p', 'settle_dwell:=0.1',
               '-p', 'state_timeout:=1.0', '-p', 'status_decimation:=10']
 STARTUP = 60.0  # s (wall): start-up to discovery on a loaded 2-core machine
 GOAL_RESPONSE_WAIT = 10.0  # s (wall): for one goal's answer before it is sent again
@@ -464,7 +466,7 @@ WARM_UP_EVALUATIONS = 100
 
 
 def test_tuner_killed_mid_request_client_fails_clearly_and_gains_unchanged(start, rig):
-    controller = start('slosh-controller', name='controller')
+    controller = start('slosh-controller', name='controller', ros_args=AUTOSTART)
     tuner = start('slosh-tuner', name='tuner')
     rig.wait_controller(controller)
     names = list(PAPER_GAINS)
@@ -515,7 +517,7 @@ def test_tuner_killed_mid_request_client_fails_clearly_and_gains_unchanged(start
 # The controller reads and writes private topics here, so the plant stays at its first state
 # (a lockstep plant republishes it until a command comes) and the two are checked apart.
 PRIVATE_STATES = '/restart_test/joint_states'
-ISOLATED_CONTROLLER = ['-r', f'/joint_states:={PRIVATE_STATES}',
+ISOLATED_CONTROLLER = [*AUTOSTART, '-r', f'/joint_states:={PRIVATE_STATES}',
                        '-r', '/effort_controller/commands:=/restart_test/commands']
 LEASE_WAIT = 25.0  # s: Fast DDS's default participant lease (20 s), with margin
 PLANT_COUNTERS = ('steps', 'accepted_commands', 'rejected_commands', 'brake_engagements',

@@ -80,7 +80,8 @@ def test_plant_and_controller_in_other_domains_neither_see_nor_command(launch, r
         plant = launch('slosh-plant-sim', name='plant', env={'ROS_DOMAIN_ID': str(domain_a)},
                        ros_args=['-p', 'clock_mode:=lockstep'])
         controller = launch('slosh-controller', name='controller',
-                            env={'ROS_DOMAIN_ID': str(domain_b)})
+                            env={'ROS_DOMAIN_ID': str(domain_b)},
+                            ros_args=['-p', 'autostart:=true'])
         a = Side(ros_node('isolation_a', domain_id=domain_a))
         b = Side(ros_node('isolation_b', domain_id=domain_b))
         sides = [a, b]
