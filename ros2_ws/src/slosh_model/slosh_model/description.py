@@ -43,13 +43,26 @@ from slosh_model.parameters import (
     pendulum_length,
     system_file_path,
 )
+from slosh_model.tank_reference import pendulum_mode
+from slosh_model.torque_limits import (
+    TORQUE_SAFETY_FACTOR,
+    NominalTankLoop,
+    limits_within_motors,
+    motor_factors,
+    torque_need,
+)
 from slosh_model.trajectories import SECTION_III_TUNING
 
 DEFAULT_DISCHARGE_COEFFICIENT = 0.6
 """C_d of docs/OUTPOURING.md when ``table1.discharge_coefficient`` is left out."""
 
-TORQUE_SAFETY_FACTOR = 2.0
-"""s of the gravity-load rule (docs/DYNAMICS.md, "Torque limits from the gravity load")."""
+MAX_IMAG_MARGIN = 1.00686
+"""i_m over the liquid's first mode sqrt(g / l_p) when ``design.max_imag`` is left out: Table
+I's 15 rad/s over its sqrt(9.81 / 0.0442) = 14.898 rad/s."""
+
+MOTOR_LIMIT_ROUNDING = 1e-12
+"""Relative excess of ``u_p,i + u_p,3`` over a motor limit that is rounding, not a refusal (a
+box that fills a motor exactly sums to it only up to rounding)."""
 
 PATH_START_TOLERANCE = 1e-6
 """m: how far Section IV's initial arm pose may put the grasp point from the path's start."""
@@ -59,8 +72,10 @@ DERIVATIONS = {
     'table1.l_p': 'eq. (2): l_p = g / (4 pi^2 f_s^2) = R / (pi tanh(pi h_s / R))',
     'table1.discharge_coefficient': f'default C_d = {DEFAULT_DISCHARGE_COEFFICIENT}',
     'design.critical_angle': 'eq. (7): eta_c = atan(2 (h_t - h_s) / R)',
-    'design.torque_limits': (f'gravity-load rule: u_p,i = {TORQUE_SAFETY_FACTOR:g} g '
-                             'sum_(j>=i) w_j (docs/DYNAMICS.md)'),
+    'design.torque_limits': (f'motion rule: u_p = {TORQUE_SAFETY_FACTOR:g} x the peak |u| of '
+                             "eq. (3) along the description's tilts, within the motors "
+                             '(docs/DYNAMICS.md)'),
+    'design.max_imag': f'i_m = {MAX_IMAG_MARGIN} sqrt(g / l_p), just above the liquid\'s mode',
     'design.motor_limits': 'the motors the u limits need: (u_p,1 + u_p,3, u_p,2 + u_p,3, u_p,3)',
     'initial_values.tuning.arm_start': "default: Section III's (pi/4, -pi/5)",
     'initial_values.tuning.arm_end': "default: Section III's (pi/2, 0)",
@@ -69,7 +84,7 @@ DERIVATIONS = {
 
 _TABLE1_POSITIVE = ('m1', 'm2', 'l1', 'l2', 'I1', 'I2', 'm_t', 'R', 'h_t', 'h_s', 'g',
                     'tank_depth', 'liquid_density', 'm_p', 'l_p', 'discharge_coefficient')
-_TABLE1_NON_NEGATIVE = ('lc1', 'lc2', 'l_t', 'l_ct', 'I_t', 'c')
+_TABLE1_NON_NEGATIVE = ('lc1', 'lc2', 'l_t', 'I_t', 'c')
 _TABLE1_KEYS = ('m1', 'm2', 'l1', 'l2', 'I1', 'I2', 'lc1', 'lc2', 'm_t', 'l_t', 'l_ct', 'I_t',
                 'R', 'h_t', 'h_s', 'm_p', 'l_p', 'c', 'g', 'tank_depth', 'liquid_density',
                 'discharge_coefficient')
@@ -178,16 +193,21 @@ def resolve_description(raw: Any, source: str = '<mapping>') -> Description:
     derived: list[str] = []
     system = _resolve_system(_mapping(document['table1'], 'table1',
                                       allowed=_TABLE1_KEYS), derived)
-    design = _resolve_design(_mapping(document['design'], 'design', allowed=_DESIGN_KEYS,
-                                      required=('k1', 'k2', 'max_imag', 'paper_gains')),
-                             system, derived)
+    design_table = _mapping(document['design'], 'design', allowed=_DESIGN_KEYS,
+                            required=('k1', 'k2', 'paper_gains'))
+    controller = _resolve_controller_design(design_table, system, derived)
     initial_values = _resolve_initial_values(document['initial_values'], derived)
     grasp_path = _resolve_grasp_path(document['grasp_path'])
     joint_map = (_resolve_joint_map(document['joint_map']) if 'joint_map' in document
                  else JointMap())
-    config = ModelConfig(system=system, design=design, initial_values=initial_values,
-                         grasp_path=grasp_path, joint_map=joint_map)
-    check_grasp_path(config)
+    check_grasp_path(system, grasp_path, initial_values)
+    limits, motors = _resolve_limits(design_table, system, controller, grasp_path,
+                                     initial_values, joint_map, derived)
+    config = ModelConfig(system=system,
+                         design=DesignConstants(torque_limits=limits, motor_limits=motors,
+                                                **controller),
+                         initial_values=initial_values, grasp_path=grasp_path,
+                         joint_map=joint_map)
     return Description(config=config, derived=tuple(derived), source=source)
 
 
@@ -204,6 +224,13 @@ def _resolve_system(table: Mapping[str, Any], derived: list[str]) -> PouringSyst
     for key in _TABLE1_NON_NEGATIVE:
         if values[key] < 0.0:
             raise DescriptionError(f'table1.{key}', f'must be >= 0, got {values[key]!r}')
+    tank_inertia = values['I_t'] + values['m_t'] * (values['l_t'] + values['l_ct']) ** 2
+    if tank_inertia <= 0.0:
+        raise DescriptionError(
+            'table1.l_ct', 'the tank has no moment of inertia about its centre of rotation, '
+            'I_t + m_t (l_t + l_ct)^2 = 0 (I_t = 0 and l_t + l_ct = 0): D of eq. (1) would be '
+            'singular. l_ct itself may be negative (the dynamics use only l_t + l_ct, the '
+            "tank's centre of mass below the joint, of either sign)")
     if values['h_s'] >= values['h_t']:
         raise DescriptionError('table1.h_s', f"the liquid level {values['h_s']!r} m must lie "
                                f"below the tank height h_t = {values['h_t']!r} m")
@@ -223,9 +250,15 @@ def _resolve_system(table: Mapping[str, Any], derived: list[str]) -> PouringSyst
     return PouringSystem(**values)
 
 
-def _resolve_design(design: Mapping[str, Any], system: PouringSystem,
-                    derived: list[str]) -> DesignConstants:
-    gains = {key: _number(design, key, 'design') for key in ('k1', 'k2', 'max_imag')}
+def _resolve_controller_design(design: Mapping[str, Any], system: PouringSystem,
+                               derived: list[str]) -> dict[str, Any]:
+    """eta_c, k1, k2, i_m and the paper's gains: every design value but the limits."""
+    gains = {key: _number(design, key, 'design') for key in ('k1', 'k2')}
+    if 'max_imag' in design:
+        gains['max_imag'] = _number(design, 'max_imag', 'design')
+    else:
+        gains['max_imag'] = derived_max_imag(system)
+        derived.append('design.max_imag')
     for key, value in gains.items():
         if value <= 0.0:
             raise DescriptionError(f'design.{key}', f'must be > 0, got {value!r}')
@@ -240,24 +273,95 @@ def _resolve_design(design: Mapping[str, Any], system: PouringSystem,
     else:
         eta_c = critical_angle(system.h_t, system.h_s, system.R)
         derived.append('design.critical_angle')
+    return {'critical_angle': eta_c, 'paper_gains': paper_gains, **gains}
+
+
+def derived_max_imag(system: PouringSystem) -> float:
+    """i_m = MAX_IMAG_MARGIN * omega, omega = sqrt(g / l_p) the liquid's first mode, rad/s.
+
+    The mode is the linear pendulum's (:func:`slosh_model.tank_reference.pendulum_mode`);
+    the margin is Table I's, 15 rad/s over its 14.90 rad/s.
+    """
+    frequency, _ = pendulum_mode(system, 0.0)
+    return MAX_IMAG_MARGIN * frequency
+
+
+def _resolve_limits(design: Mapping[str, Any], system: PouringSystem,
+                    controller: Mapping[str, Any], grasp_path: GraspPath,
+                    initial_values: InitialValues, joint_map: JointMap,
+                    derived: list[str]) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """Return the u limits and the motor limits: given, or by the motion rule (DYNAMICS.md)."""
+    motors = None
+    if 'motor_limits' in design:
+        motors = _vector(design, 'motor_limits', 'design', 3)
+        if min(motors) <= 0.0:
+            raise DescriptionError('design.motor_limits', f'must be > 0, got {list(motors)}')
     if 'torque_limits' in design:
         limits = _vector(design, 'torque_limits', 'design', 3)
         if min(limits) <= 0.0:
             raise DescriptionError('design.torque_limits', f'must be > 0, got {list(limits)}')
     else:
-        limits = gravity_load_torque_limits(system)
+        limits = motion_rule_limits(system, controller, grasp_path, initial_values, joint_map,
+                                    motors)
         derived.append('design.torque_limits')
-    needed = tuple(float(value) for value in motor_torques(np.asarray(limits)))
-    if 'motor_limits' in design:
-        motors = _vector(design, 'motor_limits', 'design', 3)
-        if min(motors) <= 0.0:
-            raise DescriptionError('design.motor_limits', f'must be > 0, got {list(motors)}')
-        check_motor_limits(limits, motors)
-    else:
-        motors = needed
+    if motors is None:
         derived.append('design.motor_limits')
-    return DesignConstants(critical_angle=eta_c, torque_limits=limits, motor_limits=motors,
-                           paper_gains=paper_gains, **gains)
+        return limits, _tuple(motor_torques(np.asarray(limits)))
+    check_motor_limits(limits, motors)
+    return limits, motors
+
+
+def motion_rule_limits(system: PouringSystem, controller: Mapping[str, Any],
+                       grasp_path: GraspPath, initial_values: InitialValues,
+                       joint_map: JointMap, motors: Sequence[float] | None
+                       ) -> tuple[float, float, float]:
+    """u_p of the motion rule (docs/DYNAMICS.md): ``s n``, or the box of n within the motors.
+
+    ``controller`` holds ``k1``, ``k2``, ``paper_gains`` and ``critical_angle``.
+
+    Raises
+    ------
+    DescriptionError
+        Paper gains whose tank loop is unstable, or a need beyond the motors (naming the
+        joint).
+    """
+    need = _torque_need(system, controller, grasp_path, initial_values)
+    return _tuple(TORQUE_SAFETY_FACTOR * need if motors is None
+                  else _limits_within(need, motors, joint_map))
+
+
+def _torque_need(system: PouringSystem, controller: Mapping[str, Any], grasp_path: GraspPath,
+                 initial_values: InitialValues) -> np.ndarray:
+    """Return the need of the motion rule; refuse paper gains whose tank loop is unstable."""
+    loop = NominalTankLoop(controller['k1'], controller['k2'], controller['paper_gains'])
+    if not loop.stable:
+        raise DescriptionError(
+            'design.paper_gains', f'the tank loop of eqs. (3)-(4) with k1 = {loop.k1:g}, '
+            f'k2 = {loop.k2:g} and (f1, f2, f3) = {list(loop.gains)} is unstable '
+            '((k1 + k2 f2)(1 + f1) <= f3), so the nominal tilts that derive '
+            'design.torque_limits diverge: give design.torque_limits or stable gains')
+    return torque_need(system, loop, controller['critical_angle'], grasp_path, initial_values)
+
+
+def _limits_within(need: np.ndarray, motors: Sequence[float],
+                   joint_map: JointMap) -> np.ndarray:
+    """limits_within_motors, refusing a need that no u box within the motors covers."""
+    factors = motor_factors(need, np.asarray(motors))
+    joint = int(np.argmin(factors))
+    if factors[joint] < 1.0:
+        needed = motor_torques(need)[joint]
+        sum_text = 'u3' if joint == 2 else f'u{joint + 1} + u3'
+        raise DescriptionError(
+            'design.motor_limits', f'joint {joint + 1} ({joint_map.names[joint]}) needs '
+            f'{needed:.6g} N m (tau{joint + 1} = {sum_text} at the peaks |u| = '
+            f"[{', '.join(f'{value:.6g}' for value in need)}] N m of eq. (3) along the "
+            f"description's motions), more than its motor limit "
+            f'design.motor_limits[{joint}] = {motors[joint]:.6g} N m')
+    return limits_within_motors(need, np.asarray(motors))
+
+
+def _tuple(values: np.ndarray) -> tuple[float, ...]:
+    return tuple(float(value) for value in values)
 
 
 def check_motor_limits(torque_limits: Sequence[float], motor_limits: Sequence[float]) -> None:
@@ -268,7 +372,7 @@ def check_motor_limits(torque_limits: Sequence[float], motor_limits: Sequence[fl
     """
     needed = motor_torques(np.asarray(torque_limits, dtype=float))
     for joint, (need, motor) in enumerate(zip(needed, motor_limits), start=1):
-        if need > motor:
+        if need > motor * (1.0 + MOTOR_LIMIT_ROUNDING):
             raise DescriptionError(
                 'design.torque_limits', f'joint {joint} would need {need:.6g} N m '
                 f'(tau = (u1 + u3, u2 + u3, u3) at the u limits {list(torque_limits)}), more '
@@ -333,7 +437,8 @@ def _resolve_grasp_path(raw: Any) -> GraspPath:
                      end=_vector(path, 'end', 'grasp_path', 2), duration=duration)
 
 
-def check_grasp_path(config: ModelConfig) -> None:
+def check_grasp_path(system: PouringSystem, path: GraspPath,
+                     initial_values: InitialValues) -> None:
     """Check that the arm reaches the whole grasp path and that Section IV starts on it.
 
     The straight segment must stay strictly inside the annulus ``|l1 - l2| < r < l1 + l2``
@@ -341,7 +446,6 @@ def check_grasp_path(config: ModelConfig) -> None:
     put the grasp point on the path's start, on the elbow branch ``q2 < 0`` that
     :func:`slosh_model.kinematics.inverse_kinematics` follows.
     """
-    system, path = config.system, config.grasp_path
     start, end = np.asarray(path.start), np.asarray(path.end)
     inner, outer = abs(system.l1 - system.l2), system.l1 + system.l2
     farthest = max(np.hypot(*start), np.hypot(*end))
@@ -351,7 +455,7 @@ def check_grasp_path(config: ModelConfig) -> None:
             'grasp_path', f'unreachable: the line {list(path.start)} -> {list(path.end)} '
             f'passes {nearest:.4g} to {farthest:.4g} m from the base, but the arm '
             f'(l1 = {system.l1:g}, l2 = {system.l2:g}) reaches only ({inner:g}, {outer:g}) m')
-    q1, q2 = config.initial_values.section_iv_q[:2]
+    q1, q2 = initial_values.section_iv_q[:2]
     point = np.array([system.l1 * math.cos(q1) + system.l2 * math.cos(q1 + q2),
                       system.l1 * math.sin(q1) + system.l2 * math.sin(q1 + q2)])
     gap = float(np.hypot(*(point - start)))
@@ -379,22 +483,6 @@ def liquid_mass(density: float, wall_distance: float, depth: float, level: float
     2.744
     """
     return density * wall_distance * depth * level
-
-
-def gravity_load_torque_limits(system: PouringSystem,
-                               safety_factor: float = TORQUE_SAFETY_FACTOR
-                               ) -> tuple[float, float, float]:
-    """u_p of the gravity-load rule: ``u_p,i = s g sum_(j>=i) w_j`` (docs/DYNAMICS.md).
-
-    ``g w_j`` is the gravity moment of segment j of the closed form (link 1, link 2, tank
-    axis, pendulum; :func:`slosh_model.dynamics.chain_coefficients`). The sum is the largest
-    static load on joint i: every segment beyond it horizontal, the liquid held rigid in the
-    tank. ``s`` covers the dynamic part of the load.
-    """
-    from slosh_model.dynamics import chain_coefficients
-    moments = chain_coefficients(system).gravity_torques
-    beyond = np.cumsum(moments[::-1])[::-1]
-    return tuple(float(safety_factor * value) for value in beyond[:3])
 
 
 def at_liquid_level(config: ModelConfig, liquid_level: float) -> ModelConfig:
@@ -505,9 +593,16 @@ def show(description: Description) -> str:
         'table1.m_p': ('rho R W h_s', liquid_mass(system.liquid_density, system.R,
                                                   system.tank_depth, system.h_s)),
         'design.critical_angle': ('eq. (7)', critical_angle(system.h_t, system.h_s, system.R)),
-        'design.torque_limits': ('the gravity-load rule',
-                                 list(gravity_load_torque_limits(system))),
+        'design.max_imag': ('sqrt(g / l_p) x the margin', derived_max_imag(system)),
     }
+    design = config.design
+    try:
+        checks['design.torque_limits'] = ('the motion rule', list(motion_rule_limits(
+            system, asdict(design), config.grasp_path, config.initial_values,
+            config.joint_map, None if 'design.motor_limits' in description.derived
+            else design.motor_limits)))
+    except DescriptionError as error:
+        notes.setdefault('design.torque_limits', f'given (the motion rule refuses: {error})')
     for key, (name, value) in checks.items():
         shown = ('[' + ', '.join(f'{v:.6g}' for v in value) + ']' if isinstance(value, list)
                  else f'{value:.6g}')

@@ -3,9 +3,10 @@
 # constants (Section III) and initial values (Sections III and IV). slosh_model loads it;
 # the ROS nodes read the same file. SI units, radians. Conventions: docs/CONVENTIONS.md.
 # It is also the template of a description of your own system: m_p, l_p,
-# design.critical_angle and design.torque_limits may be left out and are then derived
-# (`slosh-model show FILE` prints them with their equations); a value given wins, as
-# Table I's l_p = 0.0442 and the paper's eta_c = 0.404 do here.
+# design.critical_angle, design.torque_limits, design.motor_limits and design.max_imag may be
+# left out and are then derived (`slosh-model show FILE` prints them with their
+# equations); a value given wins, as Table I's l_p = 0.0442 and the paper's eta_c = 0.404 do
+# here.
 
 table1:
   m1: 10.0          # kg, mass of the 1st link

@@ -10,7 +10,12 @@ import pytest
 import yaml
 
 from slosh_model.cli import description_from_urdf, main
-from slosh_model.description import DescriptionError, load_description, resolve_description
+from slosh_model.description import (
+    DERIVATIONS,
+    DescriptionError,
+    load_description,
+    resolve_description,
+)
 from slosh_model.parameters import load_config
 
 JOINTS = ('arm_joint_1', 'arm_joint_2', 'tank_joint')
@@ -91,7 +96,7 @@ def test_cli_writes_a_loadable_description(table1_urdf, tmp_path, capsys):
     assert main(['show', str(out)]) == 0
     printed = capsys.readouterr().out
     assert f'# model_id: {description.model_id}' in printed
-    assert 'derived: gravity-load rule' in printed
+    assert f"derived: {DERIVATIONS['design.torque_limits']}" in printed
     yaml.safe_load(printed)
 
 

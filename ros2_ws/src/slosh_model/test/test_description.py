@@ -12,14 +12,17 @@ import yaml
 
 from slosh_model.description import (
     DERIVATIONS,
+    MAX_IMAG_MARGIN,
     DescriptionError,
     at_liquid_level,
-    gravity_load_torque_limits,
+    derived_max_imag,
     load_description,
     model_id,
     resolve_description,
     show,
 )
+from slosh_model.dynamics import chain_coefficients
+from slosh_model.joint_space import motor_torques
 from slosh_model.parameters import (
     critical_angle,
     load_config,
@@ -28,6 +31,7 @@ from slosh_model.parameters import (
     shipped_systems,
     system_file_path,
 )
+from slosh_model.torque_limits import NominalTankLoop, torque_need
 
 DERIVED_KEYS = ('table1.m_p', 'table1.l_p', 'design.critical_angle', 'design.torque_limits')
 
@@ -69,22 +73,103 @@ def test_given_values_win(packaged_raw):
     assert resolve_description(packaged_raw).config.system.m_p == 2.5
 
 
-def test_gravity_load_rule_against_the_paper_and_by_hand(system):
-    """u_p,i = 2 g sum_(j>=i) w_j: by hand for Table I, and close to the paper's u_p1, u_p2.
+def _need(config) -> np.ndarray:
+    design = config.design
+    return torque_need(config.system, NominalTankLoop(design.k1, design.k2, design.paper_gains),
+                       design.critical_angle, config.grasp_path, config.initial_values)
 
-    The paper estimated its limits from the weights of the links, tank and liquid ([7]); the
-    rule lands within 1.2 % on the two arm joints and below (0.69x) on the tank joint.
+
+def test_motion_rule_for_table_one_is_twice_the_need(packaged_raw):
+    """Table I without u_p: u_p = 2 n, the motors what those u limits need.
+
+    n = (275.6, 111.5, 1.837) N m: the tuning run's arm motion from (pi/4, -pi/5) loads
+    joints 1 and 2 most, the tilted tank's gravity joint 3.
     """
-    s = system
-    tank = s.m_t * (s.l_t + s.l_ct) + s.m_p * (s.l_t + s.l_p)  # tank and liquid below the CR
-    link2 = s.m2 * s.lc2 + (s.m_t + s.m_p) * s.l2 + tank
-    link1 = s.m1 * s.lc1 + (s.m2 + s.m_t + s.m_p) * s.l1 + link2
-    by_hand = 2.0 * s.g * np.array([link1, link2, tank])
-    limits = np.array(gravity_load_torque_limits(s))
-    np.testing.assert_allclose(limits, by_hand, rtol=1e-13)
-    paper = np.array([572.79, 191.69, 12.96])
-    assert np.all(np.abs(limits[:2] / paper[:2] - 1.0) < 0.012)
-    assert 0.6 < limits[2] / paper[2] < 0.75
+    description = resolve_description(_without(packaged_raw, 'design.torque_limits'))
+    design = description.config.design
+    need = _need(load_config())
+    np.testing.assert_allclose(need, [275.6357, 111.4992, 1.837039], rtol=1e-6)
+    assert design.torque_limits == tuple(2.0 * need)
+    np.testing.assert_allclose(design.motor_limits, motor_torques(2.0 * need), rtol=1e-15)
+    assert {'design.torque_limits', 'design.motor_limits'} <= set(description.derived)
+
+
+def test_derived_limits_fit_the_motors_given(packaged_raw):
+    """motor_limits given: the u box is the need's within them, tau(u_p) <= the motors."""
+    raw = _without(packaged_raw, 'design.torque_limits')
+    raw['design']['motor_limits'] = [500.0, 400.0, 3.0]
+    design = resolve_description(raw).config.design
+    need = _need(load_config())
+    factor = 3.0 / need[2]  # joint 3 binds: 3 / 1.837 < 2 and < 500 / (n1 + n3)
+    np.testing.assert_allclose(design.torque_limits,
+                               [500.0 - 3.0, 2.0 * need[1], factor * need[2]], rtol=1e-14)
+    assert design.motor_limits == (500.0, 400.0, 3.0)
+    assert np.all(motor_torques(np.array(design.torque_limits))
+                  <= np.array(design.motor_limits) * (1.0 + 1e-12))
+
+
+def test_a_need_beyond_the_motors_is_refused_naming_the_joint(packaged_raw):
+    """n3 = 1.837 N m on the tank joint, a 1.5 N m motor: refused, joint 3 and numbers named."""
+    raw = _without(packaged_raw, 'design.torque_limits')
+    raw['design']['motor_limits'] = [500.0, 400.0, 1.5]
+    raw['joint_map'] = [{'name': 'shoulder', 'sign': 1, 'offset': 0.0},
+                        {'name': 'elbow', 'sign': 1, 'offset': 0.0},
+                        {'name': 'wrist', 'sign': 1, 'offset': 0.0}]
+    with pytest.raises(DescriptionError, match=re.escape(
+            'design.motor_limits: joint 3 (wrist) needs 1.83704 N m (tau3 = u3 at the peaks '
+            '|u| = [275.636, 111.499, 1.83704] N m')) as refusal:
+        resolve_description(raw)
+    assert 'design.motor_limits[2] = 1.5 N m' in str(refusal.value)
+    raw['design']['motor_limits'] = [250.0, 400.0, 10.0]  # n1 + n3 = 277.5 > 250
+    with pytest.raises(DescriptionError, match=r'joint 1 \(shoulder\) needs 277\.473 N m '
+                                                r'\(tau1 = u1 \+ u3'):
+        resolve_description(raw)
+
+
+def test_unstable_paper_gains_are_refused_when_they_derive_the_limits(packaged_raw):
+    """(k1 + k2 f2)(1 + f1) <= f3: the nominal tilt diverges; a given u_p needs no tilt."""
+    raw = _set(packaged_raw, 'design.paper_gains', [0.0, 0.0, 20.0])
+    assert resolve_description(raw).config.design.paper_gains == (0.0, 0.0, 20.0)
+    with pytest.raises(DescriptionError, match=r'^design\.paper_gains: the tank loop .* '
+                                                r'is unstable'):
+        resolve_description(_without(raw, 'design.torque_limits'))
+
+
+def test_max_imag_is_derived_just_above_the_liquids_mode(packaged_raw):
+    """A 0.10 m tank filled to 0.06 m: sqrt(g / l_p) = 17.155 rad/s, i_m = 1.00686 x that.
+
+    The margin is Table I's: 15 rad/s over sqrt(9.81 / 0.0442) = 14.898 rad/s, so the
+    packaged Table I derives its own 15 (and keeps the 15 it gives).
+    """
+    assert MAX_IMAG_MARGIN == pytest.approx(15.0 / math.sqrt(9.81 / 0.0442), abs=5e-6)
+    assert derived_max_imag(load_config().system) == pytest.approx(15.0, abs=1e-4)
+    raw = _without(packaged_raw, 'table1.m_p', 'table1.l_p', 'design.max_imag')
+    raw['table1'].update(R=0.10, h_t=0.12, h_s=0.06, tank_depth=0.10)
+    description = resolve_description(raw)
+    mode = math.sqrt(9.81 / pendulum_length(0.06, 0.10, 9.81))
+    assert mode == pytest.approx(17.155, abs=1e-3)
+    max_imag = description.config.design.max_imag
+    assert max_imag == pytest.approx(MAX_IMAG_MARGIN * mode, rel=1e-14)
+    assert mode < max_imag < 17.3
+    assert 'design.max_imag' in description.derived
+    assert f'max_imag: {max_imag!r}  # derived: i_m = 1.00686 sqrt(g / l_p)' in show(description)
+    assert load_config().design.max_imag == 15.0
+
+
+def test_l_ct_may_be_negative_but_the_tank_needs_inertia_about_its_joint(packaged_raw):
+    """The dynamics use l_t + l_ct only: a CM above the free surface, or above the joint."""
+    for l_ct in (-0.02, -0.1):  # l_t = 0.033: the CM 0.013 m below, 0.067 m above the CR
+        system = resolve_description(_set(packaged_raw, 'table1.l_ct', l_ct)).config.system
+        assert system.l_ct == l_ct
+        moments = chain_coefficients(system).gravity_torques
+        assert moments[2] == pytest.approx(
+            system.g * (system.m_t * (0.033 + l_ct) + system.m_p * 0.033), rel=1e-14)
+    degenerate = _set(_set(packaged_raw, 'table1.I_t', 0.0), 'table1.l_ct', -0.033)
+    with pytest.raises(DescriptionError, match=re.escape(
+            'table1.l_ct: the tank has no moment of inertia about its centre of rotation, '
+            'I_t + m_t (l_t + l_ct)^2 = 0')):
+        resolve_description(degenerate)
+    resolve_description(_set(packaged_raw, 'table1.I_t', 0.0))  # CM off the joint: inertia
 
 
 def _set(raw: dict, path: str, value) -> dict:
@@ -115,7 +200,7 @@ BAD_INPUTS = [
     ('table1.m1', 'ten', r'^table1\.m1: must be a number'),
     ('table1.c', True, r'^table1\.c: must be a number'),
     ('table1.m_t', -1.68, r'^table1\.m_t: must be > 0'),
-    ('table1.l_ct', -0.1, r'^table1\.l_ct: must be >= 0'),
+    ('table1.l_t', -0.1, r'^table1\.l_t: must be >= 0'),
     ('table1.l1', 0.0, r'^table1\.l1: must be > 0'),
     ('design.torque_limits', [572.79, -191.69, 12.96], r'^design\.torque_limits: must be > 0'),
     ('design.k2', -30.0, r'^design\.k2: must be > 0'),
@@ -232,7 +317,7 @@ def test_compact_arm_is_shipped_and_derives_its_tank_quantities():
     assert (s.l1, s.l2, s.R, s.h_s) == (0.9, 0.8, 0.12, 0.11)
     assert set(DERIVED_KEYS) <= set(description.derived)
     assert design.critical_angle == pytest.approx(math.atan(0.5), rel=1e-14)  # 2 * 0.03 / 0.12
-    assert design.torque_limits == gravity_load_torque_limits(s)
+    assert design.torque_limits == tuple(2.0 * _need(description.config))
     assert description.model_id != load_description(parameter_file_path()).model_id
 
 

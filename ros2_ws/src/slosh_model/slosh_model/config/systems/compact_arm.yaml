@@ -3,7 +3,8 @@
 # Same schema as the packaged pouring_system.yaml (docs/INTERFACES.md). Left out, hence
 # derived (`slosh-model show compact_arm` prints them with their equations):
 #   table1.m_p (1000 R W h_s = 1.584 kg), table1.l_p (eq. (2): 0.0384 m),
-#   design.critical_angle (eq. (7): 0.4636 rad), design.torque_limits (gravity-load rule).
+#   design.critical_angle (eq. (7): 0.4636 rad), design.torque_limits (the motion rule:
+#   2 x the peak |u| of eq. (3) along its tilts, [163.1, 93.33, 1.645] N m).
 
 table1:
   m1: 8.0           # kg: an aluminium link of 0.9 m
