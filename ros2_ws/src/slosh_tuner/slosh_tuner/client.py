@@ -42,9 +42,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--upper', type=float, nargs=3, metavar=('F1', 'F2', 'F3'),
                         help='upper corner of the initial box')
     parser.add_argument('--operating-point', type=float, help='q_t0 in rad (default -eta_c)')
-    parser.add_argument('--max-imag', type=float, help='i_m in 1/s (default 15)')
+    parser.add_argument('--max-imag', type=float,
+                        help="i_m in 1/s (default: the tuner's description's design.max_imag; "
+                             "15 for the paper's Table I)")
     parser.add_argument('--torque-limits', type=float, nargs=3, metavar=('U1', 'U2', 'U3'),
-                        help='u_p,i in N m (default: the paper\'s)')
+                        help="u_p,i in N m (default: the tuner's description's "
+                             'design.torque_limits)')
     parser.add_argument('--model', choices=('locked', 'full'), default='locked',
                         help='linear model (default locked)')
     parser.add_argument('--skip-nonlinear', action='store_true',

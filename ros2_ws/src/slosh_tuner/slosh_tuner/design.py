@@ -45,6 +45,7 @@ import numpy as np
 from slosh_controller.closed_loop.linear import LINEAR_MODELS
 from slosh_model.parameters import ModelConfig, load_config
 from slosh_model.tank_reference import TANK_REFERENCES, ShapingParameters
+from slosh_tuner.diagnosis import linear_bound, nonlinear_bound
 from slosh_tuner.evaluation import LinearEvaluation, evaluate_linear, make_problem
 from slosh_tuner.refinement import RefinementSettings, refine
 from slosh_tuner.search import HistoryEntry, SearchResult, SearchSettings, random_search
@@ -327,8 +328,14 @@ def tune(request: TuneRequest, config: ModelConfig | None = None, *,
                   feasible_evaluations=search.feasible_evaluations, history=search.history,
                   stop_reason=search.stop_reason, timings=timings, search=search)
     if search.best_f is None:
-        return TuneResult(False, 'no feasible gains found on the linear model: widen the box '
-                          'or raise the budget', None, Report.not_run('no_feasible_point'),
+        searched = ((np.asarray(search.history[-1].box_lower),
+                     np.asarray(search.history[-1].box_upper)) if search.history
+                    else (lower, upper))
+        reason = linear_bound(problem, (lower, upper), searched, settings.slowest_of_interest,
+                              np.random.default_rng(request.seed))
+        return TuneResult(False, 'no feasible gains found on the linear model: '
+                          + (reason or 'widen the box or raise the budget'),
+                          None, Report.not_run('no_feasible_point'),
                           Report.not_run(), Report.not_run(), paper_linear, Report.not_run(),
                           Report.not_run(), elapsed=time.perf_counter() - start, **common)
 
@@ -348,6 +355,7 @@ def tune(request: TuneRequest, config: ModelConfig | None = None, *,
     remaining = np.ones(len(search.archive_f), dtype=bool)
     winner = None
     verified = 0
+    verified_reports: list[tuple[ScenarioReport, ScenarioReport]] = []
     verify_time = 0.0
     for round_index in range(max_rounds):
         available = np.flatnonzero(remaining)
@@ -369,6 +377,8 @@ def tune(request: TuneRequest, config: ModelConfig | None = None, *,
             _PAPER_NONLINEAR[key] = paper_reports
         verified += len(pool)
         passed = (forward.accepted & backward.accepted)[:len(pool)]
+        candidates = np.arange(len(pool))
+        verified_reports.append((forward.take(candidates), backward.take(candidates)))
         say(f'verification round {round_index + 1}: {int(passed.sum())} of {len(pool)} '
             f'candidates pass the nonlinear forward and backward tilts '
             f'({time.perf_counter() - began:.2f} s)')
@@ -384,8 +394,12 @@ def tune(request: TuneRequest, config: ModelConfig | None = None, *,
     common['timings'] = timings
     if winner is None:
         best = search.best_f
+        reason = (nonlinear_bound(*(ScenarioReport.concatenate(reports)
+                                    for reports in zip(*verified_reports)))
+                  if verified_reports else '')
         return TuneResult(False, f'none of {verified} linearly feasible candidates passed the '
-                          'nonlinear verification; raise the budget or relax the constraints',
+                          'nonlinear verification: '
+                          + (reason or 'raise the budget or relax the constraints'),
                           None, Report.from_linear(evaluate_linear(problem, best[None])),
                           Report.not_run('no_verified_candidate'),
                           Report.not_run('no_verified_candidate'), paper_linear,
