@@ -490,8 +490,9 @@ def at_liquid_level(config: ModelConfig, liquid_level: float) -> ModelConfig:
 
     m_p scales with the level (m_p = rho R W h_s); l_p scales by the ratio of eq. (2)'s
     lengths and eta_c moves by eq. (7)'s difference, so a value the file gave at its own level
-    keeps its offset from the equation, and a derived value is the equation's. Torque limits,
-    gains and paths are the robot's and stay.
+    keeps its offset from the equation, and a derived value is the equation's. Torque and
+    motor limits, i_m, gains and paths are the robot's and stay (derived ones as the file's
+    level gave them).
 
     Raises
     ------
@@ -596,13 +597,14 @@ def show(description: Description) -> str:
         'design.max_imag': ('sqrt(g / l_p) x the margin', derived_max_imag(system)),
     }
     design = config.design
-    try:
-        checks['design.torque_limits'] = ('the motion rule', list(motion_rule_limits(
-            system, asdict(design), config.grasp_path, config.initial_values,
-            config.joint_map, None if 'design.motor_limits' in description.derived
-            else design.motor_limits)))
-    except DescriptionError as error:
-        notes.setdefault('design.torque_limits', f'given (the motion rule refuses: {error})')
+    if 'design.torque_limits' not in description.derived:
+        try:
+            checks['design.torque_limits'] = ('the motion rule', list(motion_rule_limits(
+                system, asdict(design), config.grasp_path, config.initial_values,
+                config.joint_map, None if 'design.motor_limits' in description.derived
+                else design.motor_limits)))
+        except DescriptionError as error:
+            notes['design.torque_limits'] = f'given (the motion rule refuses: {error})'
     for key, (name, value) in checks.items():
         shown = ('[' + ', '.join(f'{v:.6g}' for v in value) + ']' if isinstance(value, list)
                  else f'{value:.6g}')

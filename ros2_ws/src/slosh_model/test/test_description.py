@@ -307,6 +307,9 @@ def test_show_prints_derived_values_with_equations_and_reads_back(name):
     else:
         assert 'l_p: 0.0442  # given (eq. (2) gives 0.04473' in text
         assert 'critical_angle: 0.404  # given (eq. (7) gives 0.404892)' in text
+        assert ('torque_limits: [572.79, 191.69, 12.96]  # given (the motion rule gives '
+                '[551.271, 222.998, 3.67408])') in text
+        assert 'max_imag: 15.0  # given (sqrt(g / l_p) x the margin gives 15)' in text
 
 
 def test_compact_arm_is_shipped_and_derives_its_tank_quantities():
