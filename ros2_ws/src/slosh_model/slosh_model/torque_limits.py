@@ -25,7 +25,9 @@ limits m on ``tau = (u1 + u3, u2 + u3, u3)`` the factor is lowered to what the m
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from scipy.linalg import expm
@@ -79,6 +81,14 @@ class NominalTankLoop:
         return np.array([0.0, self.k2 * self.gains[0], 1.0])
 
     @property
+    def augmented_matrix(self) -> np.ndarray:
+        """[[A, b], [0, 0]], (4, 4): the command as a fourth, constant state."""
+        augmented = np.zeros((4, 4))
+        augmented[:3, :3] = self.matrix
+        augmented[:3, 3] = self.input_vector
+        return augmented
+
+    @property
     def stable(self) -> bool:
         """Routh-Hurwitz on ``s^3 + (k1 + k2 f2) s^2 + k2 (1 + f1) s + k2 f3``.
 
@@ -98,25 +108,42 @@ def nominal_tank_tilt(loop: NominalTankLoop, start: float, start_rate: float, ta
 
     From ``(q_t, q_t') = (start, start_rate)`` with the integral at 0 (eq. (4) integrates from
     each phase's start), commanded to ``target`` from ``t = 0``. The grid is uniform from 0;
-    the states are the exact discretization ``x[n+1] = Phi x[n] + Gamma q_c``
-    (``[[Phi, Gamma], [0, 1]] = expm([[A, b], [0, 0]] dt)``).
+    the states are exact: with the command as a fourth, constant state,
+    ``y = (q_t, q_t', z, q_c)`` and ``y[n] = Phi^n y[0]``,
+    ``Phi = expm([[A, b], [0, 0]] dt)`` (:func:`_matrix_powers`).
 
     Returns
     -------
     q_t, q_t', q_t'' : arrays like ``t``, rad, rad/s, rad/s^2.
     """
-    dt = float(t[1] - t[0])
-    augmented = np.zeros((4, 4))
-    augmented[:3, :3] = loop.matrix * dt
-    augmented[:3, 3] = loop.input_vector * dt
-    exponential = expm(augmented)
-    transition, drive = exponential[:3, :3], exponential[:3, 3] * target
-    states = np.empty((len(t), 3))
-    states[0] = (start, start_rate, 0.0)
-    for n in range(1, len(t)):
-        states[n] = transition @ states[n - 1] + drive
-    acceleration = states @ loop.matrix[1] + loop.input_vector[1] * target
-    return states[:, 0], states[:, 1], acceleration
+    transition = _transition(loop, float(t[1] - t[0]))
+    states = _matrix_powers(transition, len(t)) @ np.array([start, start_rate, 0.0, target])
+    return states[:, 0], states[:, 1], states @ loop.augmented_matrix[1]
+
+
+@lru_cache(maxsize=16)
+def _transition(loop: NominalTankLoop, dt: float) -> np.ndarray:
+    """Phi = expm([[A, b], [0, 0]] dt), read-only (the three motions of a need share it)."""
+    transition = expm(loop.augmented_matrix * dt)
+    transition.setflags(write=False)
+    return transition
+
+
+def _matrix_powers(matrix: np.ndarray, count: int) -> np.ndarray:
+    """``matrix^n`` for n = 0 .. count - 1, (count, k, k): about 2 sqrt(count) products.
+
+    ``n = m B + j`` with ``B = ceil(sqrt(count))``: ``matrix^n = (matrix^B)^m matrix^j``.
+    """
+    block = math.isqrt(count - 1) + 1
+    small = [np.eye(len(matrix))]
+    for _ in range(block - 1):
+        small.append(matrix @ small[-1])
+    stride = matrix @ small[-1]
+    large = [np.eye(len(matrix))]
+    for _ in range((count - 1) // block):
+        large.append(stride @ large[-1])
+    powers = np.asarray(large)[:, None] @ np.asarray(small)[None]
+    return powers.reshape(-1, *matrix.shape)[:count]
 
 
 def torque_need(system: PouringSystem, loop: NominalTankLoop, critical_angle: float,
