@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import re
 
 import numpy as np
@@ -95,6 +96,20 @@ def test_the_nonlinear_check_every_candidate_failed_is_named(config):
     assert not (forward.robust & backward.robust)[0]  # the paper's gains: the detuned corner
     assert nonlinear_bound(forward, backward).startswith('the detuned plant: every candidate '
                                                          '(1) that passes the nominal tilts')
+
+
+def test_a_tune_whose_tilts_need_more_than_the_limit_names_it(config):
+    """A 1 kg m^2 tank, u3 <= 20 N m: the linear run fits, the tilts' steps need ~35 N m."""
+    heavy = dataclasses.replace(config, system=config.system.replace(I_t=1.0))
+    result = tune(TuneRequest(seed=1, max_evaluations=400, skip_refinement=True,
+                              torque_limits=(572.79, 191.69, 20.0)),
+                  heavy, pool_size=4, max_rounds=1)
+    assert not result.success and result.feasible_evaluations > 0
+    assert result.message.startswith('none of 4 linearly feasible candidates passed the '
+                                     'nonlinear verification: torque limit u3: the nonlinear '
+                                     'verification needed '), result.message
+    assert result.message.endswith('limit 20 N m')
+    assert _figure(result.message, r'needed ([0-9.]+) N m') > 20.0
 
 
 @pytest.mark.parametrize('option, key', [('--max-imag', 'design.max_imag'),
