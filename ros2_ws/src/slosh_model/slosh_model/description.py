@@ -9,7 +9,8 @@ quantities may be left out and are then derived, each by a named equation
 
 Every problem is a :class:`DescriptionError` that names the key and the reason: a missing
 or unknown key, a non-number, a non-finite or negative value, a liquid level not below the
-tank height, a grasp path the arm cannot reach, initial values that do not start on it.
+tank height, a tank without inertia about its joint, a grasp path the arm cannot reach,
+initial values that do not start on it, u limits or a derivation's need beyond the motors.
 """
 
 from __future__ import annotations
@@ -73,8 +74,8 @@ DERIVATIONS = {
     'table1.discharge_coefficient': f'default C_d = {DEFAULT_DISCHARGE_COEFFICIENT}',
     'design.critical_angle': 'eq. (7): eta_c = atan(2 (h_t - h_s) / R)',
     'design.torque_limits': (f'motion rule: u_p = {TORQUE_SAFETY_FACTOR:g} x the peak |u| of '
-                             "eq. (3) along the description's tilts, within the motors "
-                             '(docs/DYNAMICS.md)'),
+                             "eq. (3) along the description's tilts and tuning run, within "
+                             'the motors (docs/DYNAMICS.md)'),
     'design.max_imag': f'i_m = {MAX_IMAG_MARGIN} sqrt(g / l_p), just above the liquid\'s mode',
     'design.motor_limits': 'the motors the u limits need: (u_p,1 + u_p,3, u_p,2 + u_p,3, u_p,3)',
     'initial_values.tuning.arm_start': "default: Section III's (pi/4, -pi/5)",
