@@ -49,7 +49,7 @@ from slosh_tuner.diagnosis import linear_bound, nonlinear_bound
 from slosh_tuner.evaluation import LinearEvaluation, evaluate_linear, make_problem
 from slosh_tuner.refinement import RefinementSettings, refine
 from slosh_tuner.search import HistoryEntry, SearchResult, SearchSettings, random_search
-from slosh_tuner.shaped import ShapedSettings, search_shaped
+from slosh_tuner.shaped import ShapedSettings, search_shaped, shaped_gain_box
 from slosh_tuner.verification import (
     ScenarioReport,
     VerificationSettings,
@@ -455,8 +455,12 @@ def _tune_shaped(request: TuneRequest, problem, config: ModelConfig,
         _PAPER_NONLINEAR[key] = (forward, backward)
     paper_forward, paper_backward = (Report.from_nonlinear(r) for r in _PAPER_NONLINEAR[key])
     if design is None:
+        box = shaped_gain_box(settings)
+        reason = linear_bound(problem, box, box, math.inf, np.random.default_rng(request.seed),
+                              poles_only=True)
         return TuneResult(False, 'no gains and zvd shaping passed the nonlinear forward and '
-                          'backward tilts; raise max_evaluations or relax the constraints',
+                          'backward tilts: ' + (reason or 'raise max_evaluations or relax the '
+                                                'constraints'),
                           None, Report.not_run('no_feasible_point'), Report.not_run(),
                           Report.not_run(), paper_linear, paper_forward, paper_backward,
                           0, 0, time.perf_counter() - start, [], 'no feasible point',

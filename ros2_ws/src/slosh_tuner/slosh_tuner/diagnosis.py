@@ -21,6 +21,10 @@ from slosh_tuner.verification import ScenarioReport
 DIAGNOSIS_SAMPLES = 256
 """Candidates the linear diagnosis draws: half in the initial box, half in the searched one."""
 
+POLE_CHECKS = 2
+"""(a) and (b), the first checks of :func:`linear_bound`: all that the ``"zvd"`` search asks
+of the linear model (:mod:`slosh_tuner.shaped`)."""
+
 
 @dataclass(frozen=True)
 class Check:
@@ -48,7 +52,7 @@ def binding_constraint(checks: list[Check]) -> str:
 
 def linear_bound(problem: DesignProblem, initial: tuple[np.ndarray, np.ndarray],
                  searched: tuple[np.ndarray, np.ndarray], slowest_of_interest: float,
-                 rng: np.random.Generator) -> str:
+                 rng: np.random.Generator, *, poles_only: bool = False) -> str:
     """Diagnose the linear search: which of (a)-(e) excludes every candidate sampled.
 
     Parameters
@@ -58,6 +62,7 @@ def linear_bound(problem: DesignProblem, initial: tuple[np.ndarray, np.ndarray],
     slowest_of_interest : s — the search keeps only candidates that settle this fast
         (:attr:`slosh_tuner.search.SearchSettings.slowest_of_interest`): the last check.
     rng : the source of the sample (the request's seed makes the diagnosis reproducible).
+    poles_only : check (a) and (b) only (:data:`POLE_CHECKS`).
 
     Returns
     -------
@@ -105,7 +110,7 @@ def linear_bound(problem: DesignProblem, initial: tuple[np.ndarray, np.ndarray],
               'the fastest takes {figure:.4g} s (inf: not within the '
               f'{problem.horizon:g} s horizon), the faster gains fail (a)-(e)'),
     ]
-    return binding_constraint(checks)
+    return binding_constraint(checks[:POLE_CHECKS] if poles_only else checks)
 
 
 def nonlinear_bound(forward: ScenarioReport, backward: ScenarioReport) -> str:

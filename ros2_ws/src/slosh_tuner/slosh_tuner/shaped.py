@@ -61,6 +61,12 @@ class ShapedSettings:
                                                            backward_horizon=4.0)
 
 
+def shaped_gain_box(settings: ShapedSettings) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper) of the start box's gain coordinates (f1, f2, f3)."""
+    half = np.asarray(settings.initial_half_width[:3], dtype=float)
+    return START[:3] - half, START[:3] + half
+
+
 @dataclass(frozen=True)
 class ShapedDesign:
     """The joint search's winner with its full verification."""

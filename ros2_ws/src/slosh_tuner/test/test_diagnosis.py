@@ -68,6 +68,17 @@ def test_a_liquid_mode_above_max_imag_is_named_and_a_derived_bound_lifts_it():
     assert tuned.linear.max_abs_imag < derived.design.max_imag
 
 
+def test_a_zvd_request_names_the_liquid_mode_above_max_imag_too():
+    """The "zvd" search asks (a) and (b) of the linear model: (b) binds the same way."""
+    stuck = resolve_description(_without_max_imag_small_tank(15.0)).config
+    result = tune(TuneRequest(seed=1, max_evaluations=8, tank_reference='zvd'), stuck)
+    assert not result.success
+    assert result.message.startswith('no gains and zvd shaping passed the nonlinear forward '
+                                     'and backward tilts: constraint (b): every stable '
+                                     'candidate'), result.message
+    assert "the liquid's mode sqrt(g / l_p) = 17.16 rad/s is above the bound" in result.message
+
+
 def test_a_torque_limit_below_the_tuning_run_is_named(config):
     """u3 <= 1 N m on Table I: the linear run's tilted tank alone needs more (1.3 N m)."""
     result = tune(TuneRequest(seed=1, max_evaluations=400, skip_nonlinear_verification=True,
