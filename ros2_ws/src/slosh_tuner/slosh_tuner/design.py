@@ -18,6 +18,9 @@ messages):
    only by gains that pass the full verification and settle faster on the forward tilt;
 5. evaluate the paper's gains (1.8566, 2.4191, 0.5634) with the same checker.
 
+When step 2 or 3 finds nothing, the message names the constraint that bound, with its numbers
+(:mod:`slosh_tuner.diagnosis`).
+
 That is the ``"step"`` tank reference, the paper's procedure. With ``"zvd"`` (the
 model-designed reference) steps 2-4 are the joint search of :mod:`slosh_tuner.shaped`
 instead: the gains and the reference's free parameters together, with the same nonlinear
