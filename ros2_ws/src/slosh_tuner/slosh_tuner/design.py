@@ -18,6 +18,9 @@ messages):
    only by gains that pass the full verification and settle faster on the forward tilt;
 5. evaluate the paper's gains (1.8566, 2.4191, 0.5634) with the same checker.
 
+When step 2 or 3 finds nothing, the message names the constraint that bound, with its numbers
+(:mod:`slosh_tuner.diagnosis`).
+
 That is the ``"step"`` tank reference, the paper's procedure. With ``"zvd"`` (the
 model-designed reference) steps 2-4 are the joint search of :mod:`slosh_tuner.shaped`
 instead: the gains and the reference's free parameters together, with the same nonlinear
@@ -45,10 +48,11 @@ import numpy as np
 from slosh_controller.closed_loop.linear import LINEAR_MODELS
 from slosh_model.parameters import ModelConfig, load_config
 from slosh_model.tank_reference import TANK_REFERENCES, ShapingParameters
+from slosh_tuner.diagnosis import linear_bound, nonlinear_bound
 from slosh_tuner.evaluation import LinearEvaluation, evaluate_linear, make_problem
 from slosh_tuner.refinement import RefinementSettings, refine
 from slosh_tuner.search import HistoryEntry, SearchResult, SearchSettings, random_search
-from slosh_tuner.shaped import ShapedSettings, search_shaped
+from slosh_tuner.shaped import ShapedSettings, search_shaped, shaped_gain_box
 from slosh_tuner.verification import (
     ScenarioReport,
     VerificationSettings,
@@ -327,8 +331,14 @@ def tune(request: TuneRequest, config: ModelConfig | None = None, *,
                   feasible_evaluations=search.feasible_evaluations, history=search.history,
                   stop_reason=search.stop_reason, timings=timings, search=search)
     if search.best_f is None:
-        return TuneResult(False, 'no feasible gains found on the linear model: widen the box '
-                          'or raise the budget', None, Report.not_run('no_feasible_point'),
+        searched = ((np.asarray(search.history[-1].box_lower),
+                     np.asarray(search.history[-1].box_upper)) if search.history
+                    else (lower, upper))
+        reason = linear_bound(problem, (lower, upper), searched, settings.slowest_of_interest,
+                              np.random.default_rng(request.seed))
+        return TuneResult(False, 'no feasible gains found on the linear model: '
+                          + (reason or 'widen the box or raise the budget'),
+                          None, Report.not_run('no_feasible_point'),
                           Report.not_run(), Report.not_run(), paper_linear, Report.not_run(),
                           Report.not_run(), elapsed=time.perf_counter() - start, **common)
 
@@ -348,6 +358,7 @@ def tune(request: TuneRequest, config: ModelConfig | None = None, *,
     remaining = np.ones(len(search.archive_f), dtype=bool)
     winner = None
     verified = 0
+    verified_reports: list[tuple[ScenarioReport, ScenarioReport]] = []
     verify_time = 0.0
     for round_index in range(max_rounds):
         available = np.flatnonzero(remaining)
@@ -369,6 +380,8 @@ def tune(request: TuneRequest, config: ModelConfig | None = None, *,
             _PAPER_NONLINEAR[key] = paper_reports
         verified += len(pool)
         passed = (forward.accepted & backward.accepted)[:len(pool)]
+        candidates = np.arange(len(pool))
+        verified_reports.append((forward.take(candidates), backward.take(candidates)))
         say(f'verification round {round_index + 1}: {int(passed.sum())} of {len(pool)} '
             f'candidates pass the nonlinear forward and backward tilts '
             f'({time.perf_counter() - began:.2f} s)')
@@ -384,8 +397,12 @@ def tune(request: TuneRequest, config: ModelConfig | None = None, *,
     common['timings'] = timings
     if winner is None:
         best = search.best_f
+        reason = (nonlinear_bound(*(ScenarioReport.concatenate(reports)
+                                    for reports in zip(*verified_reports)))
+                  if verified_reports else '')
         return TuneResult(False, f'none of {verified} linearly feasible candidates passed the '
-                          'nonlinear verification; raise the budget or relax the constraints',
+                          'nonlinear verification: '
+                          + (reason or 'raise the budget or relax the constraints'),
                           None, Report.from_linear(evaluate_linear(problem, best[None])),
                           Report.not_run('no_verified_candidate'),
                           Report.not_run('no_verified_candidate'), paper_linear,
@@ -441,8 +458,12 @@ def _tune_shaped(request: TuneRequest, problem, config: ModelConfig,
         _PAPER_NONLINEAR[key] = (forward, backward)
     paper_forward, paper_backward = (Report.from_nonlinear(r) for r in _PAPER_NONLINEAR[key])
     if design is None:
+        box = shaped_gain_box(settings)
+        reason = linear_bound(problem, box, box, math.inf, np.random.default_rng(request.seed),
+                              poles_only=True)
         return TuneResult(False, 'no gains and zvd shaping passed the nonlinear forward and '
-                          'backward tilts; raise max_evaluations or relax the constraints',
+                          'backward tilts: ' + (reason or 'raise max_evaluations or relax the '
+                                                'constraints'),
                           None, Report.not_run('no_feasible_point'), Report.not_run(),
                           Report.not_run(), paper_linear, paper_forward, paper_backward,
                           0, 0, time.perf_counter() - start, [], 'no feasible point',
