@@ -153,8 +153,14 @@ def description_defaults(specs: Sequence[ParameterSpec],
 
 
 def design_defaults(config: ModelConfig) -> dict[str, Any]:
-    """Return the controller-side parameters the description sets: gains, k1, k2, limits."""
+    """Return the controller-side parameters the description sets.
+
+    Gains, k1, k2, the u limits, the motor limits and the robot's joint names (its
+    ``joint_map``).
+    """
     design = config.design
     f1, f2, f3 = design.paper_gains
     return {'gains.p': f1, 'gains.i': f3, 'gains.d': f2, 'k1': design.k1, 'k2': design.k2,
-            'torque_limits': tuple(design.torque_limits)}
+            'torque_limits': tuple(design.torque_limits),
+            'motor_limits': tuple(design.motor_limits),
+            'joint_names': tuple(config.joint_map.names)}

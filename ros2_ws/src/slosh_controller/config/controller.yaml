@@ -4,9 +4,10 @@
 # Use: slosh-controller --ros-args --params-file $(ros2 pkg prefix slosh_controller)/share/slosh_controller/config/controller.yaml
 slosh_controller:
   ros__parameters:
-    # gains.p/i/d, k1, k2 and torque_limits default to the pouring-system description's
-    # (model_file: design.paper_gains, k1, k2, torque_limits); set them here to override.
-    joint_names: [arm_joint_1, arm_joint_2, tank_joint]  # read-only
+    # gains.p/i/d, k1, k2, torque_limits, motor_limits and joint_names default to the
+    # pouring-system description's (model_file: design.paper_gains, k1, k2, torque_limits,
+    # motor_limits, the names of joint_map); set them here to override (joint_names: the
+    # names only, the signs and offsets stay the description's).
     settle_tolerance: 0.01        # rad, |e_t| bound of the settle rule
     settle_rate_tolerance: 0.05   # rad/s, |dq_t| bound of the settle rule
     settle_dwell: 0.2             # s of phase time the settle conditions must hold

@@ -15,7 +15,9 @@ of the model's D, C, G with the pendulum set to 0 (``q_p = dq_p = 0``). The law 
 the liquid: its inputs are joint measurements, the phase time and the phase's references.
 
 Gains follow control_toolbox: ``p = f1``, ``i = f3``, ``d = f2``. The generalized forces are
-saturated at ``|u_i| <= u_p,i`` (Section III) and then mapped to motor torques. Every array
+saturated at ``|u_i| <= u_p,i`` (Section III) and then mapped to motor torques
+``tau = (u1 + u3, u2 + u3, u3)``, which are clipped to the motors' limits (the description's
+``design.motor_limits``); u is then the one the clipped tau applies. Every array
 argument may carry a leading batch shape, so the offline closed loop runs many plants at once
 through this same code.
 """
@@ -43,6 +45,7 @@ from slosh_model.dynamics import (
     arm_tank_inverse_dynamics,
     chain_coefficients,
 )
+from slosh_model.joint_space import motor_torques
 from slosh_model.parameters import PouringSystem
 from slosh_model.trajectories import ArmTrajectory, HoldPosition, JointReference, quintic_blend
 
@@ -84,6 +87,9 @@ class LawSettings:
     """Proportional gain of eq. (3), 1/s^2."""
     torque_limits: tuple[float, float, float] = (572.79, 191.69, 12.96)
     """u_p,i, N m, on the generalized forces."""
+    motor_limits: tuple[float, float, float] | None = None
+    """N m on the motor torques tau = (u1 + u3, u2 + u3, u3) (the description's
+    ``design.motor_limits``); None = what the u limits need, so that the clip never binds."""
     antiwindup_strategy: AntiwindupStrategy = 'back_calculation'
     """PID integrator policy while u_3 saturates (control_toolbox's names)."""
     tracking_time_constant: float = 0.1
@@ -101,12 +107,24 @@ class LawSettings:
         if limits.shape != (3,) or not np.all(np.isfinite(limits) & (limits > 0.0)):
             raise ValueError(f'LawSettings.torque_limits must be 3 finite values > 0, '
                              f'got {self.torque_limits!r}')
+        motors = np.asarray(self.motor_limit_values, dtype=float)
+        if motors.shape != (3,) or not np.all(np.isfinite(motors) & (motors > 0.0)):
+            raise ValueError(f'LawSettings.motor_limits must be 3 finite values > 0, '
+                             f'got {self.motor_limits!r}')
         if self.antiwindup_strategy not in ANTIWINDUP_STRATEGIES:
             raise ValueError(f'LawSettings.antiwindup_strategy must be one of '
                              f'{ANTIWINDUP_STRATEGIES}, got {self.antiwindup_strategy!r}')
         for name in ('p', 'i', 'd'):
             if not np.all(np.isfinite(getattr(self.gains, name))):
                 raise ValueError(f'gains.{name} must be finite')
+
+    @property
+    def motor_limit_values(self) -> tuple[float, float, float]:
+        """N m: ``motor_limits``, or what the u limits need, ``motor_torques(u_p)``."""
+        if self.motor_limits is not None:
+            return self.motor_limits
+        return tuple(float(value) for value in motor_torques(np.asarray(self.torque_limits,
+                                                                        dtype=float)))
 
 
 def law_constants(settings: LawSettings, system: SystemLike) -> np.ndarray:
@@ -124,6 +142,7 @@ def law_constants(settings: LawSettings, system: SystemLike) -> np.ndarray:
     record = constants[0]
     record['k1'], record['k2'] = settings.k1, settings.k2
     record['torque_limits'] = settings.torque_limits
+    record['motor_limits'] = settings.motor_limit_values
     record['antiwindup_strategy'] = ANTIWINDUP_CODES[settings.antiwindup_strategy]
     record['tracking_time_constant'] = settings.tracking_time_constant
     record['derivative_on_measurement'] = settings.derivative_on_measurement
@@ -267,6 +286,8 @@ class LawOutput:
     """Motor torques tau = (u1 + u3, u2 + u3, u3), N m."""
     saturated: np.ndarray
     """|u_i| > u_p,i before saturation."""
+    motor_saturated: np.ndarray
+    """|tau_i| > the motor limit i before the clip of tau."""
     tracking_error: np.ndarray
     """q_d - q for q1, q2 and q_t, rad."""
     p_term: np.ndarray
@@ -282,6 +303,7 @@ class LawOutput:
         return cls(generalized_force=out['generalized_force'],
                    demanded_force=out['demanded_force'], effort=out['effort'],
                    saturated=out['saturated'].astype(bool),
+                   motor_saturated=out['motor_saturated'].astype(bool),
                    tracking_error=out['tracking_error'], p_term=out['p_term'],
                    i_term=out['i_term'], d_term=out['d_term'],
                    auxiliary_input=out['auxiliary_input'])
@@ -381,9 +403,11 @@ class ControlCycle:
         """The last cycle's LAW_OUTPUT record (fields by name)."""
         self.effort = self._out['effort'][0]
         """Views of the last cycle's motor torques tau (3,) N m, u before saturation, the
-        saturation flags and q_d - q (the node reads these without allocating)."""
+        saturation flags of u and of tau and q_d - q (the node reads these without
+        allocating)."""
         self.demanded_force = self._out['demanded_force'][0]
         self.saturated = self._out['saturated'][0]
+        self.motor_saturated = self._out['motor_saturated'][0]
         self.tracking_error = self._out['tracking_error'][0]
         self.settings = settings
         self._table, self._step = np.zeros(1, LAW_REFERENCE), 1.0

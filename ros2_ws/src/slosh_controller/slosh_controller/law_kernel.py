@@ -12,9 +12,10 @@ against the compiled plant step. Inputs are trusted (checked by the callers).
 The PID of eq. (4) has control_toolbox's shape (``Pid::compute_command(error, error_dot,
 dt)``): the state is the integral term ``i_term = i * int e_t dt`` itself, so a live change
 of ``i`` moves nothing; the command ``w_3 = p e + i_term + d de`` is clamped to the window
-in which ``|u_3| <= u_p,3`` (u_3 is affine in w_3 with slope ``k2 D-bar_33``), and the
-anti-windup strategy (``none``, ``back_calculation``, ``conditional_integration``) acts on
-the difference between the clamped and the unclamped command, as control_toolbox's does.
+in which ``|u_3| <= u_p,3`` and ``|tau_3| = |u_3|`` is within its motor limit (u_3 is affine
+in w_3 with slope ``k2 D-bar_33``), and the anti-windup strategy (``none``,
+``back_calculation``, ``conditional_integration``) acts on the difference between the clamped
+and the unclamped command, as control_toolbox's does.
 """
 
 from __future__ import annotations
@@ -32,14 +33,15 @@ ANTIWINDUP_CODES = {'none': NONE, 'back_calculation': BACK_CALCULATION,
                     'conditional_integration': CONDITIONAL_INTEGRATION}
 
 LAW_CONSTANTS = np.dtype([
-    ('k1', 'f8'), ('k2', 'f8'), ('torque_limits', 'f8', (3,)),
+    ('k1', 'f8'), ('k2', 'f8'), ('torque_limits', 'f8', (3,)), ('motor_limits', 'f8', (3,)),
     ('antiwindup_strategy', 'i8'), ('tracking_time_constant', 'f8'),
     ('derivative_on_measurement', 'i8'),
     ('products', 'f8', (4, 4)), ('gravity_torques', 'f8', (4,)),
     ('rotational_inertia', 'f8', (4, 4)),
 ])
-"""Constants of eqs. (3)-(4): gains of eq. (3), u_p,i, the integrator policy and T_t, and the
-controller model's coefficients (``ChainCoefficients`` of one plant)."""
+"""Constants of eqs. (3)-(4): gains of eq. (3), u_p,i, the motors' limits on tau (N m), the
+integrator policy and T_t, and the controller model's coefficients (``ChainCoefficients`` of
+one plant)."""
 
 _REFERENCE_FIELDS = [
     ('arm_position', 'f8', (2,)), ('arm_velocity', 'f8', (2,)),
@@ -60,10 +62,12 @@ LAW_OUTPUT = np.dtype([
     ('generalized_force', 'f8', (3,)), ('demanded_force', 'f8', (3,)),
     ('effort', 'f8', (3,)), ('saturated', 'u1', (3,)), ('tracking_error', 'f8', (3,)),
     ('p_term', 'f8'), ('i_term', 'f8'), ('d_term', 'f8'), ('auxiliary_input', 'f8'),
-    ('next_i_term', 'f8'),
+    ('next_i_term', 'f8'), ('motor_saturated', 'u1', (3,)), ('tank_acceleration', 'f8'),
 ])
-"""One cycle's outputs: u after and before saturation, motor torques tau, saturation flags,
-q_d - q (q1, q2, q_t), the PID terms, w_3, and the integral term for the next cycle."""
+"""One cycle's outputs: u applied and u demanded, motor torques tau, the u saturation flags,
+q_d - q (q1, q2, q_t), the PID terms, w_3, the integral term for the next cycle, the
+motor-limit flags of tau and the tank's acceleration the model expects of the applied u
+(rad/s^2: v_3 of eq. (3) plus the clamp of u_3 over D-bar_33)."""
 
 
 @njit(cache=True)
@@ -127,22 +131,36 @@ def law_cycle(state, constants, out) -> None:
     arm_tank_inverse_dynamics_row(q_bar, q_bar_dot, v, constants.products,
                                   constants.gravity_torques, constants.rotational_inertia,
                                   demanded)
-    # Saturation |u_i| <= u_p,i, then tau = (u1 + u3, u2 + u3, u3).
+    # Saturation |u_i| <= u_p,i, then tau = (u1 + u3, u2 + u3, u3) clipped to the motors'
+    # limits; u is then the one the clipped tau applies, u = (tau1 - tau3, tau2 - tau3, tau3).
     limits = constants.torque_limits
     force = out.generalized_force
     for joint in range(3):
         force[joint] = min(max(demanded[joint], -limits[joint]), limits[joint])
         out.saturated[joint] = 1 if abs(demanded[joint]) > limits[joint] else 0
-    out.effort[0] = force[0] + force[2]
-    out.effort[1] = force[1] + force[2]
-    out.effort[2] = force[2]
+    effort, motors = out.effort, constants.motor_limits
+    effort[0] = force[0] + force[2]
+    effort[1] = force[1] + force[2]
+    effort[2] = force[2]
+    clipped = False
+    for joint in range(3):
+        out.motor_saturated[joint] = 1 if abs(effort[joint]) > motors[joint] else 0
+        if out.motor_saturated[joint]:
+            effort[joint] = min(max(effort[joint], -motors[joint]), motors[joint])
+            clipped = True
+    if clipped:
+        force[0] = effort[0] - effort[2]
+        force[1] = effort[1] - effort[2]
+        force[2] = effort[2]
     out.p_term, out.i_term, out.d_term = p_term, i_term, d_term
     out.auxiliary_input = auxiliary
+    # u3 = ... + k2 D-bar_33 w3 (D-bar_33 = P_33 + J_33 > 0): the clamp of u3 is a clamp of w3,
+    # and the model's tank acceleration is v3 with the clamp's share of it.
+    tank_inertia = constants.products[2, 2] + constants.rotational_inertia[2, 2]
+    out.tank_acceleration = v[2] + (force[2] - demanded[2]) / tank_inertia
     if not state.tank_pid:
         out.next_i_term = state.i_term
         return
-    # u3 = ... + k2 D-bar_33 w3 (D-bar_33 = P_33 + J_33 > 0): the clamp of u3 is a clamp of w3.
-    tank_inertia = constants.products[2, 2] + constants.rotational_inertia[2, 2]
     clamped = auxiliary + (force[2] - demanded[2]) / (k2 * tank_inertia)
     out.next_i_term = pid_integrate(i, state.i_term, tank_error, state.dt, clamped, auxiliary,
                                     constants.antiwindup_strategy,
@@ -188,8 +206,8 @@ def control_cycle(q_bar: tuple, q_bar_dot: tuple, phase_time: float, dt: float,
     """Run the node's cycle in one call: references at ``phase_time``, eqs. (3)-(4), i_term.
 
     ``state`` (1,) LAW_INPUT keeps the integral term between calls; ``out`` (1,) LAW_OUTPUT.
-    Returns whether the motor torques are finite and u is within its limits (else the
-    caller must not send them).
+    Returns whether the motor torques are finite and within the motor limits and u is within
+    its limits (else the caller must not send them).
     """
     s, o, c = state[0], out[0], constants[0]
     for n in range(3):
@@ -203,7 +221,8 @@ def control_cycle(q_bar: tuple, q_bar_dot: tuple, phase_time: float, dt: float,
     safe = math.isfinite(s.i_term)
     for joint in range(3):
         safe = safe and math.isfinite(o.effort[joint]) and (
-            abs(o.generalized_force[joint]) <= c.torque_limits[joint])
+            abs(o.generalized_force[joint]) <= c.torque_limits[joint]) and (
+            abs(o.effort[joint]) <= c.motor_limits[joint])
     return safe
 
 

@@ -24,7 +24,7 @@ import numpy as np
 
 from slosh_common.parameter_spec import ParameterSpec, check_all
 from slosh_controller.law import ANTIWINDUP_STRATEGIES, LawSettings, PidGains
-from slosh_model.parameters import ModelConfig, load_config
+from slosh_model.parameters import DEFAULT_JOINT_NAMES, ModelConfig, load_config
 from slosh_model.pour_design import DEFAULT_FLOW_RATE
 from slosh_model.tank_reference import (
     BACKWARD_SHAPING,
@@ -71,10 +71,17 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
                   'Limits u_p,i on the generalized forces u (Section III); u is saturated '
                   'there, then mapped to motor torques.', unit='N m', minimum=1e-9,
                   maximum=1e6, array=True, length=3, constraints='3 finite values > 0'),
-    ParameterSpec('joint_names', str, ('arm_joint_1', 'arm_joint_2', 'tank_joint'),
+    ParameterSpec('motor_limits', float, tuple(float(v) for v in _DESIGN.motor_limits),
+                  'Limits on the motor torques tau = (u1 + u3, u2 + u3, u3) (the '
+                  "description's design.motor_limits): tau is clipped there after u, and a "
+                  'cycle whose tau is beyond them sends nothing.', unit='N m', minimum=1e-9,
+                  maximum=1e6, array=True, length=3, read_only=True,
+                  constraints='3 finite values > 0'),
+    ParameterSpec('joint_names', str, DEFAULT_JOINT_NAMES,
                   'JointState names of (arm joint 1, arm joint 2, tank joint), in command '
-                  'order; other joints in the message are ignored.', read_only=True,
-                  array=True, length=3),
+                  "order (default: the description's joint_map names; its signs and offsets "
+                  'convert them to the model, docs/CONVENTIONS.md); other joints in the '
+                  'message are ignored.', read_only=True, array=True, length=3),
     ParameterSpec('settle_tolerance', float, 0.01,
                   'A tilt settles when |e_t| <= this (and |dq_t| <= settle_rate_tolerance) '
                   'for settle_dwell, after the arm motion.', unit='rad', minimum=1e-9,
@@ -180,6 +187,7 @@ class ControllerSettings:
     k1: float
     k2: float
     torque_limits: tuple[float, float, float]
+    motor_limits: tuple[float, float, float]
     joint_names: tuple[str, str, str]
     settle_tolerance: float
     settle_rate_tolerance: float
@@ -239,6 +247,7 @@ class ControllerSettings:
         """Build the :class:`~slosh_controller.law.LawSettings` of these values."""
         return LawSettings(gains=self.gains, k1=self.k1, k2=self.k2,
                            torque_limits=self.torque_limits,
+                           motor_limits=self.motor_limits,
                            antiwindup_strategy=self.antiwindup_strategy,
                            tracking_time_constant=self.tracking_time_constant,
                            derivative_on_measurement=self.derivative_on_measurement)

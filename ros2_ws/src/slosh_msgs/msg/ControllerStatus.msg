@@ -18,3 +18,4 @@ bool state_stale              # true if no joint state arrived within state_time
 uint32 rejected_states        # joint-state messages rejected (wrong names, sizes, non-finite) so far
 uint64 skipped_states          # states never answered: a newer one was answered instead (stamp gaps) so far
 uint64 late_answers            # commands sent more than one state period after their state's stamp so far
+bool[3] motor_saturated        # per motor torque tau_i: true if clipped to design.motor_limits

@@ -84,7 +84,8 @@ def simulate_tilt(gains: PidGains, scenario: TiltScenario, *,
     config : ModelConfig — Table I and Section III constants (default: the packaged YAML).
     plant : the simulated plant, default Table I; a tuple of PouringSystem gives one plant
         per run (Monte Carlo). The controller always uses ``config.system``.
-    settings : LawSettings — default: k1, k2 and limits of ``config.design`` with ``gains``.
+    settings : LawSettings — default: k1, k2, the u and motor limits of ``config.design``
+        with ``gains``.
     dt : float, s — control period and RK4 step (default 1 ms).
     substeps : int — RK4 substeps per control period.
     record_every : int — keep every n-th sample in the series.
@@ -92,7 +93,8 @@ def simulate_tilt(gains: PidGains, scenario: TiltScenario, *,
     config = config or load_config()
     design = config.design
     settings = settings or LawSettings(gains=gains, k1=design.k1, k2=design.k2,
-                                       torque_limits=design.torque_limits)
+                                       torque_limits=design.torque_limits,
+                                       motor_limits=design.motor_limits)
     coefficients = chain_coefficients(config.system if plant is None else plant)
     batch_shape = np.broadcast_shapes(
         np.shape(gains.p), np.shape(gains.i), np.shape(gains.d), scenario.q0.shape[:-1],
