@@ -7,10 +7,12 @@ law the offline closed loop runs). Interfaces (docs/INTERFACES.md):
 
 - sub ``/joint_states`` (``STREAM_READER``, depth ``state_queue_depth``, default 1: under
   overload the next cycle answers the newest state, never a queued one; the states never
-  taken are counted as ``skipped_states``), mapped by ``joint_names``; the liquid is never
-  read. pub ``/effort_controller/commands`` ``[tau1, tau2, tau3]`` N m, one per valid state,
-  in its callback. pub ``~/status`` every ``status_decimation`` cycles (default 100; 1 for
-  a recording), at the first cycle after stale state and from the watchdog while stale.
+  taken are counted as ``skipped_states``), mapped by ``joint_names`` and converted from the
+  robot's convention by the description's ``joint_map`` (``StateInput``); the liquid is never
+  read. pub ``/effort_controller/commands`` ``[tau1, tau2, tau3]`` N m in the robot's
+  convention (``sign_i tau_i``), one per valid state, in its callback. pub ``~/status``
+  every ``status_decimation`` cycles (default 100; 1 for a recording), at the first cycle
+  after stale state and from the watchdog while stale.
   Actions ``~/tilt`` and ``~/pour`` (``pour_server``, with the load cell), feedback every
   ``feedback_period`` wall s. ``/diagnostics`` at 1 Hz.
 - Phase time is the state's stamp minus the phase's first stamp; the integral advances by the
@@ -99,11 +101,12 @@ class ControllerNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._post_set_parameters)
         self._law = ControlCycle(self._config.system, s.law_settings())
-        self._input = StateInput(s.joint_names, s.nominal_period)
+        self._input = StateInput(s.joint_names, s.nominal_period, self._config.joint_map)
         self._decoder = JointStateDecoder()
         self._encoder = Float64ArrayEncoder(3)
         self._supervisor = TiltSupervisor(self._law, self._config, lambda: self._settings,
-                                          self.get_logger().info)
+                                          self.get_logger().info,
+                                          log_error=self.get_logger().error)
         self._warm_up()
         self._last_valid_wall = time.monotonic()
         self._stale = True
@@ -210,7 +213,7 @@ class ControllerNode(Node):
                                     f'({law.output}): no command sent',
                                     throttle_duration_sec=1.0)
             return
-        self._command_pub.publish(self._encoder.encode(law.effort))
+        self._command_pub.publish(self._encoder.encode(state.robot_effort(law.effort)))
         cost = time.perf_counter_ns() - begin
         if state.period is not None and cost > state.period * 1e9:
             self._late += 1
@@ -235,6 +238,7 @@ class ControllerNode(Node):
         status.generalized_force = out['generalized_force'].tolist()
         status.effort = out['effort'].tolist()
         status.saturated = out['saturated'].astype(bool).tolist()
+        status.motor_saturated = out['motor_saturated'].astype(bool).tolist()
         status.state_stale = False
         self._publish_counts(status)
 

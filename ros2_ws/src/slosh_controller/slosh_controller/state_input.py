@@ -1,12 +1,20 @@
 """Joint states in, the law's inputs out, without ROS: checks, the joint map, dt, skips.
 
-:meth:`StateInput.read` takes the fields of a ``sensor_msgs/JointState`` and either returns
-the reason to skip it (a mapped joint missing, arrays of another length than ``name``, a
-non-finite position or velocity of a mapped joint, a stamp not newer than the last valid
-one) or sets ``q_bar``, ``q_bar_dot`` (tuples, through ``joint_space.arm_tank_coordinates``),
-``stamp_ns`` and ``dt``: the interval between the last two valid stamps (``nominal_period``
-before two states were seen, and after :meth:`restart`). So a driver at 500 Hz, 2 kHz or
-with jitter gets the right integral.
+:meth:`StateInput.read` takes the fields of a ``sensor_msgs/JointState`` in the robot's own
+convention and either returns the reason to skip it (a mapped joint missing, arrays of
+another length than ``name``, a non-finite position or velocity of a mapped joint, a stamp
+not newer than the last valid one) or sets ``q_bar``, ``q_bar_dot`` (tuples), ``stamp_ns`` and
+``dt``: the interval between the last two valid stamps (``nominal_period`` before two states
+were seen, and after :meth:`restart`). So a driver at 500 Hz, 2 kHz or with jitter gets the
+right integral.
+
+The robot's joints are found by ``joint_names`` and converted by the description's joint map
+(``slosh_model.parameters.JointMap``, docs/CONVENTIONS.md "Joint space"): the model angle is
+``theta_i = sign_i * theta_robot_i + offset_i`` and the rate ``sign_i * rate_robot_i``, then
+``q_bar = joint_space.arm_tank_coordinates(theta)``. The way back,
+:meth:`StateInput.robot_effort` gives the robot's torques ``tau_robot_i = sign_i * tau_i`` of
+the law's motor torques. Both use three floats precomputed here and a preallocated array:
+nothing is allocated per cycle but the tuples.
 
 Skipped states: a stamp gap of ``n`` state periods means ``n - 1`` states were published
 that this reader never took (the controller answers the newest state, so under overload the
@@ -19,7 +27,10 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+import numpy as np
+
 from slosh_model.joint_space import arm_tank_coordinates
+from slosh_model.parameters import JointMap
 
 SKIP_RATIO = 1.5
 """A stamp gap above this many periods counts skipped states."""
@@ -28,9 +39,16 @@ SKIP_RATIO = 1.5
 class StateInput:
     """The controller's reading of joint states; see the module docstring."""
 
-    def __init__(self, joint_names: Sequence[str], nominal_period: float) -> None:
+    def __init__(self, joint_names: Sequence[str], nominal_period: float,
+                 joint_map: JointMap = JointMap()) -> None:
         self.joint_names = tuple(joint_names)
+        """The robot's names of (arm joint 1, arm joint 2, tank joint): the map's by default."""
         self.nominal_period = nominal_period
+        self.joint_map = joint_map
+        self._signs = tuple(float(sign) for sign in joint_map.signs)
+        self._offsets = tuple(float(offset) for offset in joint_map.offsets)
+        self._sign_array = np.array(self._signs)
+        self._robot_effort = np.zeros(3)
         self.q_bar: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self.q_bar_dot: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self.stamp_ns: int | None = None
@@ -67,6 +85,9 @@ class StateInput:
         rate = (velocity[i], velocity[j], velocity[k])
         if not all(map(math.isfinite, theta + rate)):
             return f'non-finite position or velocity {list(theta + rate)}'
+        (s1, s2, s3), (o1, o2, o3) = self._signs, self._offsets
+        theta = (s1 * theta[0] + o1, s2 * theta[1] + o2, s3 * theta[2] + o3)
+        rate = (s1 * rate[0], s2 * rate[1], s3 * rate[2])
         last = self.stamp_ns
         if last is not None:
             if stamp_ns <= last:
@@ -76,6 +97,13 @@ class StateInput:
         self.q_bar = arm_tank_coordinates(*theta)
         self.q_bar_dot = arm_tank_coordinates(*rate)
         return None
+
+    def robot_effort(self, effort: np.ndarray) -> np.ndarray:
+        """Return the robot's torques ``sign_i * tau_i`` of the model's ``effort`` tau (3,), N m.
+
+        The array is this reader's own, overwritten by the next call (no allocation).
+        """
+        return np.multiply(self._sign_array, effort, out=self._robot_effort)
 
     def _count_skips(self, interval: float) -> None:
         self.dt = interval

@@ -18,9 +18,10 @@ from geometry_msgs.msg import WrenchStamped
 from rosgraph_msgs.msg import Clock
 
 from slosh_common.serialized import JointStateEncoder
+from slosh_model.parameters import JointMap
 from slosh_msgs.msg import LiquidState
 from slosh_plant_sim.loop_stats import LoopStats
-from slosh_plant_sim.plant import JOINT_NAMES, JointSample, LiquidSample, PlantSimulator
+from slosh_plant_sim.plant import JointSample, LiquidSample, PlantSimulator
 
 
 def split_time(seconds: float) -> tuple[int, int]:
@@ -29,9 +30,9 @@ def split_time(seconds: float) -> tuple[int, int]:
     return total // 1_000_000_000, total % 1_000_000_000
 
 
-def joint_state_encoder() -> JointStateEncoder:
-    """Make the serializer of the plant's JointStates (its joint names, in order)."""
-    return JointStateEncoder(JOINT_NAMES)
+def joint_state_encoder(joint_map: JointMap) -> JointStateEncoder:
+    """Make the serializer of the plant's JointStates: the robot's joint names, in order."""
+    return JointStateEncoder(joint_map.names)
 
 
 def serialize_joint_state(encoder: JointStateEncoder, sample: JointSample) -> bytes:

@@ -3,10 +3,12 @@
 A thin adapter around :class:`slosh_plant_sim.plant.PlantSimulator`; its decisions live in
 plain modules (``realtime``, ``supervision``, ``messages``, ``state_topics``, ``load_cell``,
 ``loop_stats``). Topics, service and QoS are in docs/INTERFACES.md: it publishes
-``/joint_states`` (stamp = plant time; the liquid is never a joint), ``~/load_cell`` with each
-when ``load_cell.enabled``, ``~/liquid_state`` (with the volume) every
-``liquid_state_decimation`` steps, ``/clock`` in lockstep and ``/diagnostics`` at 2 Hz, holds
-the latest valid ``/effort_controller/commands``, and serves ``~/reset`` (state, volume).
+``/joint_states`` (stamp = plant time; the liquid is never a joint; the description's
+``joint_map`` names, and positions, rates and torques in the robot's convention),
+``~/load_cell`` with each when ``load_cell.enabled``, ``~/liquid_state`` (with the volume)
+every ``liquid_state_decimation`` steps, ``/clock`` in lockstep and ``/diagnostics`` at 2 Hz,
+holds the latest valid ``/effort_controller/commands`` (the robot's torques), and serves
+``~/reset`` (state, volume).
 State writers are ``slosh_common.qos.STREAM_WRITER``, the command reader ``STREAM_READER``.
 
 ``realtime``: a loop on absolute deadlines ``t0 + k dt`` owns the executor (the node's spin
@@ -114,7 +116,8 @@ class PlantSimNode(Node):
         self._brakes = BrakeWatch()
         self._scheduling = 'lockstep (no loop)' if self._lockstep else 'starting'
         self._lockstep_timeout_steps = self._lockstep_republishes = 0
-        self._topics = StateTopics(self, settings, config.system, self._stats)
+        self._topics = StateTopics(self, settings, config.system, self._stats,
+                                   config.joint_map)
         self._topics.sample(self._plant, liquid=True)
         self._last_publish_wall = 0.0
         self._diagnostics_due = False

@@ -4,10 +4,17 @@
 ``slosh_model``'s RK4, holding the latest valid motor-torque command over each step. It is
 what a robot driver would be, minus the transport:
 
+- **The robot's convention.** Joint angles, rates and torques go in and out as the robot of
+  the description's ``joint_map`` has them (``slosh_model.parameters.JointMap``,
+  docs/CONVENTIONS.md "Joint space"): the joint sample is ``theta_robot_i = sign_i (theta_i -
+  offset_i)``, rates and torques ``sign_i`` times the model's, and a command is the robot's
+  ``tau_robot``, so ``tau_i = sign_i tau_robot_i``. Without a map all of it is the model's.
 - **Zero-order hold.** :meth:`PlantSimulator.set_command` takes motor torques
-  ``tau = [tau1, tau2, tau3]`` (N m). A command of the wrong length or with NaN/inf is
-  rejected and counted; the last valid command stays. The plant integrates with the
-  generalized forces ``u = (tau1 - tau3, tau2 - tau3, tau3)`` (virtual work, docs/CONVENTIONS.md).
+  ``tau_robot = [tau1, tau2, tau3]`` (N m). A command of the wrong length, with NaN/inf or
+  beyond the motors' limits (the description's ``design.motor_limits``) is rejected and
+  counted; the last valid command stays. The plant integrates with the generalized forces
+  ``u = (tau1 - tau3, tau2 - tau3, tau3)`` of the model's tau (virtual work,
+  docs/CONVENTIONS.md).
 - **Brakes.** When no valid command has arrived for ``command_timeout`` seconds of plant time,
   the brakes engage at the start of the next step: the actuated rates ``(dq1, dq2, dq_t)``
   are set to 0 (an ideal brake) and the state is integrated with
@@ -44,22 +51,23 @@ from slosh_model import constraints, dynamics, joint_space, outpouring
 from slosh_model.kernels import volume_plant_period_kernel
 from slosh_model.parameters import ModelConfig, PouringSystem
 
-JOINT_NAMES = ('arm_joint_1', 'arm_joint_2', 'tank_joint')
-"""Physical joints of the robot, in command and JointState order. The liquid is not one."""
-
 
 @dataclass(frozen=True)
 class JointSample:
-    """The robot's measurable state at plant time ``time``, in physical joint space."""
+    """The robot's measurable state at plant time ``time``, in the robot's convention.
+
+    The model's joint space is ``(q1, q2, q_t - q1 - q2)``; the robot's is that through the
+    joint map (the identity without one).
+    """
 
     time: float
     """Plant time, s."""
     position: tuple[float, float, float]
-    """rad: ``(q1, q2, q_t - q1 - q2)``."""
+    """rad: ``sign_i ((q1, q2, q_t - q1 - q2)_i - offset_i)``."""
     velocity: tuple[float, float, float]
-    """rad/s: ``(dq1, dq2, dq_t - dq1 - dq2)``."""
+    """rad/s: ``sign_i (dq1, dq2, dq_t - dq1 - dq2)_i``."""
     effort: tuple[float, float, float]
-    """N m: the motor torques being applied (the held command, or the brake torque)."""
+    """N m: the robot's motor torques being applied (the held command, or the brake's)."""
 
 
 @dataclass(frozen=True)
@@ -105,16 +113,6 @@ class PlantCounters:
     resets: int
 
 
-def drive_limits(torque_limits: Sequence[float]) -> np.ndarray:
-    """Peak motor torques of the simulated drives, N m: the paper's ``u_p`` as motor torques.
-
-    ``tau = (u1 + u3, u2 + u3, u3)`` with ``|u_i| <= u_p,i`` reaches at most
-    ``(u_p1 + u_p3, u_p2 + u_p3, u_p3)``; a command beyond that is not one a drive accepts.
-    """
-    u = np.asarray(torque_limits, dtype=float)
-    return np.array([u[0] + u[2], u[1] + u[2], u[2]])
-
-
 def validate_command(data: Sequence[float] | np.ndarray, limits: Sequence[float] | None = None
                      ) -> tuple[tuple[float, float, float] | None, str]:
     """Check a motor-torque command: exactly 3 finite numbers within the drive limits.
@@ -124,7 +122,8 @@ def validate_command(data: Sequence[float] | np.ndarray, limits: Sequence[float]
     Parameters
     ----------
     data : sequence of float — ``[tau1, tau2, tau3]``, N m.
-    limits : 3 floats, N m — peak torques (:func:`drive_limits`); None = unbounded.
+    limits : 3 floats, N m — the motors' peak torques (``design.motor_limits``); None =
+        unbounded.
 
     Returns
     -------
@@ -198,7 +197,9 @@ class PlantSimulator:
     Parameters
     ----------
     config : ModelConfig — Table I (``config.system``, its liquid volume ``R W h_s`` the initial
-        one) and eta_c (``config.design.critical_angle``, at that volume).
+        one), eta_c (``config.design.critical_angle``, at that volume), the motors' limits
+        (``config.design.motor_limits``) and the robot's joint convention
+        (``config.joint_map``).
     dt : float, s — the fixed step (1 / rate).
     q0, q_dot0 : (4,) arrays — initial ``[q1, q2, q_t, q_p]`` (rad) and rates (rad/s); these
         are also what a reset with empty arrays restores.
@@ -212,7 +213,11 @@ class PlantSimulator:
         if not (math.isfinite(dt) and dt > 0.0):
             raise ValueError(f'dt must be a finite number > 0, got {dt!r}')
         self._use(config)
-        self._drive_limits = tuple(drive_limits(config.design.torque_limits).tolist())
+        self._drive_limits = tuple(float(limit) for limit in config.design.motor_limits)
+        self.joint_map = config.joint_map
+        self._signs = tuple(float(sign) for sign in config.joint_map.signs)
+        self._offsets = tuple(float(offset) for offset in config.joint_map.offsets)
+        self._sign_array = np.array(self._signs)
         self._diverged = 0
         self._dt = float(dt)
         self._default_q = validate_state_vector('q0', q0)
@@ -357,7 +362,7 @@ class PlantSimulator:
 
         Parameters
         ----------
-        data : sequence of float — ``[tau1, tau2, tau3]``, N m.
+        data : sequence of float — ``[tau1, tau2, tau3]``, N m, the robot's torques.
 
         Returns
         -------
@@ -369,7 +374,9 @@ class PlantSimulator:
             self.reject_command(reason)
             return False
         self._command = tau
-        self._generalized_command[:] = joint_space.generalized_force_components(*tau)
+        s1, s2, s3 = self._signs
+        self._generalized_command[:] = joint_space.generalized_force_components(
+            s1 * tau[0], s2 * tau[1], s3 * tau[2])
         self._accepted += 1
         self._has_command = True
         self._last_command_step = self._steps
@@ -452,8 +459,9 @@ class PlantSimulator:
         if self._brake:
             # An ideal brake: the actuated joints stay exactly where they are.
             self._x[4:7] = 0.0
-            self._holding_torque = tuple(joint_space.motor_torques(dynamics.holding_forces(
-                self._x[:4], self._x[4:8], self._coefficients_at_volume())).tolist())
+            self._holding_torque = tuple((self._sign_array * joint_space.motor_torques(
+                dynamics.holding_forces(self._x[:4], self._x[4:8],
+                                        self._coefficients_at_volume()))).tolist())
         self._steps += 1
         spilling = bool(constraints.is_spilling(self._x[:4], self.critical_angle))
         if spilling:
@@ -464,11 +472,15 @@ class PlantSimulator:
 
     # -- outputs -----------------------------------------------------------------------------
     def joint_sample(self) -> JointSample:
-        """Return what the robot's encoders and drives report now (no liquid)."""
+        """Return what the robot's encoders and drives report now, its convention (no liquid)."""
         q1, q2, q_t, _, dq1, dq2, dq_t, _, _ = self._x.tolist()
+        theta_1, theta_2, theta_3 = joint_space.joint_coordinates(q1, q2, q_t)
+        rate_1, rate_2, rate_3 = joint_space.joint_coordinates(dq1, dq2, dq_t)
+        (s1, s2, s3), (o1, o2, o3) = self._signs, self._offsets
         return JointSample(time=self.time,
-                           position=joint_space.joint_coordinates(q1, q2, q_t),
-                           velocity=joint_space.joint_coordinates(dq1, dq2, dq_t),
+                           position=(s1 * (theta_1 - o1), s2 * (theta_2 - o2),
+                                     s3 * (theta_3 - o3)),
+                           velocity=(s1 * rate_1, s2 * rate_2, s3 * rate_3),
                            effort=self._holding_torque if self._brake else self._command)
 
     def liquid_sample(self) -> LiquidSample:

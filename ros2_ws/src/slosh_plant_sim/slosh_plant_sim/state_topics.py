@@ -19,7 +19,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
 from slosh_common.qos import STREAM_WRITER
-from slosh_model.parameters import PouringSystem
+from slosh_model.parameters import JointMap, PouringSystem
 from slosh_msgs.msg import LiquidState
 from slosh_plant_sim.load_cell import LoadCell
 from slosh_plant_sim.loop_stats import LoopStats
@@ -44,10 +44,11 @@ class StateTopics:
     settings : PlantSimSettings — ``clock_mode`` (lockstep: ``/clock`` too) and ``load_cell.*``.
     system : PouringSystem — the tank and liquid the load cell weighs.
     stats : LoopStats — where the publication costs are recorded.
+    joint_map : JointMap — the robot's joint names of ``/joint_states`` (the description's).
     """
 
     def __init__(self, node: Node, settings: PlantSimSettings, system: PouringSystem,
-                 stats: LoopStats) -> None:
+                 stats: LoopStats, joint_map: JointMap) -> None:
         lockstep = settings.clock_mode == 'lockstep'
         load_cell = (LoadCell(system, settings.load_cell_noise, settings.load_cell_seed)
                      if settings.load_cell_enabled else None)
@@ -59,7 +60,7 @@ class StateTopics:
                            if lockstep else None)
         self._load_cell_pub = (node.create_publisher(WrenchStamped, '~/load_cell', STREAM_WRITER)
                                if load_cell is not None else None)
-        self._joint_encoder = joint_state_encoder()
+        self._joint_encoder = joint_state_encoder(joint_map)
         self._liquid_msg = LiquidState()
         self._clock_msg = ClockMsg()
         self._load_cell_msg = load_cell_message()

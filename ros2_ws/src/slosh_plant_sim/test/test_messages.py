@@ -9,7 +9,7 @@ from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from slosh_model.parameters import initial_state, load_config
+from slosh_model.parameters import DEFAULT_JOINT_NAMES, initial_state, load_config
 from slosh_msgs.msg import LiquidState
 from slosh_plant_sim.loop_stats import LoopStats
 from slosh_plant_sim.messages import (
@@ -23,7 +23,7 @@ from slosh_plant_sim.messages import (
     serialize_joint_state,
     split_time,
 )
-from slosh_plant_sim.plant import JOINT_NAMES, PlantSimulator
+from slosh_plant_sim.plant import PlantSimulator
 
 MS = 1_000_000
 
@@ -47,8 +47,9 @@ def test_joint_state_carries_names_stamp_and_the_sample(plant):
     for _ in range(7):
         plant.step()
     sample = plant.joint_sample()
-    msg = deserialize_message(serialize_joint_state(joint_state_encoder(), sample), JointState)
-    assert list(msg.name) == list(JOINT_NAMES)
+    msg = deserialize_message(serialize_joint_state(joint_state_encoder(plant.joint_map), sample),
+                              JointState)
+    assert list(msg.name) == list(DEFAULT_JOINT_NAMES)
     assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (0, 7 * MS)
     np.testing.assert_array_equal(msg.position, sample.position)
     np.testing.assert_array_equal(msg.velocity, sample.velocity)
