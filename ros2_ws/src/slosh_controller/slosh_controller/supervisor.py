@@ -29,6 +29,11 @@ after it. The supervisor owns what the law runs (:class:`~slosh_controller.law.C
   node switches its model to it). Stale state aborts a pour too; its hold then commands the
   tank below the onset of the volume left. While a pour waits or runs, :attr:`pouring` is
   True.
+- Every cycle of a running Tilt or Pour job first goes to an
+  :class:`~slosh_controller.direction_check.AgainstCommandCheck` (the measured tank error and
+  rate): when the tank moves against the command (a joint map with a wrong sign), the job is
+  aborted as stale state aborts it, with the reason
+  :data:`~slosh_controller.direction_check.AGAINST_COMMAND`, logged as an error.
 """
 
 from __future__ import annotations
@@ -40,6 +45,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
+from slosh_controller.direction_check import AGAINST_COMMAND, AgainstCommandCheck
 from slosh_controller.law import ControlCycle
 from slosh_controller.parameters import ControllerSettings
 from slosh_controller.pour_action import PourOutcome, PourPhase
@@ -101,10 +107,14 @@ class TiltSupervisor:
                  settings: Callable[[], ControllerSettings],
                  log: Callable[[str], None] = lambda message: None,
                  clock: Callable[[], float] = time.monotonic,
-                 on_volume: Callable[[float], None] = lambda volume: None) -> None:
+                 on_volume: Callable[[float], None] = lambda volume: None,
+                 log_error: Callable[[str], None] | None = None) -> None:
         self._law, self.config, self._settings = law, config, settings
         self._log, self._clock, self.on_volume = log, clock, on_volume
         """Receives the estimated volume left when a pour ends."""
+        self._log_error = log if log_error is None else log_error
+        """Where a job's safety abort is reported (``log`` unless given)."""
+        self._direction = AgainstCommandCheck()
         self._grid = 1e-3
         self._lock = threading.Lock()
         self._pending: Job | None = None
@@ -168,11 +178,19 @@ class TiltSupervisor:
         phase = self.phase
         if phase is None:
             return
+        check, law = self._direction, self._law
+        tank_error = float(law.tracking_error[2])
+        if check.update(phase_time, tank_error, q_bar_dot[2],
+                        float(law.output['tank_acceleration'])):
+            self._log_error(f'{self.job.label} ({self.job.request.name}): {AGAINST_COMMAND} '
+                            f'(q_t = {q_bar[2]:.4f} rad, e_t = {tank_error:.4f} rad, dq_t = '
+                            f'{q_bar_dot[2]:.4f} rad/s, acceleration residual '
+                            f'{check.residual:.3g} rad/s^2 at {phase_time:.3f} s)')
+            self.abort(AGAINST_COMMAND)
+            return
         if isinstance(phase, PourPhase):
             self._pour_cycle(phase, phase_time, q_bar, q_bar_dot, dt)
             return
-        law = self._law
-        tank_error = float(law.tracking_error[2])
         outcome = phase.update(phase_time, q_bar[2], q_bar_dot[2], tank_error,
                                law.demanded_force, law.saturated)
         if outcome is not None:
@@ -233,6 +251,7 @@ class TiltSupervisor:
         if self.job is not None:
             self._end(ABORTED, self.phase.outcome(False, f'preempted by {job.label}'))
         grid = self._grid = round(period * 1e9) * 1e-9
+        self._direction = AgainstCommandCheck()
         if job.pour is not None:
             reference = job.pour.reference()
             self._law.start(reference, grid, reference.tank.horizon, reset=False)
