@@ -43,6 +43,7 @@ from slosh_model.dynamics import (
     mass_matrix,
     plant_step,
 )
+from slosh_model.joint_space import generalized_forces, motor_torques
 from slosh_model.kinematics import inverse_kinematics
 from slosh_model.parameters import initial_state, load_config
 from slosh_model.trajectories import HoldPosition
@@ -274,6 +275,51 @@ def test_saturation_clips_and_flags():
     np.testing.assert_array_equal(out.generalized_force,
                                   np.clip(out.demanded_force, -np.asarray(limits), limits))
     assert out.saturated.any() and not out.saturated.all()
+
+
+def test_motor_limits_clip_tau_after_u_and_flag_it():
+    """tau = (u1 + u3, u2 + u3, u3) is clipped to the motors; u is then the one tau applies."""
+    system = load_config().system
+    u_limits, motors = (50.0, 30.0, 2.0), (40.0, 31.0, 2.0)
+    law = TiltLaw(system, LawSettings(gains=PAPER_GAINS, torque_limits=u_limits,
+                                      motor_limits=motors), (300,))
+    rng = np.random.default_rng(5)
+    q_bar = rng.uniform(-np.pi, np.pi, (300, 3))
+    q_bar_dot = rng.uniform(-3.0, 3.0, (300, 3))
+    reference = PhaseReference(HoldPosition((0.3, 0.4)), TankReference(-0.404))
+    out = law.update(0.0, 1e-3, q_bar, q_bar_dot, reference)
+    u_clipped = np.clip(out.demanded_force, -np.asarray(u_limits), u_limits)
+    tau_wanted = motor_torques(u_clipped)
+    np.testing.assert_array_equal(out.motor_saturated, np.abs(tau_wanted) > motors)
+    np.testing.assert_array_equal(out.effort, np.clip(tau_wanted, -np.asarray(motors), motors))
+    np.testing.assert_allclose(out.generalized_force, generalized_forces(out.effort),
+                               rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(out.saturated, np.abs(out.demanded_force) > u_limits)
+    assert out.motor_saturated[:, 0].any() and not out.motor_saturated[:, 0].all()
+    assert not out.motor_saturated[:, 2].any()  # |tau3| = |u3| <= u_p,3 = the motor's
+
+
+def test_without_motor_limits_the_clip_is_what_the_u_limits_need():
+    """The default (and the packaged Table I's derived value): the clip never binds."""
+    config = load_config()
+    design = config.design
+    np.testing.assert_allclose(design.motor_limits, motor_torques(
+        np.asarray(design.torque_limits)))
+    rng = np.random.default_rng(6)
+    q_bar, q_bar_dot = rng.uniform(-np.pi, np.pi, (300, 3)), rng.uniform(-9, 9, (300, 3))
+    reference = PhaseReference(HoldPosition((0.3, 0.4)), TankReference(-0.404))
+    outputs = [TiltLaw(config.system, LawSettings(gains=PAPER_GAINS, motor_limits=motors),
+                       (300,)).update(0.0, 1e-3, q_bar, q_bar_dot, reference)
+               for motors in (None, design.motor_limits)]
+    assert outputs[0].saturated.any() and not outputs[0].motor_saturated.any()
+    for field in ('generalized_force', 'effort', 'motor_saturated'):
+        np.testing.assert_array_equal(getattr(outputs[0], field), getattr(outputs[1], field))
+
+
+@pytest.mark.parametrize('motors', [(1.0, 2.0), (1.0, 0.0, 1.0), (1.0, np.nan, 1.0)])
+def test_bad_motor_limits_are_refused_naming_the_field(motors):
+    with pytest.raises(ValueError, match='LawSettings.motor_limits'):
+        LawSettings(gains=PAPER_GAINS, motor_limits=motors)
 
 
 def test_anti_windup_with_a_frozen_plant():

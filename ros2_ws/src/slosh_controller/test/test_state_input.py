@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from slosh_controller.state_input import StateInput
+from slosh_model.joint_space import generalized_arm_tank
+from slosh_model.parameters import JointMap
 
 JOINTS = ('arm_joint_1', 'arm_joint_2', 'tank_joint')
 THETA, RATE = [0.5, -0.25, 0.125], [1.0, 2.0, -4.0]
@@ -64,3 +67,36 @@ def test_restart_accepts_any_stamp_and_forgets_the_interval():
     state.restart()
     assert state.read(list(JOINTS), THETA, RATE, 5_000_000) is None
     assert state.dt == 1e-3 and state.skipped_states == 0
+
+
+UR5 = JointMap(('shoulder_lift_joint', 'elbow_joint', 'wrist_1_joint'), (-1.0, -1.0, 1.0),
+               (0.5 * math.pi, -0.25, -0.5 * math.pi))
+
+
+def test_a_robot_convention_is_converted_by_the_joint_map_before_the_coordinates():
+    """Against the map's own numpy conversion (JointMap.to_model) and arm_tank_coordinates."""
+    state = StateInput(UR5.names, 1e-3, UR5)
+    names = ['wrist_1_joint', 'gripper', 'shoulder_lift_joint', 'elbow_joint']
+    position, velocity = [THETA[2], 9.0, THETA[0], THETA[1]], [RATE[2], 9.0, RATE[0], RATE[1]]
+    assert state.read(names, position, velocity, 5) is None
+    theta, rate = UR5.to_model(np.array(THETA), np.array(RATE))
+    np.testing.assert_allclose(state.q_bar, generalized_arm_tank(theta), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(state.q_bar_dot, generalized_arm_tank(rate), rtol=0, atol=1e-15)
+    # Read as the model's own convention, the same numbers are another pose.
+    assert abs(reader().q_bar[2] - state.q_bar[2]) > 0.5
+
+
+def test_the_robot_torques_are_sign_times_tau_in_a_reused_array():
+    state = StateInput(UR5.names, 1e-3, UR5)
+    tau = np.array([10.0, -2.0, 0.5])
+    first = state.robot_effort(tau)
+    np.testing.assert_array_equal(first, UR5.torque_to_robot(tau))
+    assert state.robot_effort(2 * tau) is first  # preallocated: no array per cycle
+    np.testing.assert_array_equal(first, UR5.torque_to_robot(2 * tau))
+
+
+def test_the_identity_map_leaves_names_angles_and_torques_alone():
+    state = reader()
+    assert state.joint_map.is_identity
+    tau = np.array([1.0, 2.0, 3.0])
+    np.testing.assert_array_equal(state.robot_effort(tau), tau)

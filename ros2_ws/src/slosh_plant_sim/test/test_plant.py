@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
 from slosh_model import constraints, dynamics, integrator, joint_space, outpouring
-from slosh_model.parameters import initial_state, load_config
+from slosh_model.parameters import JointMap, initial_state, load_config
 from slosh_plant_sim.plant import PlantSimulator, validate_command, validate_state_vector
 
 DT = 1e-3
@@ -258,3 +259,60 @@ def test_a_non_finite_step_keeps_the_last_state_and_brakes():
     assert np.all(np.isfinite(plant.state)) and np.array_equal(plant.state[:4], before[:4])
     assert plant.brake_engaged
     assert np.all(np.isfinite(plant.joint_sample().effort))
+
+
+UR5 = JointMap(('shoulder_lift_joint', 'elbow_joint', 'wrist_1_joint'), (-1.0, -1.0, -1.0),
+               (0.5 * math.pi, -0.5 * math.pi, -0.5 * math.pi))
+
+
+def ur5_plant(**kwargs) -> PlantSimulator:
+    q0, q_dot0 = initial_state('section_iv')
+    return PlantSimulator(dataclasses.replace(CONFIG, joint_map=UR5), DT, q0, q_dot0, **kwargs)
+
+
+def test_a_robot_convention_reports_to_robot_of_the_model_joints():
+    plant, model = ur5_plant(), make_plant()
+    tau = np.array([40.0, -20.0, 1.5])
+    assert plant.set_command(UR5.torque_to_robot(tau)) and model.set_command(tau)
+    plant.step()
+    model.step()
+    mapped, own = plant.joint_sample(), model.joint_sample()
+    position, velocity = UR5.to_robot(np.array(own.position), np.array(own.velocity))
+    np.testing.assert_allclose(mapped.position, position, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(mapped.velocity, velocity, rtol=0, atol=1e-15)
+    # ... and back: the model's joints are the map's to_model of what is reported.
+    back, _ = UR5.to_model(np.array(mapped.position), np.array(mapped.velocity))
+    np.testing.assert_allclose(back, joint_space.joint_positions(plant.state[:4]), atol=1e-15)
+
+
+def test_a_robot_command_drives_the_model_with_sign_times_it():
+    """tau_model = sign * tau_robot: the same motion as the model's own command."""
+    plant, model = ur5_plant(substeps=2), make_plant(substeps=2)
+    tau = np.array([40.0, -20.0, 1.5])
+    assert plant.set_command(UR5.torque_to_robot(tau)) and model.set_command(tau)
+    for _ in range(5):
+        plant.step()
+        model.step()
+    np.testing.assert_array_equal(plant.state, model.state)
+    np.testing.assert_array_equal(plant.joint_sample().effort, UR5.torque_to_robot(tau))
+
+
+def test_the_brakes_report_the_robot_torques():
+    plant = ur5_plant(command_timeout=DT)
+    plant.step()
+    plant.step()
+    assert plant.brake_engaged
+    x = plant.state
+    expected = joint_space.motor_torques(dynamics.holding_forces(x[:4], x[4:], SYSTEM))
+    np.testing.assert_allclose(plant.joint_sample().effort, UR5.torque_to_robot(expected),
+                               rtol=1e-12)
+
+
+def test_the_drive_limits_are_the_descriptions_motor_limits():
+    motors = (100.0, 60.0, 20.0)
+    design = dataclasses.replace(CONFIG.design, motor_limits=motors)
+    q0, q_dot0 = initial_state('section_iv')
+    plant = PlantSimulator(dataclasses.replace(CONFIG, design=design), DT, q0, q_dot0)
+    assert plant.set_command([-100.0, 60.0, -20.0])
+    assert not plant.set_command([0.0, 60.5, 0.0])
+    assert 'beyond the drive limits' in plant.last_rejection
