@@ -278,7 +278,7 @@ def test_saturation_clips_and_flags():
 
 
 def test_motor_limits_clip_tau_after_u_and_flag_it():
-    """tau = (u1 + u3, u2 + u3, u3) is clipped to the motors; u is then the one tau applies."""
+    """Tau = (u1 + u3, u2 + u3, u3) is clipped to the motors; u is then the one tau applies."""
     system = load_config().system
     u_limits, motors = (50.0, 30.0, 2.0), (40.0, 31.0, 2.0)
     law = TiltLaw(system, LawSettings(gains=PAPER_GAINS, torque_limits=u_limits,
