@@ -192,7 +192,7 @@ class TiltSupervisor:
             self._pour_cycle(phase, phase_time, q_bar, q_bar_dot, dt)
             return
         outcome = phase.update(phase_time, q_bar[2], q_bar_dot[2], tank_error,
-                               law.demanded_force, law.saturated)
+                               law.demanded_force, law.saturated, law.motor_saturated)
         if outcome is not None:
             self._end(SUCCEEDED if outcome.success else ABORTED, outcome)
             return

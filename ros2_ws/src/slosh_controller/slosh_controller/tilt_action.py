@@ -247,11 +247,15 @@ class TiltPhase:
 
     def update(self, phase_time: float, tank_angle: float, tank_rate: float,
                tank_error: float, demanded_force: Sequence[float],
-               saturated: Sequence[bool]) -> TiltOutcome | None:
+               saturated: Sequence[bool],
+               motor_saturated: Sequence[bool] = (False, False, False)
+               ) -> TiltOutcome | None:
         """Account one cycle; the outcome if the goal ends with it, else None.
 
         ``demanded_force`` is u of eq. (3) before saturation (N m), so the maxima show what
-        the law asked for; ``saturated`` flags where it exceeded the limits.
+        the law asked for; ``saturated`` flags where it exceeded the limits, and
+        ``motor_saturated`` where tau exceeded the motors' (either ends
+        ``torque_limits_held``).
         """
         self.cycles += 1
         self.phase_time = phase_time
@@ -263,7 +267,8 @@ class TiltPhase:
             value = abs(demanded_force[index])
             if value > maxima[index]:
                 maxima[index] = value
-        if saturated[0] or saturated[1] or saturated[2]:
+        if (saturated[0] or saturated[1] or saturated[2] or motor_saturated[0]
+                or motor_saturated[1] or motor_saturated[2]):
             self.torque_limits_held = False
         in_band = (phase_time >= max(self.request.duration, self.motion_end)
                    and abs(tank_error) <= self.tolerance

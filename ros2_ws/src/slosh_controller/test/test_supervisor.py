@@ -40,6 +40,20 @@ def test_a_forward_tilt_settles_and_its_law_runs_on(make_loop):
     assert abs(loop.x[2] - target) < 0.01  # still converging to the goal's target
 
 
+def test_a_motor_limit_that_binds_clips_tau_and_the_goal_reports_it(make_loop):
+    """The motor_limits parameter below what the u limits need: tau is clipped there."""
+    motors = (40.0, 204.65, 12.96)
+    loop = make_loop(settle_tolerance=0.05, settle_dwell=0.1, motor_limits=motors)
+    loop.supervisor.submit(loop.job())
+    clipped = 0
+    for _ in range(3000):
+        loop.cycle()
+        assert np.all(np.abs(loop.law.effort) <= motors)
+        clipped += int(loop.law.motor_saturated[0])
+    status, outcome = loop.run_until('goal')
+    assert clipped > 0 and not outcome.torque_limits_held, (status, outcome.message)
+
+
 def test_feedback_follows_the_feedback_period_in_wall_time(make_loop):
     loop = make_loop(feedback_period=0.1)
     loop.supervisor.submit(loop.job())
