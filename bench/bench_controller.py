@@ -34,6 +34,7 @@ import shutil
 import sys
 import tempfile
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -308,7 +309,13 @@ def _controller_params(args: argparse.Namespace) -> list[str]:
     return [a for p in params for a in ('-p', p)]
 
 
-def _lockstep(args: argparse.Namespace, workdir: Path, tools: dict, results: dict) -> None:
+def _lockstep(args: argparse.Namespace, workdir: Path, tools: dict, results: dict,
+              label: str = 'lockstep', attached: Sequence[tuple[str, list[str]]] = ()) -> None:
+    """Measure the lockstep loop's steps per second as ``results[label]``.
+
+    ``attached``: (name, command) of processes started beside the plant and the controller
+    (``bench/bench_pour_loop.py``: a /clock reader, the pour's recorder).
+    """
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.context import Context
@@ -322,6 +329,8 @@ def _lockstep(args: argparse.Namespace, workdir: Path, tools: dict, results: dic
         [tools['controller'], '--ros-args', '-p', 'state_timeout:=1.0',
          *_controller_params(args)], env=env,
         log_path=workdir / 'controller_lockstep.log', name='controller')
+    readers = [tools['ManagedProcess'](command, env=env, log_path=workdir / f'{name}.log',
+                                       name=name) for name, command in attached]
     samples: list[tuple[float, int]] = []
     context = Context()
     rclpy.init(context=context, domain_id=int(env['ROS_DOMAIN_ID']))
@@ -339,6 +348,8 @@ def _lockstep(args: argparse.Namespace, workdir: Path, tools: dict, results: dic
     try:
         plant.start()
         controller.start()
+        for reader in readers:
+            reader.start()
         deadline = time.monotonic() + 60.0
         while (len(samples) < 2 or samples[-1][1] - samples[-2][1] < 100) and \
                 time.monotonic() < deadline:
@@ -352,14 +363,17 @@ def _lockstep(args: argparse.Namespace, workdir: Path, tools: dict, results: dic
             print('lockstep: no progress', file=sys.stderr)
             return
         rate = (window[-1][1] - window[0][1]) / (window[-1][0] - window[0][0])
-        results['lockstep'] = rate
-        print(f'lockstep closed loop (plant + controller, status '
+        results[label] = rate
+        beside = ''.join(f' + {name}' for name, _ in attached)
+        print(f'{label} closed loop (plant + controller{beside}, status '
               f'{args.status_decimation or "default"}): {rate:.0f} steps/s over '
               f'{window[-1][0] - window[0][0]:.1f} s')
     finally:
         executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
         context.try_shutdown()
+        for reader in readers:
+            reader.stop()
         controller.stop()
         plant.stop()
 
