@@ -10,6 +10,7 @@ gets the serialized message as ``bytes``). This module makes and reads those byt
   list (array size), filled by a single ``struct`` call per message.
 - :class:`JointStateDecoder` and :func:`decode_float64_array`: check and read one message; bytes
   that are not a well-formed message give a one-line reason, never an exception.
+- :func:`encode_clock`: a ``rosgraph_msgs/Clock`` (the plant's ``/clock``, 1 kHz in lockstep).
 - :func:`leading_stamp_ns`: the stamp of any message that starts with one (a Header, Clock),
   read without deserializing the rest (the recorder's and the tests' index of a topic).
 
@@ -405,6 +406,14 @@ class JointStateDecoder:
         stamp = message.header.stamp
         self.stamp_ns = _stamp_ns(stamp.sec, stamp.nanosec)
         self.position, self.velocity = tuple(message.position), tuple(message.velocity)
+
+
+def encode_clock(sec: int, nanosec: int) -> bytes:
+    """Return a serialized ``rosgraph_msgs/Clock``: the header and its one Time, 12 bytes.
+
+    The plant's ``/clock`` each lockstep step, written without rclpy's message conversion.
+    """
+    return LITTLE_ENDIAN_CDR + _STAMP.pack(sec, nanosec)
 
 
 def leading_stamp_ns(data: bytes) -> int:

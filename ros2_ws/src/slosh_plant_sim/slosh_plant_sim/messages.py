@@ -15,9 +15,8 @@ from typing import Any
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
-from rosgraph_msgs.msg import Clock
 
-from slosh_common.serialized import JointStateEncoder
+from slosh_common.serialized import JointStateEncoder, encode_clock
 from slosh_msgs.msg import LiquidState
 from slosh_plant_sim.loop_stats import LoopStats
 from slosh_plant_sim.plant import JOINT_NAMES, JointSample, LiquidSample, PlantSimulator
@@ -76,10 +75,9 @@ def fill_load_cell(msg: WrenchStamped, time: float, weight: float) -> WrenchStam
     return msg
 
 
-def fill_clock(msg: Clock, seconds: float) -> Clock:
-    """Write plant time ``seconds`` into a /clock message."""
-    msg.clock.sec, msg.clock.nanosec = split_time(seconds)
-    return msg
+def serialize_clock(seconds: float) -> bytes:
+    """Serialize the /clock message of plant time ``seconds`` (CDR bytes, no rclpy message)."""
+    return encode_clock(*split_time(seconds))
 
 
 def diagnostic_values(plant: PlantSimulator, stats: LoopStats,

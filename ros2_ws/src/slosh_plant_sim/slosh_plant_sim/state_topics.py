@@ -2,10 +2,10 @@
 
 :meth:`StateTopics.sample` takes the plant's state after a step; :meth:`StateTopics.publish`
 sends it at the next deadline: ``/joint_states`` first (its stamp is the plant time the others
-repeat), then ``/clock`` in lockstep (while a reader of it is matched: a message nobody reads
-still costs its serialization), ``~/load_cell`` when ``load_cell.enabled`` (a
-:class:`~slosh_plant_sim.load_cell.LoadCell` reading of the sampled volume), and a due
-``~/liquid_state``. QoS: ``slosh_common.qos.STREAM_WRITER`` for all of them.
+repeat), then ``/clock`` in lockstep (CDR bytes, ``messages.serialize_clock``, while a reader
+of it is matched: a message nobody reads still costs its write), ``~/load_cell`` when
+``load_cell.enabled`` (a :class:`~slosh_plant_sim.load_cell.LoadCell` reading of the sampled
+volume), and a due ``~/liquid_state``. QoS: ``slosh_common.qos.STREAM_WRITER`` for all of them.
 """
 
 from __future__ import annotations
@@ -24,11 +24,11 @@ from slosh_msgs.msg import LiquidState
 from slosh_plant_sim.load_cell import LoadCell
 from slosh_plant_sim.loop_stats import LoopStats
 from slosh_plant_sim.messages import (
-    fill_clock,
     fill_liquid_state,
     fill_load_cell,
     joint_state_encoder,
     load_cell_message,
+    serialize_clock,
     serialize_joint_state,
 )
 from slosh_plant_sim.parameters import PlantSimSettings
@@ -61,7 +61,6 @@ class StateTopics:
                                if load_cell is not None else None)
         self._joint_encoder = joint_state_encoder()
         self._liquid_msg = LiquidState()
-        self._clock_msg = ClockMsg()
         self._load_cell_msg = load_cell_message()
 
     def use(self, settings: PlantSimSettings, system: PouringSystem) -> None:
@@ -84,7 +83,7 @@ class StateTopics:
         end = time.monotonic_ns()
         self._stats.joint_publish.add(end - begin)
         if self._clock_pub is not None and self._clock_pub.get_subscription_count():
-            self._clock_pub.publish(fill_clock(self._clock_msg, joint.time))
+            self._clock_pub.publish(serialize_clock(joint.time))
             self._stats.clock_publish.add(time.monotonic_ns() - end)
         if self._load_cell_pub is not None:
             weight = self.load_cell.reading(self._volume)

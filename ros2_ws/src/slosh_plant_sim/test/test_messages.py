@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
-from rclpy.serialization import deserialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
@@ -14,12 +14,12 @@ from slosh_msgs.msg import LiquidState
 from slosh_plant_sim.loop_stats import LoopStats
 from slosh_plant_sim.messages import (
     diagnostic_values,
-    fill_clock,
     fill_liquid_state,
     fill_load_cell,
     joint_state_encoder,
     load_cell_message,
     plant_condition,
+    serialize_clock,
     serialize_joint_state,
     split_time,
 )
@@ -75,9 +75,13 @@ def test_load_cell_is_a_force_along_gravity_at_plant_time():
     assert (msg.wrench.force.x, msg.wrench.force.y, msg.wrench.force.z) == (0.0, 0.0, 43.3)
 
 
-def test_clock_is_plant_time():
-    msg = fill_clock(Clock(), 2.003)
+def test_clock_is_plant_time_in_the_bytes_rclpy_writes():
+    data = serialize_clock(2.003)
+    msg = deserialize_message(data, Clock)
     assert (msg.clock.sec, msg.clock.nanosec) == (2, 3 * MS)
+    reference = Clock()
+    reference.clock.sec, reference.clock.nanosec = 2, 3 * MS
+    assert data == serialize_message(reference)  # Clock has no padding: the same 12 bytes
 
 
 def test_diagnostics_carry_counters_and_percentiles_as_strings(plant):
