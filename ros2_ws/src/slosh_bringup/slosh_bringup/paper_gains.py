@@ -2,23 +2,19 @@
 
 Runs ``slosh_controller.closed_loop.simulate_tilt`` with ``PidGains.from_paper(1.8566,
 2.4191, 0.5634)`` on the forward and the backward scenarios (20 s each, several seconds of
-CPU) and writes the same figures as ``summary.json``'s ``forward``/``backward``. With
-``--tuned REF ...`` it also tunes offline (``slosh_tuner.design.tune``, ``--seed``) for each
-tank reference REF and runs the result the same way (the columns of the summary table the
-pour did not run). The pour runs it as a child process (``python -m
-slosh_bringup.paper_gains OUT.json``) while the pour goes on, so it costs little wall time
-and is stopped with the other children.
+CPU) and returns the same figures as ``summary.json``'s ``forward``/``backward``.
+:func:`tuned_figures` tunes offline (``slosh_tuner.design.tune``, a seed) for a tank reference
+and runs the result the same way (the columns of the summary table the pour did not run).
+The pour computes each column once its nodes have stopped, in its post-processing pool, and
+caches it by its inputs (:mod:`slosh_bringup.offline_columns`).
 """
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
-import sys
 from typing import Any
 
-__all__ = ['PAPER_F', 'main', 'paper_gain_figures', 'tuned_figures']
+__all__ = ['PAPER_F', 'paper_gain_figures', 'tuned_figures']
 
 PAPER_F = (1.8566, 2.4191, 0.5634)
 """The paper's (f1, f2, f3) = (p, d, i)."""
@@ -99,24 +95,3 @@ def tuned_figures(reference: str, seed: int, model_file: str = '') -> dict[str, 
         return {'tank_reference': reference, 'success': False, 'message': result.message}
     return {**_tilts(config, result.f, result.shaping), 'tank_reference': reference,
             'success': result.success, 'tuning_elapsed': result.elapsed}
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Write :func:`paper_gain_figures` as JSON to the file given on the command line."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('output', help='JSON file to write')
-    parser.add_argument('--model-file', default='', help="description ('' = Table I)")
-    parser.add_argument('--seed', type=int, default=1, help='seed of the offline tunings')
-    parser.add_argument('--tuned', nargs='*', default=[], metavar='REF',
-                        help='also tune offline for these tank references and run them')
-    args = parser.parse_args(argv)
-    figures = paper_gain_figures(args.model_file)
-    figures['tuned'] = {name: tuned_figures(name, args.seed, args.model_file)
-                        for name in args.tuned}
-    with open(args.output, 'w') as stream:
-        json.dump(figures, stream, indent=2)
-    return 0
-
-
-if __name__ == '__main__':
-    sys.exit(main())

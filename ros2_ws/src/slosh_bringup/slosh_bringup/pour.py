@@ -36,6 +36,7 @@ from typing import Any
 
 from slosh_bringup.nodes import find_params_file, ros2cli_works, start_nodes
 from slosh_bringup.progress import step_line
+from slosh_bringup.stage_timer import StageTimer, format_timing
 from slosh_model.tank_reference import TANK_REFERENCES
 from slosh_testing.processes import (
     ManagedProcess,
@@ -52,8 +53,8 @@ __all__ = ['Interrupted', 'build_parser', 'commanded_volume', 'load_pour_descrip
 EXIT_PASS, EXIT_CONSTRAINTS, EXIT_ERROR = 0, 1, 2
 DEFAULT_FRACTION = 0.2
 """Share of the contents a pour pours unless ``--volume`` or ``--fraction`` says otherwise."""
-PAPER_GAINS_TIMEOUT = 300.0
-"""s to wait at the end for the offline paper-gains run."""
+POST_PROCESSING_TIMEOUT = 600.0
+"""s to wait for each post-processing task (figures, animation, an offline column)."""
 STATE_TIMEOUT_MAX = 60.0
 """s: the largest state_timeout the controller accepts."""
 
@@ -134,6 +135,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="rclpy executor of the orchestrator's node")
     parser.add_argument('--no-animation', action='store_true',
                         help='skip figures/pour.gif (the animation of the pour)')
+    parser.add_argument('--cache-dir', type=Path, default=None, metavar='DIR',
+                        help='cache of the offline comparison columns (default: runs/.cache)')
     parser.add_argument('--live', action='store_true',
                         help='stream the 3D scene and signals to Foxglove while the pour runs '
                              '(a WebSocket server in this process)')
@@ -179,14 +182,18 @@ def commanded_volume(args: argparse.Namespace, system: Any) -> float | None:
     return fraction * contents
 
 
+def _runs_dir() -> Path:
+    """Return ``runs/`` of the repository (``$SLOSH_ROOT``, else the working directory)."""
+    return Path(os.environ.get('SLOSH_ROOT', Path.cwd())) / 'runs'
+
+
 def _default_out() -> Path:
     stamp = time.strftime('%Y%m%d-%H%M%S')
-    root = Path(os.environ.get('SLOSH_ROOT', Path.cwd()))
-    out = root / 'runs' / stamp
+    out = _runs_dir() / stamp
     n = 1
     while out.exists():
         n += 1
-        out = root / 'runs' / f'{stamp}-{n}'
+        out = _runs_dir() / f'{stamp}-{n}'
     return out
 
 
@@ -239,15 +246,16 @@ class Pour:
     def __init__(self, args: argparse.Namespace) -> None:
         self.args = args
         self.start_time = time.time()
-        self.wall_start = time.monotonic()
+        self.timer = StageTimer()
+        """Wall seconds per stage: ``summary.json``'s ``timing``."""
         self.out = (args.out or _default_out()).resolve()
+        self.cache_dir = (args.cache_dir or _runs_dir() / '.cache').resolve()
         self.logs = self.out / 'logs'
         self.figures_dir = self.out / 'figures'
         self.domain_id: int | None = None
         self.owns_domain = False
         self.group: ProcessGroup | None = None
         self.processes: dict[str, ManagedProcess] = {}
-        self.paper_process: ManagedProcess | None = None
         self.session: Any = None
         self.clients: Any = None
         self.recorder: Any = None
@@ -255,6 +263,8 @@ class Pour:
         self.mcap_written = False
         self.description: Any = None
         self.live: Any = None
+        self.live_figures: dict[str, Any] | None = None
+        """``summary.json``'s ``live``, taken when the live view stops."""
         self.volume: float | None = None
         """m^3 the pour commands (None: --no-outpour)."""
 
@@ -298,12 +308,6 @@ class Pour:
         step_line(f'output {self.out}; ROS_DOMAIN_ID {self.domain_id}, loopback only; '
                   f'{args.clock_mode}; parameters {params_file}; nodes via {launcher}')
         self.group = ProcessGroup(env=env, log_dir=self.logs, stop_timeout=5.0)
-        self.paper_process = self.group.start(
-            [sys.executable, '-m', 'slosh_bringup.paper_gains',
-             str(self.out / 'paper_gains.json'), '--model-file', self.description.source,
-             '--seed', str(max(args.seed, 0)),
-             '--tuned', *(name for name in TANK_REFERENCES if name != args.tank_reference
-                          or args.gains is not None)], name='paper_gains')
         self.processes = start_nodes(
             self.group, env, params_file,
             extra_args={'slosh_plant_sim': ['-p', f'clock_mode:={args.clock_mode}', *model_args,
@@ -390,7 +394,7 @@ class Pour:
                   for t in ('/slosh_controller/status', '/effort_controller/commands')]
         wait_until_ready(self.session, first, self.processes, timeout)
         self._check_model_ids()
-        step_line(f'every node is up after {time.monotonic() - self.wall_start:.1f} s; '
+        step_line(f'every node is up after {self.timer.elapsed():.1f} s; '
                   f'plant time {self.recorder.plant_time:.3f} s; recording with '
                   f'{self.recorder.reliability}')
 
@@ -433,7 +437,7 @@ class Pour:
             tank_reference=args.tank_reference, volume=self.volume,
             flow_rate=args.flow_rate, pour_timeout=args.pour_timeout)
         self.records = run_scenario(self.clients, self.recorder, Watchdog(self.processes),
-                                    options)
+                                    options, self.timer)
 
     def write_recording(self, extra_channels: Any = ()) -> dict[str, int]:
         """Write ``recording.mcap`` (once) and return the messages per topic."""
@@ -441,31 +445,19 @@ class Pour:
         self.mcap_written = True
         return counts
 
-    def _write_animation(self, series: Any, config: Any,
-                         pour_window: tuple[float, float] | None) -> dict[str, Any] | None:
-        """Write ``figures/pour.gif`` (an MP4 too with ffmpeg); return what the summary says."""
-        from slosh_analysis.animation import FRAME_RATE, write_animation
-        from slosh_analysis.track import track_of_series
-        track = track_of_series(series, FRAME_RATE)
-        if len(track) == 0:
-            step_line('no joint state recorded: no animation')
-            return None
-        step_line(f'drawing the animation ({len(track)} frames)')
-        began = time.monotonic()
-        paths = write_animation(track, config.system, config.design.critical_angle,
-                                self.figures_dir / 'pour.gif', pour_window)
-        return {'files': [p.name for p in paths], 'frames': len(track),
-                'frame_rate': FRAME_RATE, 'plant_start': float(track.t[0]),
-                'plant_end': float(track.t[-1]), 'seconds': time.monotonic() - began,
-                'bytes': {p.name: p.stat().st_size for p in paths}}
-
     def evaluate(self) -> int:
-        """Write the recording, figures and summary; print the table; return the exit code."""
+        """Write the recording, figures and summary; print the table; return the exit code.
+
+        The nodes are stopped by now (:meth:`stop_nodes`): the figures, the animation and the
+        offline columns the cache misses run in a pool beside each other
+        (:mod:`slosh_bringup.post_processing`) while this process measures the phases.
+        """
         from slosh_analysis.analysis import phase_metrics, phase_windows, series_from_recorder
         from slosh_analysis.figures import write_figures
         from slosh_analysis.scene import SCENE_RATE, recorded_channels
         from slosh_analysis.summary import format_pour_error, format_table, write_summary
         from slosh_analysis.track import track_of_series
+        from slosh_bringup.post_processing import PostProcessing, animation_block
 
         config = self.description.config
         eta_c = float(config.design.critical_angle)
@@ -474,26 +466,37 @@ class Pour:
         in_force = gains_record.details.get('controller_parameters', {})
         limits = [float(v) for v in in_force.get('torque_limits')
                   or config.design.torque_limits]
-        series = series_from_recorder(self.recorder)
-        step_line('writing recording.mcap')
-        scene = recorded_channels(track_of_series(series, SCENE_RATE), config.system, eta_c,
-                                  limits, self.recorder.wall_time_ns)
-        counts = self.write_recording(scene)
+        with self.timer.stage('recording'):
+            series = series_from_recorder(self.recorder)
+            step_line('writing recording.mcap')
+            scene = recorded_channels(track_of_series(series, SCENE_RATE), config.system,
+                                      eta_c, limits, self.recorder.wall_time_ns)
+            counts = self.write_recording(scene)
         outpour = self._outpour(series, by_name)
         windows = phase_windows(series, self.records, eta_c,
                                 outpour['flow_end'] if outpour else None)
-        phases = {w.name: phase_metrics(series, w, self._critical_angle_after(w, series),
-                                        limits,
-                                        by_name[w.name].details if w.name in by_name else None)
-                  for w in windows}
-        step_line('drawing the figures')
-        figures = write_figures(series, windows, self.figures_dir, eta_c, limits,
-                                (config.system.l1, config.system.l2), self.volume)
         pour_window = ((by_name['pour'].plant_start, outpour['flow_end'])
                        if outpour and outpour['flow_end'] is not None else None)
-        animation = (None if self.args.no_animation
-                     else self._write_animation(series, config, pour_window))
-        paper = self._paper_gains()
+        with PostProcessing(self.timer) as post:
+            cache, columns = self._offline_columns()
+            cached, missed = post.submit_columns(cache, columns)
+            step_line(f'offline columns: {len(cached)} from the cache {cache.directory}, '
+                      f'{len(missed)} to compute')
+            animation_task = None if self.args.no_animation else post.submit(
+                'animation', animation_block, series, config.system, eta_c,
+                self.figures_dir / 'pour.gif', pour_window)
+            step_line('drawing the figures' + ('' if animation_task is None
+                                               else ' and the animation'))
+            figures_task = post.submit('figures', write_figures, series, windows,
+                                       self.figures_dir, eta_c, limits,
+                                       (config.system.l1, config.system.l2), self.volume)
+            phases = {w.name: phase_metrics(series, w, self._critical_angle_after(w, series),
+                                            limits, by_name[w.name].details
+                                            if w.name in by_name else None)
+                      for w in windows}
+            figures = figures_task.result(POST_PROCESSING_TIMEOUT)
+            animation = self._animation(animation_task)
+            paper = self._paper_gains(cache, cached, missed)
         spilled_volume = outpour['spilled_volume_tilting'] if outpour else sum(
             p['spilled_volume'] for p in phases.values())
         spilled = any(p['spilled'] for p in phases.values()) or spilled_volume > 0.0
@@ -507,6 +510,7 @@ class Pour:
             tuning = {'elapsed': details.get('elapsed'), 'evaluations': details.get('evaluations'),
                       'seed': self.args.seed, 'wall_time': by_name['tune'].wall_elapsed,
                       **details}
+        timing = self.timer.timing()
         # The gains in force are the controller's own answer, never the requested ones.
         gains = {k: float(in_force[f'gains.{k}']) for k in 'pid'}
         summary = {
@@ -544,13 +548,15 @@ class Pour:
             'joint_names': series.joint_names,
             'figures': [p.name for p in figures],
             'animation': animation,
-            'live': None if self.live is None else {
-                'url': self.live.url, 'sent': self.live.sent, 'dropped': self.live.dropped,
-                'errors': self.live.errors},
-            'wall_time': time.monotonic() - self.wall_start,
+            'live': self.live_figures,
+            'offline_columns': {'cache': str(cache.directory), 'cached': sorted(cached),
+                                'computed': sorted(c.name for c in missed)},
+            'timing': timing,
+            'wall_time': timing['total'],
         }
         path = write_summary(summary, self.out / 'summary.json')
         print(format_table(json.loads(path.read_text())))
+        print(format_timing(summary['timing']))
         print(f'outputs: {self.out} (summary.json, recording.mcap, {len(figures)} figures'
               f'{", pour.gif" if animation else ""}, logs/)')
         if outpour:
@@ -584,31 +590,59 @@ class Pour:
             return eta_c
         return float(critical_angle_at_volume(config.system, eta_c, left))
 
-    def _paper_gains(self) -> dict[str, Any] | None:
-        process = self.paper_process
-        if process is None:
+    def _offline_columns(self) -> tuple[Any, list[Any]]:
+        """Return the cache and the columns of this pour (the paper's gains, the other tunings).
+
+        The tunings are those of the tank references the pour did not tune (all of them with
+        ``--gains``).
+        """
+        from slosh_bringup.offline_columns import ColumnCache, offline_columns
+        args = self.args
+        tuned = [name for name in TANK_REFERENCES
+                 if name != args.tank_reference or args.gains is not None]
+        columns = offline_columns(self.description.model_id, self.description.source,
+                                  self.description.config.design.paper_gains,
+                                  max(args.seed, 0), tuned)
+        return ColumnCache(self.cache_dir), columns
+
+    def _animation(self, task: Any) -> dict[str, Any] | None:
+        """Return ``summary.json``'s ``animation`` from its task (None: none drawn)."""
+        if task is None:
             return None
-        if process.running():
-            step_line('waiting for the offline run of the paper gains')
-        code = process.wait(PAPER_GAINS_TIMEOUT)
-        path = self.out / 'paper_gains.json'
-        if code != 0 or not path.is_file():
-            step_line(f'the offline run of the paper gains failed (status {code}); see '
-                      f'{process.log_path}')
+        animation = task.result(POST_PROCESSING_TIMEOUT)
+        if animation is None:
+            step_line('no joint state recorded: no animation')
             return None
-        return json.loads(path.read_text())
+        return {**animation, 'seconds': task.seconds}
+
+    def _paper_gains(self, cache: Any, cached: dict[str, Any],
+                     missed: dict[Any, Any]) -> dict[str, Any] | None:
+        """Return ``paper_gains``: the cached columns and the computed ones (then cached).
+
+        None when a column failed (the reason is printed).
+        """
+        from slosh_bringup.offline_columns import paper_gains_block
+        figures = dict(cached)
+        for column, task in missed.items():
+            try:
+                figures[column.name] = task.result(POST_PROCESSING_TIMEOUT)
+            except Exception as error:  # noqa: BLE001 - the pour's verdict stands without it
+                step_line(f'the offline column {column.name!r} failed: {error!r}')
+                return None
+            cache.store(column, figures[column.name])
+        return paper_gains_block(figures)
 
     # -- tear-down ---------------------------------------------------------------------------
-    def shutdown(self) -> None:
-        """Stop everything this run started; safe to call in any state."""
+    def stop_nodes(self) -> None:
+        """Stop the recording, the live view, the ROS session and every child process.
+
+        The recorder keeps its messages for :meth:`evaluate`; safe to call in any state.
+        """
         if self.recorder is not None:
             self.recorder.stop()
-            if not self.mcap_written and any(self.recorder.counts().values()):
-                try:
-                    self.write_recording()
-                    step_line('wrote the partial recording.mcap')
-                except Exception as error:  # noqa: BLE001 - best effort while failing
-                    step_line(f'could not write the partial recording: {error!r}')
+        if self.live is not None:
+            self.live_figures = {'url': self.live.url, 'sent': self.live.sent,
+                                 'dropped': self.live.dropped, 'errors': self.live.errors}
         self.live = _close_quietly(self.live, 'stopping the live view')
         self.session = _close_quietly(self.session, 'closing the ROS session')
         if self.group is not None:
@@ -616,6 +650,17 @@ class Pour:
             alive = self.group.alive()
             if alive:
                 step_line(f'processes still alive after stopping: {alive}')
+
+    def shutdown(self) -> None:
+        """Stop everything this run started; safe to call in any state."""
+        self.stop_nodes()
+        if (self.recorder is not None and not self.mcap_written
+                and any(self.recorder.counts().values())):
+            try:
+                self.write_recording()
+                step_line('wrote the partial recording.mcap')
+            except Exception as error:  # noqa: BLE001 - best effort while failing
+                step_line(f'could not write the partial recording: {error!r}')
         if self.domain_id is not None:
             removed = cleanup_fastdds_shm([self.domain_id], since=self.start_time,
                                           min_age=0.0)
@@ -645,9 +690,11 @@ def run(args: argparse.Namespace) -> int:
     pour = Pour(args)
     code = EXIT_ERROR
     try:
-        pour.start()
-        pour.connect()
+        with pour.timer.stage('startup'):
+            pour.start()
+            pour.connect()
         pour.run_scenario()
+        pour.stop_nodes()
         code = pour.evaluate()
     except Interrupted as interrupt:
         step_line(f'interrupted by {interrupt}: stopping every process')
@@ -664,7 +711,7 @@ def run(args: argparse.Namespace) -> int:
         finally:
             for sig, handler in previous.items():
                 signal.signal(sig, handler)
-    step_line(f'done in {time.monotonic() - pour.wall_start:.1f} s, exit status {code}')
+    step_line(f'done in {pour.timer.elapsed():.1f} s, exit status {code}')
     return code
 
 

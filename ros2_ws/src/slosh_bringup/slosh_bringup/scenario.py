@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -22,15 +24,21 @@ from rclpy.parameter_client import AsyncParameterClient
 
 from slosh_analysis.recorder import Recorder
 from slosh_bringup.progress import ProgressBar, step_line
+from slosh_bringup.stage_timer import StageTimer
 from slosh_msgs.action import Pour, Tilt
 from slosh_msgs.msg import TuneProgress
 from slosh_msgs.srv import ResetPlant, TunePID
 from slosh_testing.ros_session import RosSession, Watchdog
 
-__all__ = ['CONTROLLER', 'PourClients', 'ScenarioOptions', 'StepRecord', 'run_scenario']
+__all__ = ['CONTROLLER', 'STAGE_OF_STEP', 'PourClients', 'ScenarioOptions', 'StepRecord',
+           'run_scenario']
 
 CONTROLLER = '/slosh_controller'
 DIRECTION_NAMES = {Tilt.Goal.FORWARD: 'forward', Tilt.Goal.BACKWARD: 'backward'}
+STAGE_OF_STEP = {'tune': 'tuning', 'set_gains': 'tuning', 'reset': 'forward',
+                 'forward': 'forward', 'pour': 'pour', 'hold': 'pour', 'backward': 'backward'}
+"""The timing stage (``summary.json``'s ``timing``) each step's wall seconds count in: the
+reset readies the forward tilt, the hold of ``--no-outpour`` stands in for phase II."""
 
 
 @dataclass(frozen=True)
@@ -366,7 +374,7 @@ def recorder_session_wait(predicate: Any, options: ScenarioOptions, check: Any) 
 
 
 def run_scenario(clients: PourClients, recorder: Recorder, watchdog: Watchdog,
-                 options: ScenarioOptions) -> list[StepRecord]:
+                 options: ScenarioOptions, timer: StageTimer | None = None) -> list[StepRecord]:
     """Run the five steps and return their records.
 
     Parameters
@@ -379,6 +387,8 @@ def run_scenario(clients: PourClients, recorder: Recorder, watchdog: Watchdog,
         Watches the node processes.
     options : ScenarioOptions
         What to do.
+    timer : StageTimer, optional
+        Where each step's wall seconds go (:data:`STAGE_OF_STEP`); default a timer of its own.
 
     Returns
     -------
@@ -387,48 +397,46 @@ def run_scenario(clients: PourClients, recorder: Recorder, watchdog: Watchdog,
         volume), ``backward``.
     """
     records: list[StepRecord] = []
+    timer = timer or StageTimer()
 
-    def begin(name: str) -> StepRecord:
+    @contextmanager
+    def step(name: str) -> Iterator[StepRecord]:
         record = StepRecord(name, wall_start=time.monotonic(), plant_start=recorder.plant_time)
         records.append(record)
-        return record
-
-    def end(record: StepRecord) -> None:
-        record.wall_elapsed = time.monotonic() - record.wall_start
+        with timer.stage(STAGE_OF_STEP[name]) as lap:
+            yield record
+        record.wall_elapsed = lap.seconds
         if record.plant_end is None:
             record.plant_end = recorder.plant_time
 
-    record = begin('tune' if options.gains is None else 'set_gains')
-    if options.gains is None:
-        gains = _tune(clients, options, watchdog, record)
-    else:
-        _set_gains(clients, options.gains, options, watchdog)
-        gains = options.gains
-    in_force = clients.get_controller_parameters(
-        ['gains.p', 'gains.i', 'gains.d', 'torque_limits', 'zvd.forward', 'zvd.backward'],
-        options.service_timeout,
-        watchdog.check)
-    record.details['gains_requested'] = dict(zip('pid', map(float, gains)))
-    record.details['controller_parameters'] = {
-        k: (list(v) if isinstance(v, (list, tuple)) or hasattr(v, 'tolist') else v)
-        for k, v in in_force.items()}
-    end(record)
+    with step('tune' if options.gains is None else 'set_gains') as record:
+        if options.gains is None:
+            gains = _tune(clients, options, watchdog, record)
+        else:
+            _set_gains(clients, options.gains, options, watchdog)
+            gains = options.gains
+        in_force = clients.get_controller_parameters(
+            ['gains.p', 'gains.i', 'gains.d', 'torque_limits', 'zvd.forward', 'zvd.backward'],
+            options.service_timeout,
+            watchdog.check)
+        record.details['gains_requested'] = dict(zip('pid', map(float, gains)))
+        record.details['controller_parameters'] = {
+            k: (list(v) if isinstance(v, (list, tuple)) or hasattr(v, 'tolist') else v)
+            for k, v in in_force.items()}
 
     recorder.start()
-    record = begin('reset')
-    _reset(clients, options, watchdog, record)
-    end(record)
+    with step('reset') as record:
+        _reset(clients, options, watchdog, record)
     for direction, number in ((Tilt.Goal.FORWARD, 3), (None, 4), (Tilt.Goal.BACKWARD, 5)):
         if direction is None and options.volume is not None:
-            record = begin('pour')
-            _pour(clients, options, recorder, watchdog, record)
+            with step('pour') as record:
+                _pour(clients, options, recorder, watchdog, record)
         elif direction is None:
-            record = begin('hold')
-            _hold(options, recorder, watchdog, record)
+            with step('hold') as record:
+                _hold(options, recorder, watchdog, record)
         else:
-            record = begin(DIRECTION_NAMES[direction])
-            _tilt(clients, direction, number, options, recorder, watchdog, record)
-        end(record)
+            with step(DIRECTION_NAMES[direction]) as record:
+                _tilt(clients, direction, number, options, recorder, watchdog, record)
     recorder.stop()
     return records
 

@@ -48,7 +48,7 @@ POUR_TIMEOUT = 900.0
 def _pour_argv(out: Path, *extra: str) -> list[str]:
     script = shutil.which('slosh-pour')
     head = [script] if script else [sys.executable, '-m', 'slosh_bringup.pour']
-    return [*head, '--out', str(out), *extra]
+    return [*head, '--out', str(out), '--cache-dir', str(out.parent / 'cache'), *extra]
 
 
 def _start(argv: list[str], tmp_path: Path, token: str) -> ManagedProcess:
@@ -240,6 +240,25 @@ def _check_summary(summary: dict, tuned: bool, eta_c: float = 0.404,
     paper = summary['paper_gains']
     assert paper is not None and set(paper['forward']) >= CONTRACT_PHASE_KEYS
     assert paper['constraints_held'] is True
+    _check_timing(summary)
+
+
+def _check_timing(summary: dict) -> None:
+    """Every stage of the contract that ran has its seconds; the run's ones add up."""
+    from slosh_bringup.stage_timer import TIMING_STAGES
+    timing = summary['timing']
+    assert list(timing) == [*TIMING_STAGES, 'total'], timing
+    ran = ['startup', 'tuning', 'forward', 'pour', 'backward', 'recording', 'figures']
+    assert all(timing[stage] > 0.0 for stage in ran), timing
+    assert (timing['animation'] is None) == (summary['animation'] is None), timing
+    # The scenario's stages follow one another: the total holds them all (and more).
+    sequential = sum(timing[stage] for stage in ran[:6])
+    assert sequential < timing['total'] == summary['wall_time'], timing
+    steps = {step['name']: step['wall_elapsed'] for step in summary['steps']}
+    assert timing['backward'] == pytest.approx(steps['backward'], abs=1e-9)
+    columns = summary['offline_columns']
+    assert columns['cached'] == [] and 'paper' in columns['computed'], columns
+    assert timing['offline_columns'] > 0.0
 
 
 def _check_run(out: Path, code: int, log: str, tuned: bool, eta_c: float = 0.404,
