@@ -314,7 +314,8 @@ def _lockstep(args: argparse.Namespace, workdir: Path, tools: dict, results: dic
     """Measure the lockstep loop's steps per second as ``results[label]``.
 
     ``attached``: (name, command) of processes started beside the plant and the controller
-    (``bench/bench_pour_loop.py``: a /clock reader, the pour's recorder).
+    (``bench/bench_pour_loop.py``: a /clock reader, the pour's recorder). The plant's last
+    diagnostics go to ``results[label + ' plant']``.
     """
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
@@ -341,6 +342,7 @@ def _lockstep(args: argparse.Namespace, workdir: Path, tools: dict, results: dic
             if status.hardware_id == 'slosh_plant_sim':
                 values = {kv.key: kv.value for kv in status.values}
                 samples.append((time.monotonic(), int(values['steps'])))
+                results[f'{label} plant'] = values
 
     node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
     executor = EventsExecutor(context=context)

@@ -10,7 +10,8 @@ In one invocation, each figure a ratio against the bare reliable round trip of
    (``slosh_analysis.recorder.Recorder``: raw subscriptions to every topic of a pour, each
    message kept) on a ``slosh_testing.ros_session.RosSession``, as ``slosh-pour`` does.
 
-The loop's rate comes from the plant's ``/diagnostics`` (steps per second). Timings move
+The loop's rate comes from the plant's ``/diagnostics`` (steps per second), with the plant's
+own cost of publishing ``/joint_states`` and ``/clock`` per step. Timings move
 between machines and with the load beside them: read the ratios, not the rates. This prints
 figures; it is not a test.
 
@@ -136,6 +137,11 @@ def _main(args: argparse.Namespace) -> int:
             bench_controller._lockstep(args, workdir, tools, results, label, attached)
             for name, _ in attached:
                 print(f'  {name} received {_reader_counts(workdir, name)}')
+            plant_figures = results.get(f'{label} plant', {})
+            print('  plant, per step: publishing /joint_states p50 '
+                  f"{plant_figures.get('joint_publish_p50_us')} us, /clock p50 "
+                  f"{plant_figures.get('clock_publish_p50_us')} us (p99 "
+                  f"{plant_figures.get('clock_publish_p99_us')} us)")
     finally:
         release_domain_id(domain)
         cleanup_fastdds_shm([domain], since=started, min_age=0.0)
