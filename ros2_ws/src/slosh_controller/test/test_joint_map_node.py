@@ -32,6 +32,8 @@ from slosh_model.parameters import parameter_file_path
 from slosh_msgs.action import Tilt
 from slosh_msgs.msg import ControllerStatus, LiquidState
 from slosh_testing.by_stamp import SerializedByStamp
+from slosh_testing.lifecycle import activate_node
+from slosh_testing.ros_session import Watchdog
 
 pytestmark = pytest.mark.ros
 
@@ -82,6 +84,9 @@ class Client:
                        ros_args=LOCKSTEP + ['-p', f'model_file:={plant_file}'])
         controller = launch('slosh-controller', name='controller',
                             ros_args=CONTROLLER + ['-p', f'model_file:={controller_file}'])
+        activate_node(self.node, 'slosh_controller', 180.0,
+                      spin_once=lambda: self.executor.spin_once(timeout_sec=0.01),
+                      check=Watchdog({'slosh_controller': controller}).check)
         self.spin_until(lambda: not controller.running() or (
             self.tilt.server_is_ready() and any(not s.state_stale for s in self.status)),
             180.0, 'the controller commanding from plant states')
