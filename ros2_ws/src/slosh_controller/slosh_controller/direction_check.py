@@ -20,7 +20,10 @@ or Pour goal, in plant time, and fires on either of two rules:
    both the measured angle and the torque, so the tank's own loop still looks stable from
    the measurements (rule 1 may never fire); but gravity, ``G_3 = G_3(q_t)`` of the true
    angle, then acts on the measured angle with the wrong sign and the wrong value, a
-   residual of tens of rad/s^2.
+   residual of tens of rad/s^2. The rule judges only a moving tank, ``|dq_t| >=
+   AGAINST_RATE`` on both rates of the difference: a still one (at rest, or held by a
+   driver's brakes while the controller was late, whatever the law commands) says nothing of
+   the sign, and the filter starts again from 0 when the tank moves.
 
 Why neither fires on a correct controller: the tank follows its command through the
 inverse-dynamics PD and the PID; it moves away from it only briefly, pushed by an initial
@@ -43,7 +46,8 @@ from __future__ import annotations
 import math
 
 AGAINST_RATE = 0.1
-"""rad/s: the least |dq_t| that counts as moving (against the command), rule 1."""
+"""rad/s: the least |dq_t| that counts as moving: against the command (rule 1), or at all
+(rule 2)."""
 AGAINST_TIME = 0.05
 """s of phase time: the least duration of an unbroken run against the command, rule 1."""
 ERROR_GROWTH = 0.05
@@ -91,7 +95,9 @@ class AgainstCommandCheck:
     def _residual(self, phase_time: float, tank_rate: float,
                   tank_acceleration: float) -> bool:
         interval = phase_time - self._last_time  # nan at the first cycle
-        if interval > 0.0:
+        if min(abs(tank_rate), abs(self._last_rate)) < AGAINST_RATE:
+            self.residual = 0.0  # a still tank (at rest, or braked) says nothing of the sign
+        elif interval > 0.0:
             measured = (tank_rate - self._last_rate) / interval
             weight = min(interval / RESIDUAL_TIME_CONSTANT, 1.0)
             self.residual += weight * (measured - self._last_acceleration - self.residual)

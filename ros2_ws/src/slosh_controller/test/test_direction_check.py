@@ -14,6 +14,7 @@ import pytest
 from slosh_controller.closed_loop.pour import simulate_pour
 from slosh_controller.direction_check import (
     AGAINST_COMMAND,
+    AGAINST_RATE,
     AGAINST_TIME,
     ERROR_GROWTH,
     RESIDUAL_LIMIT,
@@ -66,12 +67,23 @@ def test_a_tank_slower_than_the_rate_threshold_never_counts():
 
 
 def test_an_acceleration_against_the_law_fires_on_the_filtered_residual():
-    # The tank accelerates at +2 R while the law commands 0: the first-order filter reaches
-    # R (half of 2 R) after ln 2 time constants.
-    accelerations, rates = [0.0] * 300, [2 * RESIDUAL_LIMIT * k * DT for k in range(300)]
+    # The moving tank accelerates at +2 R while the law commands 0: the first-order filter
+    # reaches R (half of 2 R) after ln 2 time constants.
+    accelerations = [0.0] * 300
+    rates = [AGAINST_RATE + 2 * RESIDUAL_LIMIT * k * DT for k in range(300)]
     errors = [1e-3] * 300  # rate and error of one sign: rule 1 stays quiet
     fired = feed(AgainstCommandCheck(), errors, rates, accelerations)
     assert fired == pytest.approx(math.log(2) * RESIDUAL_TIME_CONSTANT, abs=3 * DT)
+
+
+def test_a_tank_held_by_brakes_while_the_law_accelerates_it_never_fires():
+    # A late controller: the driver's brakes stop the tank (rate 0 from one cycle to the
+    # next) while the law still commands 3 R; then the brakes release and it follows again.
+    rates = [0.3] * 100 + [0.0] * 400 + [0.3] * 100
+    accelerations = [0.0] * 100 + [3 * RESIDUAL_LIMIT] * 400 + [0.0] * 100
+    check = AgainstCommandCheck()
+    assert feed(check, [0.05] * 600, rates, accelerations) is None
+    assert check.largest_residual == 0.0
 
 
 def test_an_acceleration_as_commanded_is_no_residual():
