@@ -117,7 +117,8 @@ def law_constants(settings: LawSettings, system: SystemLike) -> np.ndarray:
     """
     coefficients = system if isinstance(system, ChainCoefficients) else (
         chain_coefficients(system))
-    products, gravity_torques, rotational_inertia, _ = coefficients.kernel_arguments
+    (products, cross_products, gravity_torques, gravity_cross_torques, rotational_inertia,
+     _) = coefficients.kernel_arguments
     if products.shape[0] != 1:
         raise ValueError('the controller model is one plant, got a batch')
     constants = np.zeros(1, LAW_CONSTANTS)
@@ -130,6 +131,8 @@ def law_constants(settings: LawSettings, system: SystemLike) -> np.ndarray:
     record['products'] = products[0]
     record['gravity_torques'] = gravity_torques[0]
     record['rotational_inertia'] = rotational_inertia[0]
+    record['cross_products'] = cross_products[0]
+    record['gravity_cross_torques'] = gravity_cross_torques[0]
     return constants
 
 

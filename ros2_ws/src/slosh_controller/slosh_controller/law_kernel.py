@@ -37,6 +37,7 @@ LAW_CONSTANTS = np.dtype([
     ('derivative_on_measurement', 'i8'),
     ('products', 'f8', (4, 4)), ('gravity_torques', 'f8', (4,)),
     ('rotational_inertia', 'f8', (4, 4)),
+    ('cross_products', 'f8', (4, 4)), ('gravity_cross_torques', 'f8', (4,)),
 ])
 """Constants of eqs. (3)-(4): gains of eq. (3), u_p,i, the integrator policy and T_t, and the
 controller model's coefficients (``ChainCoefficients`` of one plant)."""
@@ -125,8 +126,9 @@ def law_cycle(state, constants, out) -> None:
     v[2] = -k1 * q_bar_dot[2] - k2 * q_bar[2] + k2 * auxiliary
     demanded = out.demanded_force
     arm_tank_inverse_dynamics_row(q_bar, q_bar_dot, v, constants.products,
-                                  constants.gravity_torques, constants.rotational_inertia,
-                                  demanded)
+                                  constants.cross_products, constants.gravity_torques,
+                                  constants.gravity_cross_torques,
+                                  constants.rotational_inertia, demanded)
     # Saturation |u_i| <= u_p,i, then tau = (u1 + u3, u2 + u3, u3).
     limits = constants.torque_limits
     force = out.generalized_force

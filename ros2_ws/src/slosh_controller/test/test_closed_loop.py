@@ -9,6 +9,8 @@ are regression values, to the settling band's 1 ms resolution.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -130,3 +132,19 @@ def test_batched_q0_with_default_q_dot0():
     result = simulate_tilt(PAPER_GAINS, forward_tilt(horizon=0.01, q0=q0))
     assert result.q.shape[0] == 2
     np.testing.assert_array_equal(result.q_dot[:, 0], np.stack([base.q_dot0] * 2))
+
+
+def test_an_off_axis_arm_tracks_with_its_own_model():
+    """Link CMs off their axes (dc1, dc2) in plant and model: the arm tracks as Table I's does.
+
+    The controller's model without the offsets (the plant keeps them) misses their gravity
+    and coupling terms, and tracks visibly worse: the test sees the offsets in both kernels.
+    """
+    config = load_config()
+    off_axis = dataclasses.replace(config, system=config.system.replace(dc1=0.07, dc2=-0.045))
+    scenario = forward_tilt(off_axis, horizon=SHORT)
+    matched = simulate_tilt(PAPER_GAINS, scenario, config=off_axis)
+    dropped = simulate_tilt(PAPER_GAINS, scenario, config=config, plant=off_axis.system)
+    assert matched.saturated_steps == 0
+    assert matched.arm_tracking_rms < 1e-4  # the 1 kHz hold's floor, as for Table I
+    assert dropped.arm_tracking_rms > 10.0 * matched.arm_tracking_rms

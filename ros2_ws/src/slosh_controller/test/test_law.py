@@ -133,10 +133,15 @@ def test_law_module_imports_no_ros():
     assert out == ''
 
 
-def test_eq3_against_explicit_blocks():
-    """Eq. (3): u = C-bar dq_bar + G-bar + D-bar v, blocks of D, C, G at q_p = dq_p = 0."""
+@pytest.mark.parametrize('offsets', [{}, {'dc1': 0.07, 'dc2': -0.045}],
+                         ids=['on_axis', 'off_axis'])
+def test_eq3_against_explicit_blocks(offsets):
+    """Eq. (3): u = C-bar dq_bar + G-bar + D-bar v, blocks of D, C, G at q_p = dq_p = 0.
+
+    Also with the links' centres of mass off their axes (the compiled law's Q and g v terms).
+    """
     config = load_config()
-    system = config.system
+    system = config.system.replace(**offsets)
     rng = np.random.default_rng(3)
     law = TiltLaw(system, LawSettings(gains=PAPER_GAINS, torque_limits=(1e9, 1e9, 1e9)))
     for _ in range(20):

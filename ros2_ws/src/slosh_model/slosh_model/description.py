@@ -1,7 +1,8 @@
 """The pouring-system description: one schema, one loader, the derived values.
 
 A description is one YAML file (docs/INTERFACES.md, "The pouring-system description"):
-``table1`` (Table I plus ``tank_depth``, ``liquid_density``, ``discharge_coefficient``),
+``table1`` (Table I plus ``tank_depth``, ``liquid_density``, ``discharge_coefficient``, and the
+links' centres of mass across their axes ``dc1``, ``dc2``),
 ``design``, ``initial_values``, ``grasp_path`` and, optionally, ``joint_map`` (the robot's own
 joint names, signs and offsets; the identity over the model's joints without it). Some
 quantities may be left out and are then derived, each by a named equation
@@ -58,9 +59,11 @@ DERIVATIONS = {
     'table1.m_p': 'm_p = liquid_density * R * tank_depth * h_s',
     'table1.l_p': 'eq. (2): l_p = g / (4 pi^2 f_s^2) = R / (pi tanh(pi h_s / R))',
     'table1.discharge_coefficient': f'default C_d = {DEFAULT_DISCHARGE_COEFFICIENT}',
+    'table1.dc1': "default 0: link 1's centre of mass on its axis",
+    'table1.dc2': "default 0: link 2's centre of mass on its axis",
     'design.critical_angle': 'eq. (7): eta_c = atan(2 (h_t - h_s) / R)',
     'design.torque_limits': (f'gravity-load rule: u_p,i = {TORQUE_SAFETY_FACTOR:g} g '
-                             'sum_(j>=i) w_j (docs/DYNAMICS.md)'),
+                             'sum_(j>=i) |(w_j, v_j)| (docs/DYNAMICS.md)'),
     'design.motor_limits': 'the motors the u limits need: (u_p,1 + u_p,3, u_p,2 + u_p,3, u_p,3)',
     'initial_values.tuning.arm_start': "default: Section III's (pi/4, -pi/5)",
     'initial_values.tuning.arm_end': "default: Section III's (pi/2, 0)",
@@ -72,7 +75,10 @@ _TABLE1_POSITIVE = ('m1', 'm2', 'l1', 'l2', 'I1', 'I2', 'm_t', 'R', 'h_t', 'h_s'
 _TABLE1_NON_NEGATIVE = ('lc1', 'lc2', 'l_t', 'l_ct', 'I_t', 'c')
 _TABLE1_KEYS = ('m1', 'm2', 'l1', 'l2', 'I1', 'I2', 'lc1', 'lc2', 'm_t', 'l_t', 'l_ct', 'I_t',
                 'R', 'h_t', 'h_s', 'm_p', 'l_p', 'c', 'g', 'tank_depth', 'liquid_density',
-                'discharge_coefficient')
+                'discharge_coefficient', 'dc1', 'dc2')
+_TABLE1_OPTIONAL = ('m_p', 'l_p', 'discharge_coefficient', 'dc1', 'dc2')
+_TABLE1_ACROSS = ('dc1', 'dc2')
+"""Signed (m, counter-clockwise positive): a link's centre of mass across its axis; default 0."""
 _DESIGN_KEYS = ('critical_angle', 'torque_limits', 'motor_limits', 'k1', 'k2', 'max_imag',
                 'paper_gains')
 _TUNING_KEYS = ('tank_offset_fraction', 'liquid_angle_fraction', 'tank_rate', 'liquid_rate',
@@ -192,10 +198,9 @@ def resolve_description(raw: Any, source: str = '<mapping>') -> Description:
 
 
 def _resolve_system(table: Mapping[str, Any], derived: list[str]) -> PouringSystem:
-    required = [key for key in _TABLE1_KEYS
-                if key not in ('m_p', 'l_p', 'discharge_coefficient')]
+    required = [key for key in _TABLE1_KEYS if key not in _TABLE1_OPTIONAL]
     values = {key: _number(table, key, 'table1') for key in required}
-    for key in ('m_p', 'l_p', 'discharge_coefficient'):
+    for key in _TABLE1_OPTIONAL:
         if key in table:
             values[key] = _number(table, key, 'table1')
     for key in _TABLE1_POSITIVE:
@@ -220,6 +225,10 @@ def _resolve_system(table: Mapping[str, Any], derived: list[str]) -> PouringSyst
     if 'discharge_coefficient' not in values:
         values['discharge_coefficient'] = DEFAULT_DISCHARGE_COEFFICIENT
         derived.append('table1.discharge_coefficient')
+    for key in _TABLE1_ACROSS:
+        if key not in values:
+            values[key] = 0.0
+            derived.append(f'table1.{key}')
     return PouringSystem(**values)
 
 
@@ -396,15 +405,17 @@ def liquid_mass(density: float, wall_distance: float, depth: float, level: float
 def gravity_load_torque_limits(system: PouringSystem,
                                safety_factor: float = TORQUE_SAFETY_FACTOR
                                ) -> tuple[float, float, float]:
-    """u_p of the gravity-load rule: ``u_p,i = s g sum_(j>=i) w_j`` (docs/DYNAMICS.md).
+    """u_p of the gravity-load rule: ``u_p,i = s g sum_(j>=i) |(w_j, v_j)|`` (docs/DYNAMICS.md).
 
-    ``g w_j`` is the gravity moment of segment j of the closed form (link 1, link 2, tank
-    axis, pendulum; :func:`slosh_model.dynamics.chain_coefficients`). The sum is the largest
-    static load on joint i: every segment beyond it horizontal, the liquid held rigid in the
-    tank. ``s`` covers the dynamic part of the load.
+    ``g (w_j cos phi_j - v_j sin phi_j)`` is the gravity moment of segment j of the closed
+    form (link 1, link 2, tank axis, pendulum; :func:`slosh_model.dynamics.chain_coefficients`),
+    at most ``g |(w_j, v_j)|`` (``= g w_j`` when the centres of mass lie on the axes). The sum
+    is the largest static load on joint i: every segment beyond it at its largest moment, the
+    liquid held rigid in the tank. ``s`` covers the dynamic part of the load.
     """
     from slosh_model.dynamics import chain_coefficients
-    moments = chain_coefficients(system).gravity_torques
+    coefficients = chain_coefficients(system)
+    moments = np.hypot(coefficients.gravity_torques, coefficients.gravity_cross_torques)
     beyond = np.cumsum(moments[::-1])[::-1]
     return tuple(float(safety_factor * value) for value in beyond[:3])
 

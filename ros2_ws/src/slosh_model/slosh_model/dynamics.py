@@ -6,14 +6,17 @@ with ``q = [q1, q2, q_t, q_p]`` (docs/CONVENTIONS.md) and the viscous torque
 ``tau_c = -c l_p^2 cos^2(q_t) (dq_p - dq_t)`` on the pendulum row.
 
 Closed form (derivation in docs/DYNAMICS.md). Every body point is a sum of segment vectors
-``a_bj e(phi_j)`` along four absolute segment angles ``phi = S q + phi_0``:
-``phi = (q1, q1 + q2, q_t - pi/2, q_p - pi/2)``. With the constant matrix
-``P_jk = sum_b m_b a_bj a_bk``, the moments ``w_j = sum_b m_b a_bj`` and the rotational
-inertias ``J = (I1, I2, I_t, 0)``, in absolute angles
+``a_bj e(phi_j) + b_bj e_perp(phi_j)`` along and across four absolute segment angles
+``phi = S q + phi_0``: ``phi = (q1, q1 + q2, q_t - pi/2, q_p - pi/2)``, ``e = (cos, sin)``,
+``e_perp = (-sin, cos)``; only the links' centers of mass lie across (``b_11 = dc1``,
+``b_22 = dc2``). With the constant matrices ``P_jk = sum_b m_b (a_bj a_bk + b_bj b_bk)`` and
+``Q_jk = sum_b m_b (a_bj b_bk - b_bj a_bk)`` (antisymmetric), the moments
+``w_j = sum_b m_b a_bj``, ``v_j = sum_b m_b b_bj`` and the rotational inertias
+``J = (I1, I2, I_t, 0)``, in absolute angles, with ``d_jk = phi_j - phi_k``,
 
-- ``M(phi)_jk = P_jk cos(phi_j - phi_k) + J_j delta_jk``,
-- ``C(phi, dphi)_jk = P_jk sin(phi_j - phi_k) dphi_k``,
-- ``g(phi)_j = g w_j cos(phi_j)``,
+- ``M(phi)_jk = P_jk cos d_jk + Q_jk sin d_jk + J_j delta_jk``,
+- ``C(phi, dphi)_jk = (P_jk sin d_jk - Q_jk cos d_jk) dphi_k``,
+- ``g(phi)_j = g (w_j cos phi_j - v_j sin phi_j)``,
 
 and in ``q``: ``D = S^T M S``, ``C = S^T C_phi S``, ``G = S^T g``. The 1 kHz functions trust
 their inputs; they accept any leading batch shape ``(..., 4)``.
@@ -61,8 +64,12 @@ class ChainCoefficients:
 
     inertia_products: np.ndarray
     """P, (..., 4, 4) kg m^2."""
+    inertia_cross_products: np.ndarray
+    """Q, (..., 4, 4) kg m^2: antisymmetric, from the centers of mass across the links."""
     gravity_torques: np.ndarray
-    """g w, (..., 4) N m: gravity moment of each segment."""
+    """g w, (..., 4) N m: gravity moment of each segment (the masses along it)."""
+    gravity_cross_torques: np.ndarray
+    """g v, (..., 4) N m: the gravity moment of the masses across each segment."""
     rotational_inertia: np.ndarray
     """diag(I1, I2, I_t, 0), (..., 4, 4) kg m^2."""
     viscous_coefficient: np.ndarray
@@ -73,7 +80,9 @@ class ChainCoefficients:
 
     def __post_init__(self) -> None:
         """Freeze the arrays and lay them out for the kernels once."""
-        arrays = (self.inertia_products.reshape(-1, 4, 4), self.gravity_torques.reshape(-1, 4),
+        arrays = (self.inertia_products.reshape(-1, 4, 4),
+                  self.inertia_cross_products.reshape(-1, 4, 4),
+                  self.gravity_torques.reshape(-1, 4), self.gravity_cross_torques.reshape(-1, 4),
                   self.rotational_inertia.reshape(-1, 4, 4),
                   self.viscous_coefficient.reshape(-1))
         for array in arrays:
@@ -87,7 +96,7 @@ precomputed coefficients (the fast path for loops)."""
 
 
 def _lever_arms(s: PouringSystem) -> np.ndarray:
-    # Rows: bodies (link 1 CM, link 2 CM, tank CM, pendulum bob); columns: segments.
+    # a_bj: rows bodies (link 1 CM, link 2 CM, tank CM, pendulum bob); columns segments.
     return np.array([
         [s.lc1, 0.0, 0.0, 0.0],
         [s.l1, s.lc2, 0.0, 0.0],
@@ -96,8 +105,18 @@ def _lever_arms(s: PouringSystem) -> np.ndarray:
     ])
 
 
+def _cross_lever_arms(s: PouringSystem) -> np.ndarray:
+    # b_bj: the same rows and columns, across the segments (e_perp); only the links' CMs.
+    return np.array([
+        [s.dc1, 0.0, 0.0, 0.0],
+        [0.0, s.dc2, 0.0, 0.0],
+        [0.0, 0.0, 0.0, 0.0],
+        [0.0, 0.0, 0.0, 0.0],
+    ])
+
+
 def chain_coefficients(system: SystemLike) -> ChainCoefficients:
-    """P, g w, J and c l_p^2 of the closed form for Table I, a tuple of tables, or as given."""
+    """P, Q, g w, g v, J and c l_p^2 of the closed form for Table I, a tuple, or as given."""
     if isinstance(system, ChainCoefficients):
         return system
     return _build_coefficients(system)
@@ -106,13 +125,23 @@ def chain_coefficients(system: SystemLike) -> ChainCoefficients:
 @lru_cache(maxsize=64)
 def _build_coefficients(system: PouringSystem | tuple[PouringSystem, ...]) -> ChainCoefficients:
     systems = system if isinstance(system, tuple) else (system,)
-    lever_arms = np.array([_lever_arms(s) for s in systems])
+    along = np.array([_lever_arms(s) for s in systems])
+    across = np.array([_cross_lever_arms(s) for s in systems])
     masses = np.array([[s.m1, s.m2, s.m_t, s.m_p] for s in systems])
     gravity = np.array([s.g for s in systems])
     squeeze = (lambda a: a) if isinstance(system, tuple) else (lambda a: a[0])
+
+    def products(first: np.ndarray, second: np.ndarray) -> np.ndarray:
+        return np.einsum('nb,nbj,nbk->njk', masses, first, second)
+
+    def moments(arms: np.ndarray) -> np.ndarray:
+        return gravity[:, None] * np.einsum('nb,nbj->nj', masses, arms)
+
     coefficients = ChainCoefficients(
-        inertia_products=squeeze(np.einsum('nb,nbj,nbk->njk', masses, lever_arms, lever_arms)),
-        gravity_torques=squeeze(gravity[:, None] * np.einsum('nb,nbj->nj', masses, lever_arms)),
+        inertia_products=squeeze(products(along, along) + products(across, across)),
+        inertia_cross_products=squeeze(products(along, across) - products(across, along)),
+        gravity_torques=squeeze(moments(along)),
+        gravity_cross_torques=squeeze(moments(across)),
         rotational_inertia=squeeze(np.array([np.diag([s.I1, s.I2, s.I_t, 0.0])
                                              for s in systems])),
         viscous_coefficient=squeeze(np.array([s.c * s.l_p ** 2 for s in systems])),
@@ -124,34 +153,38 @@ def _build_coefficients(system: PouringSystem | tuple[PouringSystem, ...]) -> Ch
 class VolumeCoefficients:
     """The closed form with the liquid volume V as a state (docs/OUTPOURING.md).
 
-    Only the pendulum depends on V: ``dry`` holds P, g w and J of the links and the tank (the
-    pendulum's mass and damping set to 0), and ``liquid`` the constants from which the
-    kernels add the pendulum at V (columns of :mod:`slosh_model.kernels`, ``LINK_1`` ...).
+    Only the pendulum depends on V: ``dry`` holds P, Q, g w, g v and J of the links and the
+    tank (the pendulum's mass and damping set to 0), and ``liquid`` the constants from which
+    the kernels add the pendulum at V (columns of :mod:`slosh_model.kernels`, ``LINK_1`` ...).
+    The pendulum lies on its segments (no b), so Q and g v do not depend on V.
     A batch adds a leading axis to every field.
     """
 
     dry: ChainCoefficients
-    """P, g w, J of links 1, 2 and the tank; viscous coefficient 0."""
+    """P, Q, g w, g v, J of links 1, 2 and the tank; viscous coefficient 0."""
     liquid: np.ndarray
     """(..., LIQUID_SIZE): l1, l2, V0, m_p, l_p, l_t at V0, R, W, h_t, C_d, g, c."""
 
     kernel_arguments: tuple[np.ndarray, ...] = dataclasses.field(init=False, repr=False)
-    """dry P, dry g w, J and ``liquid``, with an explicit plant axis, for the kernels."""
+    """dry P, Q, dry g w, g v, J and ``liquid``, with an explicit plant axis, for the kernels."""
 
     def __post_init__(self) -> None:
         """Freeze ``liquid`` and lay the arrays out for the kernels once."""
         liquid = self.liquid.reshape(-1, kernels.LIQUID_SIZE)
         liquid.setflags(write=False)
-        object.__setattr__(self, 'kernel_arguments', self.dry.kernel_arguments[:3] + (liquid,))
+        object.__setattr__(self, 'kernel_arguments', self.dry.kernel_arguments[:5] + (liquid,))
 
     def at_volume(self, volume: float) -> ChainCoefficients:
         """Return the coefficients of one plant with its liquid at volume V (m^3)."""
-        dry_products, dry_gravity_torques, rotational_inertia, liquid = (
-            argument[0] for argument in self.kernel_arguments)
+        (dry_products, cross_products, dry_gravity_torques, gravity_cross_torques,
+         rotational_inertia, liquid) = (argument[0] for argument in self.kernel_arguments)
         products, gravity_torques = np.empty((4, 4)), np.empty(4)
         viscous = liquid_chain_row(float(volume), dry_products, dry_gravity_torques, liquid,
                                    products, gravity_torques)
-        return ChainCoefficients(inertia_products=products, gravity_torques=gravity_torques,
+        return ChainCoefficients(inertia_products=products,
+                                 inertia_cross_products=cross_products.copy(),
+                                 gravity_torques=gravity_torques,
+                                 gravity_cross_torques=gravity_cross_torques.copy(),
                                  rotational_inertia=rotational_inertia.copy(),
                                  viscous_coefficient=np.array(viscous))
 
@@ -199,22 +232,42 @@ def _congruence(matrix: np.ndarray) -> np.ndarray:
     return SEGMENT_MAP.T @ matrix @ SEGMENT_MAP
 
 
+def _mass_entries(products: np.ndarray, cross_products: np.ndarray,
+                  differences: np.ndarray) -> np.ndarray:
+    """``P_jk cos d_jk + Q_jk sin d_jk``: M(phi) without J, for any entries of P, Q, d."""
+    return products * np.cos(differences) + cross_products * np.sin(differences)
+
+
+def _velocity_entries(products: np.ndarray, cross_products: np.ndarray,
+                      differences: np.ndarray) -> np.ndarray:
+    """``P_jk sin d_jk - Q_jk cos d_jk``: C(phi, dphi)_jk / dphi_k, the Christoffel sum."""
+    return products * np.sin(differences) - cross_products * np.cos(differences)
+
+
+def _gravity_entries(gravity_torques: np.ndarray, gravity_cross_torques: np.ndarray,
+                     phi: np.ndarray) -> np.ndarray:
+    """``g (w_j cos phi_j - v_j sin phi_j)``: g(phi), dV/dphi_j, for any segments j."""
+    return gravity_torques * np.cos(phi) - gravity_cross_torques * np.sin(phi)
+
+
 def mass_matrix(q: np.ndarray, system: SystemLike) -> np.ndarray:
     """Inertia matrix D(q) of eq. (1), shape (..., 4, 4), kg m^2."""
     k = chain_coefficients(system)
-    phi = segment_angles(q)
-    absolute = k.inertia_products * np.cos(_angle_differences(phi)) + k.rotational_inertia
+    differences = _angle_differences(segment_angles(q))
+    absolute = (_mass_entries(k.inertia_products, k.inertia_cross_products, differences)
+                + k.rotational_inertia)
     return _congruence(absolute)
 
 
 def coriolis_matrix(q: np.ndarray, q_dot: np.ndarray, system: SystemLike) -> np.ndarray:
     """Coriolis/centrifugal matrix C(q, dq) of eq. (1), shape (..., 4, 4).
 
-    This factorization makes ``dD/dt - 2 C`` skew-symmetric.
+    This factorization (the Christoffel symbols of D) makes ``dD/dt - 2 C`` skew-symmetric.
     """
     k = chain_coefficients(system)
     phi_dot = q_dot @ SEGMENT_MAP.T
-    absolute = (k.inertia_products * np.sin(_angle_differences(segment_angles(q)))
+    differences = _angle_differences(segment_angles(q))
+    absolute = (_velocity_entries(k.inertia_products, k.inertia_cross_products, differences)
                 * phi_dot[..., None, :])
     return _congruence(absolute)
 
@@ -222,7 +275,7 @@ def coriolis_matrix(q: np.ndarray, q_dot: np.ndarray, system: SystemLike) -> np.
 def gravity_vector(q: np.ndarray, system: SystemLike) -> np.ndarray:
     """Gravity vector G(q) of eq. (1), shape (..., 4), N m."""
     k = chain_coefficients(system)
-    absolute = k.gravity_torques * np.cos(segment_angles(q))
+    absolute = _gravity_entries(k.gravity_torques, k.gravity_cross_torques, segment_angles(q))
     return absolute @ SEGMENT_MAP
 
 
@@ -238,9 +291,11 @@ def kinetic_energy(q: np.ndarray, q_dot: np.ndarray, system: SystemLike) -> np.n
 
 
 def potential_energy(q: np.ndarray, system: SystemLike) -> np.ndarray:
-    """Potential energy sum_j g w_j sin(phi_j), J (zero at the base height)."""
+    """Potential energy sum_j g (w_j sin phi_j + v_j cos phi_j), J (zero at the base height)."""
     k = chain_coefficients(system)
-    return np.sum(k.gravity_torques * np.sin(segment_angles(q)), axis=-1)
+    phi = segment_angles(q)
+    return np.sum(k.gravity_torques * np.sin(phi) + k.gravity_cross_torques * np.cos(phi),
+                  axis=-1)
 
 
 def forward_dynamics(q: np.ndarray, q_dot: np.ndarray, u: np.ndarray,
@@ -249,7 +304,7 @@ def forward_dynamics(q: np.ndarray, q_dot: np.ndarray, u: np.ndarray,
 
     Solved in the absolute angles, where the forces are ``S^{-T} u``:
     ``M(phi) d2phi = S^{-T}[u, tau_c] - h(phi, dphi) - g(phi)`` with
-    ``h_j = sum_k P_jk sin(phi_j - phi_k) dphi_k^2``, then ``d2q = S^{-1} d2phi``; compiled
+    ``h_j = sum_k (P_jk sin d_jk - Q_jk cos d_jk) dphi_k^2``, then ``d2q = S^{-1} d2phi``; compiled
     (:mod:`slosh_model.kernels`).
 
     Parameters
@@ -280,7 +335,7 @@ def arm_tank_inverse_dynamics(q_bar: np.ndarray, q_bar_dot: np.ndarray,
 
     D-bar, C-bar, G-bar are the 3x3 blocks of D, C, G at ``q_p = dq_p = 0`` (eq. (3)). They do
     not depend on q_p, and in absolute angles the product is
-    ``S3^T [M3(phi) d2phi + (P3 sin(phi_j - phi_k)) dphi^2 + g w3 cos(phi)]`` (compiled).
+    ``S3^T [M3(phi) d2phi + (P3 sin d - Q3 cos d) dphi^2 + g3(phi)]`` (compiled).
 
     Parameters
     ----------
@@ -299,7 +354,7 @@ def arm_tank_inverse_dynamics(q_bar: np.ndarray, q_bar_dot: np.ndarray,
     count = q_bar.size // 3
     out = np.empty((count, 3))
     arm_tank_inverse_dynamics_kernel(q_bar.reshape(count, 3), q_bar_dot.reshape(count, 3),
-                                     q_bar_ddot.reshape(count, 3), *k.kernel_arguments[:3], out)
+                                     q_bar_ddot.reshape(count, 3), *k.kernel_arguments[:5], out)
     return out.reshape(batch + (3,))
 
 
@@ -319,8 +374,9 @@ def liquid_acceleration(q: np.ndarray, q_dot: np.ndarray, actuated_acceleration:
     """Pendulum acceleration d2q_p when (q1, q2, q_t) follow prescribed accelerations.
 
     The 4th row of eq. (1) with ``d2q_1..3`` given:
-    ``P_44 d2phi_4 = tau_c - sum_{k<=3} M_4k d2phi_k - h_4 - g_4``. With zero actuated
-    acceleration and rates this is the liquid under locked (braked) joints.
+    ``P_44 d2phi_4 = tau_c - sum_{k<=3} M_4k d2phi_k - h_4 - g_4`` (M, h, g as in
+    :func:`forward_dynamics`). With zero actuated acceleration and rates this is the liquid
+    under locked (braked) joints.
 
     Parameters
     ----------
@@ -337,11 +393,14 @@ def liquid_acceleration(q: np.ndarray, q_dot: np.ndarray, actuated_acceleration:
     to_liquid = phi[..., 3:4] - phi
     actuated_phi_ddot = actuated_acceleration @ SEGMENT_MAP[:3, :3].T
     liquid_row = k.inertia_products[..., 3, :]
-    coupling = np.sum(liquid_row[..., :3] * np.cos(to_liquid[..., :3]) * actuated_phi_ddot,
-                      axis=-1)
-    velocity_term = np.sum(liquid_row * np.sin(to_liquid) * phi_dot ** 2, axis=-1)
+    cross_row = k.inertia_cross_products[..., 3, :]
+    coupling = np.sum(_mass_entries(liquid_row[..., :3], cross_row[..., :3], to_liquid[..., :3])
+                      * actuated_phi_ddot, axis=-1)
+    velocity_term = np.sum(_velocity_entries(liquid_row, cross_row, to_liquid) * phi_dot ** 2,
+                           axis=-1)
     rhs = (viscous_torque(q, q_dot, system) - coupling - velocity_term
-           - k.gravity_torques[..., 3] * np.cos(phi[..., 3]))
+           - _gravity_entries(k.gravity_torques[..., 3], k.gravity_cross_torques[..., 3],
+                              phi[..., 3]))
     return rhs / liquid_row[..., 3]
 
 
@@ -351,7 +410,8 @@ def braked_vector_field(t: float, x: np.ndarray, u: np.ndarray,
 
     ``u`` is ignored (the brakes hold whatever the motors do). The actuated rates in ``x``
     must be zero, as an ideal brake makes them when it engages; then the 4th row of eq. (1)
-    is a damped pendulum, ``P_44 d2q_p = tau_c - g w_4 sin(q_p)``.
+    is a damped pendulum, ``P_44 d2q_p = tau_c - g w_4 sin(q_p)`` (the bob lies on its
+    segment: ``v_4 = 0`` and Q's 4th row is 0).
     """
     k = chain_coefficients(system)
     derivative = np.zeros_like(x)
@@ -366,9 +426,10 @@ def holding_forces(q: np.ndarray, q_dot: np.ndarray, system: SystemLike) -> np.n
     """Generalized forces (u1, u2, u3) that stop the actuated joints' acceleration (brake).
 
     Rows 1-3 of eq. (1) with ``d2q_1..3 = 0`` and the liquid's acceleration of
-    :func:`liquid_acceleration`; in absolute angles
-    ``Q_j = P_j4 cos(phi_j - phi_4) d2phi_4 + sum_k P_jk sin(phi_j - phi_k) dphi_k^2
-    + g w_j cos phi_j`` and ``u = S3^T Q``.
+    :func:`liquid_acceleration`; in absolute angles (``d_jk = phi_j - phi_k``)
+    ``f_j = (P_j4 cos d_j4 + Q_j4 sin d_j4) d2phi_4
+    + sum_k (P_jk sin d_jk - Q_jk cos d_jk) dphi_k^2 + g (w_j cos phi_j - v_j sin phi_j)``
+    and ``u = S3^T f``.
     """
     k = chain_coefficients(system)
     zeros = np.zeros(q.shape[:-1] + (3,))
@@ -377,9 +438,13 @@ def holding_forces(q: np.ndarray, q_dot: np.ndarray, system: SystemLike) -> np.n
     phi_dot = q_dot @ SEGMENT_MAP.T
     differences = _angle_differences(phi)[..., :3, :]
     products = k.inertia_products[..., :3, :]
-    absolute = (products[..., 3] * np.cos(differences[..., 3]) * liquid[..., None]
-                + np.sum(products * np.sin(differences) * (phi_dot ** 2)[..., None, :], axis=-1)
-                + k.gravity_torques[..., :3] * np.cos(phi[..., :3]))
+    cross_products = k.inertia_cross_products[..., :3, :]
+    absolute = (_mass_entries(products[..., 3], cross_products[..., 3], differences[..., 3])
+                * liquid[..., None]
+                + np.sum(_velocity_entries(products, cross_products, differences)
+                         * (phi_dot ** 2)[..., None, :], axis=-1)
+                + _gravity_entries(k.gravity_torques[..., :3], k.gravity_cross_torques[..., :3],
+                                   phi[..., :3]))
     return absolute @ SEGMENT_MAP[:3, :3]
 
 

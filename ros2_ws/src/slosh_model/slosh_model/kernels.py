@@ -4,15 +4,18 @@ The same closed form as :mod:`slosh_model.dynamics`, written as scalar loops (nu
 a 1 kHz step costs microseconds. The ``*_row`` functions work on one state and are the
 building blocks of the batch kernels here and of the controller's compiled closed loop.
 Coefficient arrays are those of ``ChainCoefficients.kernel_arguments``: ``products`` P
-(M, 4, 4), ``gravity_torques`` g w (M, 4), ``rotational_inertia`` diag J (M, 4, 4) and
+(M, 4, 4), ``cross_products`` Q (M, 4, 4), ``gravity_torques`` g w (M, 4),
+``gravity_cross_torques`` g v (M, 4), ``rotational_inertia`` diag J (M, 4, 4) and
 ``viscous`` c l_p^2 (M,), with M = 1 (one plant for every state) or N. Inputs are trusted.
+With the links' centers of mass on their axes Q and g v are 0 and add exactly nothing.
 
 Phase II (docs/OUTPOURING.md): the ``volume_*`` kernels integrate x = [q, dq, V] (9,). Only
 the pendulum depends on V, so P and g w are the dry part (links and tank, ``dry_products``,
 ``dry_gravity_torques``) plus the pendulum's ``m_p a a^T`` and ``g m_p a`` with
 ``a = (l1, l2, l_t(V), l_p(V))``, and the viscous coefficient is ``c l_p(V)^2``, rebuilt at
-every RK4 stage; ``liquid`` (M, LIQUID_SIZE) holds the constants, indexed as below
-(``VolumeCoefficients.kernel_arguments`` of :mod:`slosh_model.dynamics`).
+every RK4 stage (Q and g v come from the links alone and do not depend on V); ``liquid``
+(M, LIQUID_SIZE) holds the constants, indexed as below (``VolumeCoefficients.kernel_arguments``
+of :mod:`slosh_model.dynamics`).
 """
 
 from __future__ import annotations
@@ -54,12 +57,15 @@ LIQUID_SIZE = 12
 
 @njit(cache=True)
 def accelerations_row(q: np.ndarray, q_dot: np.ndarray, u: np.ndarray, products: np.ndarray,
-                      gravity_torques: np.ndarray, rotational_inertia: np.ndarray,
+                      cross_products: np.ndarray, gravity_torques: np.ndarray,
+                      gravity_cross_torques: np.ndarray, rotational_inertia: np.ndarray,
                       viscous: float, matrix: np.ndarray, out: np.ndarray) -> None:
     """Write d2q of eq. (1) for one state (4,) under u (3,); ``matrix`` (4, 4) is scratch.
 
     ``M(phi) d2phi = S^{-T}[u, tau_c] - h - g`` in the absolute angles, then
-    ``d2q = S^{-1} d2phi``.
+    ``d2q = S^{-1} d2phi``, with ``M_jk = P_jk cos d_jk + Q_jk sin d_jk + J_j delta_jk``,
+    ``h_j = sum_k (P_jk sin d_jk - Q_jk cos d_jk) dphi_k^2`` and
+    ``g_j = g w_j cos phi_j - g v_j sin phi_j`` (``d_jk = phi_j - phi_k``).
     """
     phi = (q[0], q[0] + q[1], q[2] - 0.5 * math.pi, q[3] - 0.5 * math.pi)
     rate = (q_dot[0], q_dot[0] + q_dot[1], q_dot[2], q_dot[3])
@@ -69,11 +75,15 @@ def accelerations_row(q: np.ndarray, q_dot: np.ndarray, u: np.ndarray, products:
     out[2] = u[2]
     out[3] = -viscous * tank_cos * tank_cos * (q_dot[3] - q_dot[2])
     for j in range(4):
-        out[j] -= gravity_torques[j] * math.cos(phi[j])
+        out[j] -= (gravity_torques[j] * math.cos(phi[j])
+                   - gravity_cross_torques[j] * math.sin(phi[j]))
         for k in range(4):
-            difference = phi[j] - phi[k]
-            matrix[j, k] = products[j, k] * math.cos(difference)
-            out[j] -= products[j, k] * math.sin(difference) * rate[k] * rate[k]
+            cos_difference = math.cos(phi[j] - phi[k])
+            sin_difference = math.sin(phi[j] - phi[k])
+            matrix[j, k] = (products[j, k] * cos_difference
+                            + cross_products[j, k] * sin_difference)
+            out[j] -= ((products[j, k] * sin_difference - cross_products[j, k] * cos_difference)
+                       * rate[k] * rate[k])
         matrix[j, j] += rotational_inertia[j, j]
     _cholesky_solve_in_place(matrix, out)
     out[1] -= out[0]
@@ -81,7 +91,8 @@ def accelerations_row(q: np.ndarray, q_dot: np.ndarray, u: np.ndarray, products:
 
 @njit(cache=True)
 def forward_dynamics_kernel(q: np.ndarray, q_dot: np.ndarray, u: np.ndarray,
-                            products: np.ndarray, gravity_torques: np.ndarray,
+                            products: np.ndarray, cross_products: np.ndarray,
+                            gravity_torques: np.ndarray, gravity_cross_torques: np.ndarray,
                             rotational_inertia: np.ndarray, viscous: np.ndarray,
                             out: np.ndarray) -> None:
     """Write d2q of eq. (1) into ``out`` (N, 4) for N states q, dq (N, 4) under u (N, 3)."""
@@ -89,13 +100,15 @@ def forward_dynamics_kernel(q: np.ndarray, q_dot: np.ndarray, u: np.ndarray,
     matrix = np.empty((4, 4))
     for row in range(q.shape[0]):
         m = 0 if shared else row
-        accelerations_row(q[row], q_dot[row], u[row], products[m], gravity_torques[m],
-                          rotational_inertia[m], viscous[m], matrix, out[row])
+        accelerations_row(q[row], q_dot[row], u[row], products[m], cross_products[m],
+                          gravity_torques[m], gravity_cross_torques[m], rotational_inertia[m],
+                          viscous[m], matrix, out[row])
 
 
 @njit(cache=True)
 def plant_rk4_row(state: np.ndarray, u: np.ndarray, dt: float, substeps: int,
-                  products: np.ndarray, gravity_torques: np.ndarray,
+                  products: np.ndarray, cross_products: np.ndarray,
+                  gravity_torques: np.ndarray, gravity_cross_torques: np.ndarray,
                   rotational_inertia: np.ndarray, viscous: float) -> None:
     """Advance one state x = [q, dq] (8,) in place by classical RK4 over ``dt``, u held.
 
@@ -109,8 +122,9 @@ def plant_rk4_row(state: np.ndarray, u: np.ndarray, dt: float, substeps: int,
         for stage in range(4):
             _rk4_trial(state, stages, stage, h, trial)
             stages[stage, :4] = trial[4:]
-            accelerations_row(trial[:4], trial[4:], u, products, gravity_torques,
-                              rotational_inertia, viscous, matrix, stages[stage, 4:])
+            accelerations_row(trial[:4], trial[4:], u, products, cross_products,
+                              gravity_torques, gravity_cross_torques, rotational_inertia,
+                              viscous, matrix, stages[stage, 4:])
         _rk4_update(state, stages, h)
 
 
@@ -136,7 +150,8 @@ def _rk4_update(state: np.ndarray, stages: np.ndarray, h: float) -> None:
 
 @njit(cache=True)
 def plant_rk4_kernel(x: np.ndarray, u: np.ndarray, dt: float, substeps: int,
-                     products: np.ndarray, gravity_torques: np.ndarray,
+                     products: np.ndarray, cross_products: np.ndarray,
+                     gravity_torques: np.ndarray, gravity_cross_torques: np.ndarray,
                      rotational_inertia: np.ndarray, viscous: np.ndarray,
                      out: np.ndarray) -> None:
     """RK4 of eq. (1) over ``dt`` with u held, for N states x (N, 8); result in ``out``."""
@@ -144,8 +159,9 @@ def plant_rk4_kernel(x: np.ndarray, u: np.ndarray, dt: float, substeps: int,
     for row in range(x.shape[0]):
         m = 0 if shared else row
         out[row] = x[row]
-        plant_rk4_row(out[row], u[row], dt, substeps, products[m], gravity_torques[m],
-                      rotational_inertia[m], viscous[m])
+        plant_rk4_row(out[row], u[row], dt, substeps, products[m], cross_products[m],
+                      gravity_torques[m], gravity_cross_torques[m], rotational_inertia[m],
+                      viscous[m])
 
 
 @njit(cache=True)
@@ -171,7 +187,8 @@ def liquid_chain_row(volume: float, dry_products: np.ndarray,
 
 @njit(cache=True)
 def volume_derivative_row(trial: np.ndarray, u: np.ndarray, dry_products: np.ndarray,
-                          dry_gravity_torques: np.ndarray, rotational_inertia: np.ndarray,
+                          cross_products: np.ndarray, dry_gravity_torques: np.ndarray,
+                          gravity_cross_torques: np.ndarray, rotational_inertia: np.ndarray,
                           liquid: np.ndarray, braked: bool, products: np.ndarray,
                           gravity_torques: np.ndarray, matrix: np.ndarray,
                           out: np.ndarray) -> None:
@@ -180,7 +197,8 @@ def volume_derivative_row(trial: np.ndarray, u: np.ndarray, dry_products: np.nda
     ``dV/dt = -Q(V, q_p - q_t)`` (:func:`slosh_model.outpouring.outflow_rate_scalar`) and eq.
     (1) at (m_p, l_t, l_p)(V). ``braked``: the actuated joints stand still (their rates in
     ``trial`` must be 0) and only the liquid moves,
-    ``P_44 d2q_p = -c l_p^2 cos^2(q_t) dq_p - g w_4 sin(q_p)``.
+    ``P_44 d2q_p = -c l_p^2 cos^2(q_t) dq_p - g w_4 sin(q_p)`` (Q's 4th row and ``v_4`` are 0:
+    the bob lies on its segment).
     """
     volume = trial[8]
     viscous = liquid_chain_row(volume, dry_products, dry_gravity_torques, liquid, products,
@@ -196,13 +214,14 @@ def volume_derivative_row(trial: np.ndarray, u: np.ndarray, dry_products: np.nda
                    - gravity_torques[3] * math.sin(trial[3])) / products[3, 3])
         return
     out[:4] = trial[4:8]
-    accelerations_row(trial[:4], trial[4:8], u, products, gravity_torques, rotational_inertia,
-                      viscous, matrix, out[4:8])
+    accelerations_row(trial[:4], trial[4:8], u, products, cross_products, gravity_torques,
+                      gravity_cross_torques, rotational_inertia, viscous, matrix, out[4:8])
 
 
 @njit(cache=True)
 def volume_plant_rk4_row(state: np.ndarray, u: np.ndarray, dt: float, substeps: int,
-                         dry_products: np.ndarray, dry_gravity_torques: np.ndarray,
+                         dry_products: np.ndarray, cross_products: np.ndarray,
+                         dry_gravity_torques: np.ndarray, gravity_cross_torques: np.ndarray,
                          rotational_inertia: np.ndarray, liquid: np.ndarray,
                          braked: bool) -> None:
     """Advance x = [q, dq, V] (9,) in place by classical RK4 over ``dt``, u held.
@@ -223,15 +242,16 @@ def volume_plant_rk4_row(state: np.ndarray, u: np.ndarray, dt: float, substeps: 
             if not trial[8] > 0.0:
                 state[:] = np.nan
                 return
-            volume_derivative_row(trial, u, dry_products, dry_gravity_torques,
-                                  rotational_inertia, liquid, braked, products,
-                                  gravity_torques, matrix, stages[stage])
+            volume_derivative_row(trial, u, dry_products, cross_products, dry_gravity_torques,
+                                  gravity_cross_torques, rotational_inertia, liquid, braked,
+                                  products, gravity_torques, matrix, stages[stage])
         _rk4_update(state, stages, h)
 
 
 @njit(cache=True)
 def volume_plant_rk4_kernel(x: np.ndarray, u: np.ndarray, dt: float, substeps: int,
-                            dry_products: np.ndarray, dry_gravity_torques: np.ndarray,
+                            dry_products: np.ndarray, cross_products: np.ndarray,
+                            dry_gravity_torques: np.ndarray, gravity_cross_torques: np.ndarray,
                             rotational_inertia: np.ndarray, liquid: np.ndarray, braked: bool,
                             out: np.ndarray) -> None:
     """RK4 of x = [q, dq, V] over ``dt`` with u held, for N states x (N, 9); into ``out``."""
@@ -240,12 +260,16 @@ def volume_plant_rk4_kernel(x: np.ndarray, u: np.ndarray, dt: float, substeps: i
         m = 0 if shared else row
         out[row] = x[row]
         volume_plant_rk4_row(out[row], u[row], dt, substeps, dry_products[m],
-                             dry_gravity_torques[m], rotational_inertia[m], liquid[m], braked)
+                             cross_products[m], dry_gravity_torques[m],
+                             gravity_cross_torques[m], rotational_inertia[m], liquid[m],
+                             braked)
 
 
 @njit(cache=True)
 def volume_plant_period_kernel(x: np.ndarray, u: np.ndarray, dt: float, substeps: int,
-                               dry_products: np.ndarray, dry_gravity_torques: np.ndarray,
+                               dry_products: np.ndarray, cross_products: np.ndarray,
+                               dry_gravity_torques: np.ndarray,
+                               gravity_cross_torques: np.ndarray,
                                rotational_inertia: np.ndarray, liquid: np.ndarray,
                                braked: bool, trial: np.ndarray) -> bool:
     """One period of one plant in place: RK4 of x = [q, dq, V] (9,) over ``dt`` with u held.
@@ -254,7 +278,8 @@ def volume_plant_period_kernel(x: np.ndarray, u: np.ndarray, dt: float, substeps
     otherwise x keeps its state (False). Coefficients of plant 0 of the kernel arguments.
     """
     trial[:] = x
-    volume_plant_rk4_row(trial, u, dt, substeps, dry_products[0], dry_gravity_torques[0],
+    volume_plant_rk4_row(trial, u, dt, substeps, dry_products[0], cross_products[0],
+                         dry_gravity_torques[0], gravity_cross_torques[0],
                          rotational_inertia[0], liquid[0], braked)
     for value in trial:
         if not math.isfinite(value):
@@ -266,24 +291,29 @@ def volume_plant_period_kernel(x: np.ndarray, u: np.ndarray, dt: float, substeps
 @njit(cache=True)
 def arm_tank_inverse_dynamics_row(q_bar: np.ndarray, q_bar_dot: np.ndarray,
                                   q_bar_ddot: np.ndarray, products: np.ndarray,
-                                  gravity_torques: np.ndarray, rotational_inertia: np.ndarray,
-                                  out: np.ndarray) -> None:
+                                  cross_products: np.ndarray, gravity_torques: np.ndarray,
+                                  gravity_cross_torques: np.ndarray,
+                                  rotational_inertia: np.ndarray, out: np.ndarray) -> None:
     """Write rows 1-3 of eq. (1) at ``q_p = dq_p = 0`` for one state into ``out`` (3,).
 
-    ``S3^T [M3(phi) d2phi + (P3 sin(phi_j - phi_k)) dphi^2 + g w3 cos(phi)]``: the
-    ``D-bar a + C-bar dq_bar + G-bar`` of eq. (3).
+    ``S3^T [M3(phi) d2phi + (P3 sin d - Q3 cos d) dphi^2 + g3(phi)]`` (M, g of
+    :func:`accelerations_row`): the ``D-bar a + C-bar dq_bar + G-bar`` of eq. (3).
     """
     phi = (q_bar[0], q_bar[0] + q_bar[1], q_bar[2] - 0.5 * math.pi)
     rate = (q_bar_dot[0], q_bar_dot[0] + q_bar_dot[1], q_bar_dot[2])
     acceleration = (q_bar_ddot[0], q_bar_ddot[0] + q_bar_ddot[1], q_bar_ddot[2])
     force = np.empty(3)
     for j in range(3):
-        value = (gravity_torques[j] * math.cos(phi[j])
+        value = ((gravity_torques[j] * math.cos(phi[j])
+                  - gravity_cross_torques[j] * math.sin(phi[j]))
                  + rotational_inertia[j, j] * acceleration[j])
         for k in range(3):
-            difference = phi[j] - phi[k]
-            value += products[j, k] * (math.cos(difference) * acceleration[k]
-                                       + math.sin(difference) * rate[k] * rate[k])
+            cos_difference = math.cos(phi[j] - phi[k])
+            sin_difference = math.sin(phi[j] - phi[k])
+            value += (products[j, k] * (cos_difference * acceleration[k]
+                                        + sin_difference * rate[k] * rate[k])
+                      + cross_products[j, k] * (sin_difference * acceleration[k]
+                                                - cos_difference * rate[k] * rate[k]))
         force[j] = value
     # u = S3^T f: u1 = f1 + f2, u2 = f2, u3 = f3.
     out[0] = force[0] + force[1]
@@ -294,14 +324,16 @@ def arm_tank_inverse_dynamics_row(q_bar: np.ndarray, q_bar_dot: np.ndarray,
 @njit(cache=True)
 def arm_tank_inverse_dynamics_kernel(q_bar: np.ndarray, q_bar_dot: np.ndarray,
                                      q_bar_ddot: np.ndarray, products: np.ndarray,
-                                     gravity_torques: np.ndarray,
+                                     cross_products: np.ndarray, gravity_torques: np.ndarray,
+                                     gravity_cross_torques: np.ndarray,
                                      rotational_inertia: np.ndarray, out: np.ndarray) -> None:
     """Write rows 1-3 of eq. (1) at ``q_p = dq_p = 0`` into ``out`` (N, 3) for N states."""
     shared = products.shape[0] == 1
     for row in range(q_bar.shape[0]):
         m = 0 if shared else row
         arm_tank_inverse_dynamics_row(q_bar[row], q_bar_dot[row], q_bar_ddot[row],
-                                      products[m], gravity_torques[m], rotational_inertia[m],
+                                      products[m], cross_products[m], gravity_torques[m],
+                                      gravity_cross_torques[m], rotational_inertia[m],
                                       out[row])
 
 

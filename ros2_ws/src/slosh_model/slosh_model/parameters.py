@@ -98,10 +98,11 @@ def pendulum_length(liquid_level: float, wall_distance: float, gravity: float) -
     return gravity / (4.0 * math.pi ** 2 * frequency ** 2)
 
 
-SIGNED_FIELDS = frozenset({'l_ct'})
+SIGNED_FIELDS = frozenset({'l_ct', 'dc1', 'dc2'})
 """Fields that may be negative: l_ct, the pivot-to-tank-CM offset, changes sign when a low
 volume lowers the pendulum's pivot (the free surface) below the tank's own center of mass
-(:func:`slosh_model.outpouring.system_at_volume`)."""
+(:func:`slosh_model.outpouring.system_at_volume`); dc1 and dc2, a link's center of mass across
+its axis, lie on either side of it."""
 
 
 @dataclass(frozen=True)
@@ -136,6 +137,11 @@ class PouringSystem:
     """rho, kg/m^3."""
     discharge_coefficient: float
     """C_d of the outflow over the rim (docs/OUTPOURING.md)."""
+    dc1: float = 0.0
+    """m: link 1's center of mass across its axis, counter-clockwise positive (docs/DYNAMICS.md);
+    ``lc1`` is its distance along the axis. 0 puts it on the axis, as Table I does."""
+    dc2: float = 0.0
+    """m: link 2's center of mass across its axis, counter-clockwise positive."""
 
     def __post_init__(self) -> None:
         """Reject non-finite or non-physical values, naming the field."""

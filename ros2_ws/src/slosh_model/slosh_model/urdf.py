@@ -14,11 +14,11 @@ of the three joints, in the tilting plane:
   ``z = x × y``;
 - ``l1``, ``l2``: the distances between consecutive joint origins;
 - ``m1``, ``m2``, ``m_t``: the bodies' masses;
-- ``lc1``, ``lc2``: the centre of mass along the link; the tank body's centre of mass lies
-  ``l_t + l_ct`` from J3;
+- ``lc1``, ``lc2``: the centre of mass along the link, ``dc1``, ``dc2`` across it
+  (counter-clockwise positive, docs/DYNAMICS.md; an offset below ALIGNMENT_TOLERANCE is
+  rounding and written 0); the tank body's centre of mass lies ``l_t + l_ct`` from J3;
 - ``I1``, ``I2``, ``I_t``: the rotational inertia about the plane normal through the centre
-  of mass. A link's centre of mass off the link axis is folded in by the parallel-axis
-  theorem, so the inertia about the joint is kept, and reported;
+  of mass;
 - "upright" (``q_t = 0``) is the tank body's centre of mass straight below J3: the model's
   tank is one body whose centre of mass lies on the tank axis, so this is the definition
   under which its dynamics are the robot's;
@@ -51,10 +51,11 @@ ALIGNMENT_TOLERANCE = 1e-9
 
 @dataclass(frozen=True)
 class ArmFromUrdf:
-    """The Table I keys that a URDF determines, and what the planar model had to round off."""
+    """The Table I keys that a URDF determines, and notes on what it leaves undetermined."""
 
     values: dict[str, float]
-    """m1 m2 l1 l2 I1 I2 lc1 lc2 m_t I_t and ``tank_center_of_mass`` (= l_t + l_ct), SI."""
+    """m1 m2 l1 l2 I1 I2 lc1 lc2 dc1 dc2 m_t I_t and ``tank_center_of_mass`` (= l_t + l_ct),
+    SI."""
     joint_map: JointMap
     """The URDF joints' names, signs and offsets against the model's joint space."""
     motor_limits: tuple[float, float, float] | None
@@ -149,12 +150,11 @@ def read_arm(urdf: str | Path, joints: Sequence[str],
         offset = centre - plane.coordinates(origins[index])
         along = float(offset @ link) / length
         across = float(link[0] * offset[1] - link[1] * offset[0]) / length
+        if abs(across) <= ALIGNMENT_TOLERANCE:
+            across = 0.0
         values.update({f'l{index + 1}': length, f'm{index + 1}': mass,
-                       f'lc{index + 1}': along, f'I{index + 1}': inertia + mass * across ** 2})
-        if abs(across) > ALIGNMENT_TOLERANCE:
-            notes.append(f'table1.lc{index + 1}: the centre of mass is {abs(across):.6g} m off '
-                         f'the link axis; its m d^2 is added to I{index + 1} (the model keeps '
-                         'the inertia about the joint, not the gravity torque of the offset)')
+                       f'lc{index + 1}': along, f'dc{index + 1}': across,
+                       f'I{index + 1}': inertia})
     mass, centre, inertia = _body(model, data, ids[2], plane)
     hanging = centre - plane.coordinates(origins[2])
     depth = float(np.hypot(*hanging))

@@ -29,7 +29,7 @@ from slosh_model.description import (
 from slosh_model.kinematics import inverse_kinematics
 from slosh_model.parameters import load_config, parameter_file_path, system_file_path
 
-URDF_KEYS = ('m1', 'm2', 'l1', 'l2', 'I1', 'I2', 'lc1', 'lc2', 'm_t', 'I_t')
+URDF_KEYS = ('m1', 'm2', 'l1', 'l2', 'I1', 'I2', 'lc1', 'lc2', 'dc1', 'dc2', 'm_t', 'I_t')
 """Table I keys that ``from-urdf`` writes; ``l_ct`` follows from the tank's centre of mass."""
 
 ROBOT_DESIGN_KEYS = ('torque_limits', 'max_imag')

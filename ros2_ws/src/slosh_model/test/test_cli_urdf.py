@@ -81,16 +81,20 @@ def test_bad_joint_lists_are_refused(table1_urdf, joints, message):
         description_from_urdf(table1_urdf, joints)
 
 
-def test_off_axis_centre_of_mass_is_reported_and_kept_in_the_joint_inertia(table1_urdf,
-                                                                           tmp_path):
-    """A link CM 0.1 m off the axis: lc is its projection and I gains m d^2 (inertia kept)."""
+def test_off_axis_centre_of_mass_is_written_across_the_axis(table1_urdf, tmp_path):
+    """A link CM 0.1 m above its axis (URDF z is the model's y): lc = 0.5, dc1 = +0.1, I1 kept.
+
+    The closed form holds the offset exactly (docs/DYNAMICS.md), so I1 stays about the centre
+    of mass and nothing is noted about it.
+    """
     path = _edited(table1_urdf, tmp_path, '<origin xyz="0.5 0 0" rpy="0 0 0"/>\n      <mass',
                    '<origin xyz="0.5 0 0.1" rpy="0 0 0"/>\n      <mass')
     raw, notes = description_from_urdf(path, JOINTS)
     assert raw['table1']['lc1'] == pytest.approx(0.5, abs=1e-12)
-    assert raw['table1']['I1'] == pytest.approx(2.0 + 10.0 * 0.1 ** 2, abs=1e-12)
-    assert any(note.startswith('table1.lc1: the centre of mass is 0.1 m off')
-               for note in notes)
+    assert raw['table1']['dc1'] == pytest.approx(0.1, abs=1e-12)
+    assert raw['table1']['dc2'] == 0.0
+    assert raw['table1']['I1'] == pytest.approx(2.0, abs=1e-12)
+    assert not [note for note in notes if 'table1.lc1' in note or 'table1.dc1' in note]
 
 
 def test_cli_writes_a_loadable_description(table1_urdf, tmp_path, capsys):

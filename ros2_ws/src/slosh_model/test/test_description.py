@@ -133,6 +133,8 @@ BAD_INPUTS = [
      r'^initial_values\.section_iv\.q: .*q2 < 0'),
     ('initial_values.tuning.arm_end', [1.0, 'x'],
      r'^initial_values\.tuning\.arm_end\[1\]: must be a number'),
+    ('table1.dc1', 'above', r'^table1\.dc1: must be a number'),
+    ('table1.dc2', math.nan, r'^table1\.dc2: must be finite'),
 ]
 
 
@@ -291,3 +293,27 @@ def test_motor_limits_are_what_the_u_limits_need_unless_given(packaged_raw):
     with pytest.raises(DescriptionError, match=re.escape(
             'design.torque_limits: joint 2 would need 204.65 N m')):
         resolve_description(raw)
+
+
+def test_link_offsets_default_to_the_axis_and_round_trip_through_show(packaged_raw):
+    """dc1, dc2 left out are 0 (derived); given, signed, they survive show -> load, and count.
+
+    model_id hashes the resolved values, dc1 and dc2 among them (0.0 when left out): the
+    same numbers keep their id, an offset changes it.
+    """
+    packaged = resolve_description(packaged_raw)
+    assert (packaged.config.system.dc1, packaged.config.system.dc2) == (0.0, 0.0)
+    assert {'table1.dc1', 'table1.dc2'} <= set(packaged.derived)
+    explicit = resolve_description(_set(_set(packaged_raw, 'table1.dc1', 0.0), 'table1.dc2', 0.0))
+    assert explicit.model_id == packaged.model_id
+    assert not {'table1.dc1', 'table1.dc2'} & set(explicit.derived)
+    off_axis = resolve_description(_set(_set(packaged_raw, 'table1.dc1', 0.03),
+                                        'table1.dc2', -0.025))
+    assert (off_axis.config.system.dc1, off_axis.config.system.dc2) == (0.03, -0.025)
+    assert off_axis.model_id != packaged.model_id
+    text = show(off_axis)
+    assert 'dc1: 0.03\n' in text and 'dc2: -0.025\n' in text
+    again = resolve_description(yaml.safe_load(text))
+    assert again.config == off_axis.config
+    assert again.model_id == off_axis.model_id
+    assert f"{DERIVATIONS['table1.dc1']}" in show(packaged)

@@ -70,8 +70,8 @@ class Robot:
     design: dict | None = None
     """The template's design keys, if any."""
     links_on_axis: bool = True
-    """False: the links' centres of mass lie off the link axes in the plane, which the model
-    cannot hold; only the entries of D and G that do not see it are the robot's."""
+    """False: the links' centres of mass lie off the link axes in the plane (table1.dc1, dc2
+    are not 0)."""
 
 
 UR5 = Robot(urdf='ur5_robot.urdf', parent='ee_link', xyz='0.02 0 0', rpy='3.141592653589793 0 0',
@@ -192,43 +192,37 @@ def test_dynamics_match_the_full_model(written, robot, rng):
     """D and G of the description are Pinocchio's full model's, through the joint map.
 
     Kinetic energy and virtual work: with robot angles r = S (theta - offset), S = diag(sign),
-    and theta = A3 q (the joint space), D = A3^T S M S A3 and G = A3^T S g. The Panda's links
-    carry their centres of mass 3 cm off the link axes (the tool warns): the closed form keeps
-    each link's inertia about its joint but not the phase of its gravity torque and of link 2's
-    coupling to link 1, so there the tank's row and column, D22 and G3 are compared.
+    and theta = A3 q (the joint space), D = A3^T S M S A3 and G = A3^T S g, whole. The Panda's
+    links carry their centres of mass ~3 cm off the link axes: the closed form holds them
+    (table1.dc1, dc2; docs/DYNAMICS.md), the UR5's lie on the axes (dc = 0).
     """
     description, full = written
     system = description.config.system.replace(m_p=0.0)
+    assert (system.dc1 == system.dc2 == 0.0) is robot.links_on_axis
+    if not robot.links_on_axis:
+        assert min(abs(system.dc1), abs(system.dc2)) > 0.01  # the test sees the offsets
     signs = np.diag(description.config.joint_map.signs)
     joint_space = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [-1.0, -1.0, 1.0]])
     mapping = signs @ joint_space
-    exact_mass = np.ones((3, 3), dtype=bool)
-    exact_gravity = np.ones(3, dtype=bool)
-    if not robot.links_on_axis:
-        exact_mass[:2, :2] = [[False, False], [False, True]]
-        exact_gravity[:2] = False
     for robot_angles in rng.uniform(-math.pi, math.pi, (25, 3)):
         inertia, gravity = full.mass_and_gravity(robot_angles)
         q = generalized(description, robot_angles)
-        np.testing.assert_allclose(mass_matrix(q, system)[:3, :3][exact_mass],
-                                   (mapping.T @ inertia @ mapping)[exact_mass],
+        np.testing.assert_allclose(mass_matrix(q, system)[:3, :3],
+                                   mapping.T @ inertia @ mapping, rtol=0, atol=TOLERANCE)
+        np.testing.assert_allclose(gravity_vector(q, system)[:3], mapping.T @ gravity,
                                    rtol=0, atol=TOLERANCE)
-        np.testing.assert_allclose(gravity_vector(q, system)[:3][exact_gravity],
-                                   (mapping.T @ gravity)[exact_gravity], rtol=0,
-                                   atol=TOLERANCE)
 
 
 def test_what_was_not_derived_is_named(robot, tmp_path, capsys):
-    """The template's values are named; so are the Panda's off-axis link centres of mass."""
+    """The template's values are named; the Panda's off-axis link CMs are not: they are held."""
     code, _ = from_urdf(robot, with_tank(robot, tmp_path), tmp_path, '--grasp-path',
                         *map(str, robot.grasp_path))
     assert code == 0
     error = capsys.readouterr().err
     assert ('slosh-model: warning: from the template or the packaged description, not the '
             'URDF: table1.l_t, table1.R, table1.h_t, table1.h_s') in error
-    for key in ('lc1', 'lc2'):
-        assert (f'slosh-model: warning: table1.{key}: the centre of mass is' in error) is (
-            not robot.links_on_axis)
+    for key in ('lc1', 'lc2', 'dc1', 'dc2'):
+        assert f'slosh-model: warning: table1.{key}' not in error
 
 
 def test_joint_map_puts_the_grasp_point_and_the_tank_where_the_robot_has_them(written, rng):

@@ -72,10 +72,9 @@ def test_either_rim(system, volume, eta):
 def _volume_rate(system, q: np.ndarray, volume: float) -> float:
     """dV/dt of the compiled kernel's vector field at (q, dq = 0, V)."""
     k = dynamics.volume_coefficients(system)
-    dry_products, dry_gravity, inertia, liquid = (a[0] for a in k.kernel_arguments)
     out = np.empty(9)
     kernels.volume_derivative_row(np.concatenate([q, np.zeros(4), [volume]]), np.zeros(3),
-                                  dry_products, dry_gravity, inertia, liquid, False,
+                                  *(a[0] for a in k.kernel_arguments), False,
                                   np.empty((4, 4)), np.empty(4), np.empty((4, 4)), out)
     return out[8]
 

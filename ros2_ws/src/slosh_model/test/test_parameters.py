@@ -25,7 +25,9 @@ TABLE_ONE = dict(m1=10.0, m2=10.0, l1=1.0, l2=1.0, I1=2.0, I2=2.0, lc1=0.5, lc2=
                  l_t=0.033, l_ct=0.113, I_t=7.193e-3, R=0.14, h_t=0.17, h_s=0.14, m_p=2.744,
                  l_p=0.0442, c=1.88, g=9.81,
                  # The description's additions (docs/INTERFACES.md): a 0.14 m cube of water.
-                 tank_depth=0.14, liquid_density=1000.0, discharge_coefficient=0.6)
+                 tank_depth=0.14, liquid_density=1000.0, discharge_coefficient=0.6,
+                 # The links' centres of mass on their axes (optional keys, default 0).
+                 dc1=0.0, dc2=0.0)
 
 
 def test_yaml_loads_table_one_into_frozen_dataclass(system):
@@ -81,7 +83,7 @@ def test_eq2_pendulum_length_differs_from_table(system):
 @pytest.mark.parametrize('field', [f.name for f in dataclasses.fields(PouringSystem)])
 @pytest.mark.parametrize('bad', [math.nan, math.inf, -math.inf, -1e-3])
 def test_invalid_field_raises_naming_it(system, field, bad):
-    """Every non-finite field, and every negative one but l_ct, is rejected by name."""
+    """Every non-finite field, and every negative one but the signed ones, is rejected by name."""
     if field in SIGNED_FIELDS and math.isfinite(bad):
         assert getattr(system.replace(**{field: bad}), field) == bad
         return

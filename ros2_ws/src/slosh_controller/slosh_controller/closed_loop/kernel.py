@@ -32,7 +32,8 @@ def closed_loop_kernel(x0: np.ndarray, gains: np.ndarray, references: np.ndarray
     statistics : (B, 10) — max |eta|, min q_t, max q_t, max |u_i| demanded (3), saturated
         steps, sum of squared arm errors, final tank error, steps.
     """
-    plant_products, plant_gravity, plant_inertia, plant_viscous = plant
+    (plant_products, plant_cross_products, plant_gravity, plant_cross_gravity, plant_inertia,
+     plant_viscous) = plant
     steps = references.shape[0] - 1
     cycle = np.zeros(1, LAW_INPUT)
     result = np.zeros(1, LAW_OUTPUT)
@@ -73,7 +74,8 @@ def closed_loop_kernel(x0: np.ndarray, gains: np.ndarray, references: np.ndarray
             if k == steps:
                 break
             plant_rk4_row(x, out.generalized_force, dt, substeps, plant_products[m],
-                          plant_gravity[m], plant_inertia[m], plant_viscous[m])
+                          plant_cross_products[m], plant_gravity[m], plant_cross_gravity[m],
+                          plant_inertia[m], plant_viscous[m])
             max_eta = max(max_eta, abs(x[3] - x[2]))
             min_tank = min(min_tank, x[2])
             max_tank = max(max_tank, x[2])
