@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from slosh_bringup.pour import STATE_TIMEOUT_MAX
 from slosh_testing.processes import (
     ManagedProcess,
     domain_of_port,
@@ -48,7 +49,7 @@ POUR_TIMEOUT = 900.0
 def _pour_argv(out: Path, *extra: str) -> list[str]:
     script = shutil.which('slosh-pour')
     head = [script] if script else [sys.executable, '-m', 'slosh_bringup.pour']
-    return [*head, '--out', str(out), *extra]
+    return [*head, '--out', str(out), '--cache-dir', str(out.parent / 'cache'), *extra]
 
 
 def _start(argv: list[str], tmp_path: Path, token: str) -> ManagedProcess:
@@ -240,6 +241,25 @@ def _check_summary(summary: dict, tuned: bool, eta_c: float = 0.404,
     paper = summary['paper_gains']
     assert paper is not None and set(paper['forward']) >= CONTRACT_PHASE_KEYS
     assert paper['constraints_held'] is True
+    _check_timing(summary)
+
+
+def _check_timing(summary: dict) -> None:
+    """Every stage of the contract that ran has its seconds; the run's ones add up."""
+    from slosh_bringup.stage_timer import TIMING_STAGES
+    timing = summary['timing']
+    assert list(timing) == [*TIMING_STAGES, 'total'], timing
+    ran = ['startup', 'tuning', 'forward', 'pour', 'backward', 'recording', 'figures']
+    assert all(timing[stage] > 0.0 for stage in ran), timing
+    assert (timing['animation'] is None) == (summary['animation'] is None), timing
+    # The scenario's stages follow one another: the total holds them all (and more).
+    sequential = sum(timing[stage] for stage in ran[:6])
+    assert sequential < timing['total'] == summary['wall_time'], timing
+    steps = {step['name']: step['wall_elapsed'] for step in summary['steps']}
+    assert timing['backward'] == pytest.approx(steps['backward'], abs=1e-9)
+    columns = summary['offline_columns']
+    assert columns['cached'] == [] and 'paper' in columns['computed'], columns
+    assert timing['offline_columns'] > 0.0
 
 
 def _check_run(out: Path, code: int, log: str, tuned: bool, eta_c: float = 0.404,
@@ -261,6 +281,12 @@ def _check_run(out: Path, code: int, log: str, tuned: bool, eta_c: float = 0.404
         _check_animation(out, summary, span)
     for node in ('slosh_plant_sim', 'slosh_controller', 'slosh_tuner'):
         assert (out / 'logs' / f'{node}.log').is_file(), node
+    # The controller started unconfigured, and the pour configured and activated it (#27).
+    controller_log = (out / 'logs' / 'slosh_controller.log').read_text()
+    steps = ['unconfigured: ros2 lifecycle set', 'configured (inactive)', 'active: commanding']
+    assert all(step in controller_log for step in steps), controller_log[-3000:]
+    assert sorted(steps, key=controller_log.index) == steps, controller_log[-3000:]
+    assert '/slosh_controller configured and activated' in log
     assert 'verdict' in log and 'PASS' in log
     assert bool(re.search(r'^pour error [+-]\d+\.\d+ %', log, re.MULTILINE)) == outpour
     assert not _port_files_of(_domain(log)), 'Fast DDS port files of the run remain'
@@ -415,10 +441,13 @@ def test_realtime_pour_with_tilt_timeouts_fails_with_exit_1(tmp_path: Path) -> N
 
     The forward tilt times out (2.5 s of phase time; the arm motion takes 2 s, the paper's
     gains settle the tank later), so the pour runs through, reports FAIL and exits with 1.
+    The controller waits up to the largest state_timeout for a state, so a stall of the
+    realtime loop on a loaded machine does not turn the timeout into "stale".
     """
     token = uuid.uuid4().hex
     out = tmp_path / 'run'
-    params = _params_file(tmp_path, default_tilt_timeout='2.5')
+    params = _params_file(tmp_path, default_tilt_timeout='2.5',
+                          state_timeout=repr(STATE_TIMEOUT_MAX))
     process = _start(_pour_argv(out, '--realtime', '--gains', *PAPER_PID, '--params-file',
                                 str(params), '--no-outpour', '--hold-time', '0.5',
                                 '--no-animation'), tmp_path, token)

@@ -4,9 +4,10 @@
 # Use: slosh-controller --ros-args --params-file $(ros2 pkg prefix slosh_controller)/share/slosh_controller/config/controller.yaml
 slosh_controller:
   ros__parameters:
-    # gains.p/i/d, k1, k2 and torque_limits default to the pouring-system description's
-    # (model_file: design.paper_gains, k1, k2, torque_limits); set them here to override.
-    joint_names: [arm_joint_1, arm_joint_2, tank_joint]  # read-only
+    # gains.p/i/d, k1, k2, torque_limits, motor_limits and joint_names default to the
+    # pouring-system description's (model_file: design.paper_gains, k1, k2, torque_limits,
+    # motor_limits, the names of joint_map); set them here to override (joint_names: the
+    # names only, the signs and offsets stay the description's).
     settle_tolerance: 0.01        # rad, |e_t| bound of the settle rule
     settle_rate_tolerance: 0.05   # rad/s, |dq_t| bound of the settle rule
     settle_dwell: 0.2             # s of phase time the settle conditions must hold
@@ -25,6 +26,8 @@ slosh_controller:
     state_queue_depth: 1          # /joint_states reader depth (read-only)
     executor: events              # 'events' | 'multi_threaded' (read-only)
     realtime_priority: 0          # SCHED_FIFO of the whole process, 0 = off (read-only)
+    autostart: false              # true: configure + activate at start; false: wait for
+                                  # `ros2 lifecycle set /slosh_controller configure`, `activate`
     volume_feedback: model        # 'model' | 'load_cell': a Pour goal's volume estimate
     load_cell:
       noise: 0.005                # load-cell sample sd / full-tank weight (the filter's)

@@ -22,6 +22,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from slosh_common.scheduling import fifo_refusal
 from slosh_common.serialized import JointStateEncoder
 from slosh_common.spin import goal_result, send_goal, spin_for, spin_until
 from slosh_controller.closed_loop import forward_tilt, simulate_tilt
@@ -32,7 +33,9 @@ from slosh_msgs.action import Tilt
 from slosh_msgs.msg import ControllerStatus, LiquidState
 from slosh_plant_sim.plant import PlantSimulator
 from slosh_testing.by_stamp import SerializedByStamp
+from slosh_testing.lifecycle import activate_node
 from slosh_testing.processes import thread_scheduling
+from slosh_testing.ros_session import Watchdog
 
 pytestmark = pytest.mark.ros
 
@@ -97,6 +100,10 @@ class Harness:
         spin_for(self.executor, seconds)
 
     def wait_controller(self, controller: Any, timeout: float = 30.0) -> None:
+        """Configure and activate the controller, then wait for its servers and a status."""
+        activate_node(self.node, 'slosh_controller', timeout,
+                      spin_once=lambda: self.executor.spin_once(timeout_sec=0.01),
+                      check=Watchdog({'slosh_controller': controller}).check)
         self.spin_until(lambda: not controller.running() or (
             self.tilt.server_is_ready() and self.parameters.wait_for_services(0.0)
             and self.status), timeout, 'the controller to come up')
@@ -316,7 +323,8 @@ def answered_run(launch: Callable[..., Any], h: Harness, name: str) -> list[tupl
     (matching is not symmetric), and a copy it did take is refused by the stamp rule, with
     no command. Returns (position, velocity, command) per step.
     """
-    controller = launch('slosh-controller', name=name, ros_args=['-p', 'state_timeout:=30.0'])
+    controller = launch('slosh-controller', name=name,
+                        ros_args=['-p', 'state_timeout:=30.0', '-p', 'autostart:=true'])
     commands: list[tuple[float, ...]] = []
     reader = h.node.create_subscription(Float64MultiArray, '/effort_controller/commands',
                                         lambda m: commands.append(tuple(m.data)), h.reliable)
@@ -359,15 +367,15 @@ def test_two_lockstep_runs_through_the_controller_are_bit_identical(launch, harn
 
 def test_realtime_priority_puts_every_thread_of_the_process_under_fifo(launch, harness):
     # From the spin hook, so the DDS threads that wake the node on a state are included; the
-    # hook has run once the watchdog publishes status. Without the privilege: none, and said.
+    # hook has run once the watchdog publishes status. (A refusal: test_scheduling.py.)
+    refusal = fifo_refusal(20)
+    if refusal:
+        pytest.skip(f'no SCHED_FIFO privilege here (CAP_SYS_NICE or an rtprio limit): {refusal}')
     controller = launch('slosh-controller', name='fifo_controller',
                         ros_args=['-p', 'realtime_priority:=20'])
     harness.wait_controller(controller)
-    scheduling = thread_scheduling(controller.popen.pid)
-    if 'not permitted' in controller.log_text():
-        assert scheduling == {(os.SCHED_OTHER, 0)}, scheduling
-    else:
-        assert scheduling == {(os.SCHED_FIFO, 20)}, scheduling
+    assert thread_scheduling(controller.popen.pid) == {(os.SCHED_FIFO, 20)}, \
+        controller.log_text()
 
 
 def test_parameter_sets_are_checked(lone_controller, lone_harness):

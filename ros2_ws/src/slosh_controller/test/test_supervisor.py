@@ -40,6 +40,20 @@ def test_a_forward_tilt_settles_and_its_law_runs_on(make_loop):
     assert abs(loop.x[2] - target) < 0.01  # still converging to the goal's target
 
 
+def test_a_motor_limit_that_binds_clips_tau_and_the_goal_reports_it(make_loop):
+    """The motor_limits parameter below what the u limits need: tau is clipped there."""
+    motors = (40.0, 204.65, 12.96)
+    loop = make_loop(settle_tolerance=0.05, settle_dwell=0.1, motor_limits=motors)
+    loop.supervisor.submit(loop.job())
+    clipped = 0
+    for _ in range(3000):
+        loop.cycle()
+        assert np.all(np.abs(loop.law.effort) <= motors)
+        clipped += int(loop.law.motor_saturated[0])
+    status, outcome = loop.run_until('goal')
+    assert clipped > 0 and not outcome.torque_limits_held, (status, outcome.message)
+
+
 def test_feedback_follows_the_feedback_period_in_wall_time(make_loop):
     loop = make_loop(feedback_period=0.1)
     loop.supervisor.submit(loop.job())
@@ -157,3 +171,23 @@ def test_a_zvd_goal_runs_the_model_designed_reference_of_its_start(make_loop):
         scenario.horizon), config=CONFIG, settings=loop.settings.law_settings())
     assert np.abs(np.array(states) - offline.q).max() <= 1e-6
     assert bool(offline.constraints_held)
+
+
+def test_stop_ends_the_waiting_and_the_running_goal_and_holds_the_measured_pose(make_loop):
+    """A deactivation: both goals end with the reason, the next cycle holds where it is."""
+    loop = make_loop()
+    loop.supervisor.submit(loop.job(label='running'))
+    loop.run(300)
+    loop.supervisor.submit(loop.job(BACKWARD, label='waiting'))
+    loop.supervisor.stop('controller deactivated: goal aborted')
+    for label in ('running', 'waiting'):
+        status, outcome = loop.endings[label]
+        assert status == ABORTED and outcome.message == 'controller deactivated: goal aborted'
+    assert not loop.supervisor.busy
+    loop.cycle()
+    held = loop.table()
+    assert len(held) == 1 and held[0]['tank_pid'] == 0
+    # The hold's references are the pose this cycle measured, not the goal's path.
+    np.testing.assert_array_equal(held[0]['arm_position'], loop.input.q_bar[:2])
+    assert held[0]['tank_command'] == loop.input.q_bar[2]
+    assert loop.supervisor.job is None

@@ -35,9 +35,6 @@ TANK_TEMPLATE = {
 }
 """A partial template: a small tank's interior and liquid only (m_p = 0.192 kg)."""
 
-PANDA_TORQUE_LIMITS = [60.0, 40.0, 6.0]
-"""u_p the Panda's template gives: the gravity-load rule's (s = 2) exceed its 87 N m motors."""
-
 TANK_LINK = """
   <joint name="tank_mount" type="fixed">
     <parent link="{parent}"/>
@@ -67,8 +64,6 @@ class Robot:
     locks: dict[str, float]
     efforts: tuple[float, float, float]
     grasp_path: tuple[float, float, float, float]
-    design: dict | None = None
-    """The template's design keys, if any."""
     links_on_axis: bool = True
     """False: the links' centres of mass lie off the link axes in the plane (table1.dc1, dc2
     are not 0)."""
@@ -86,7 +81,7 @@ PANDA = Robot(urdf='panda.urdf', parent='panda_hand', xyz='0 0 0.1', rpy='3.1415
                      'panda_joint7': math.pi / 4, 'panda_finger_joint1': 0.02,
                      'panda_finger_joint2': 0.02},
               efforts=(87.0, 87.0, 12.0), grasp_path=(0.3, 0.3, 0.45, 0.35),
-              design={'torque_limits': PANDA_TORQUE_LIMITS}, links_on_axis=False)
+              links_on_axis=False)
 """Joints 1, 3, 5 at zero keep 2, 4, 6 parallel and horizontal."""
 
 
@@ -110,8 +105,7 @@ def with_tank(robot: Robot, tmp_path: Path) -> Path:
 def from_urdf(robot: Robot, urdf: Path, tmp_path: Path, *extra: str) -> tuple[int, Path]:
     """Run the tool with the robot's joints and locks and the partial template."""
     template = tmp_path / 'tank.yaml'
-    raw = {**TANK_TEMPLATE, **({'design': robot.design} if robot.design else {})}
-    template.write_text(yaml.safe_dump(raw), encoding='utf-8')
+    template.write_text(yaml.safe_dump(TANK_TEMPLATE), encoding='utf-8')
     out = tmp_path / 'robot.yaml'
     locks = [option for name, angle in robot.locks.items()
              for option in ('--lock', f'{name}={angle!r}')]
@@ -262,11 +256,17 @@ def test_motor_limits_and_the_grasp_path_are_the_robots(written, robot):
     np.testing.assert_allclose(grasp_point(q1, q2, config.system), robot.grasp_path[:2],
                                rtol=0, atol=1e-12)
     assert config.joint_map.names == robot.joints
-    # The partial template's derivable keys are derived for this tank, and the u limits are
-    # the loader's rule unless the template gives them.
-    assert {'table1.m_p', 'table1.l_p', 'design.critical_angle'} <= set(description.derived)
+    # The partial template's derivable keys are derived for this tank and robot: the u limits
+    # by the motion rule within the URDF's motors (tau = (u1 + u3, u2 + u3, u3)), the mode
+    # bound from the liquid.
+    assert {'table1.m_p', 'table1.l_p', 'design.critical_angle', 'design.torque_limits',
+            'design.max_imag'} <= set(description.derived)
     assert config.system.m_p == pytest.approx(1000.0 * 0.08 * 0.08 * 0.03, rel=1e-12)
-    assert ('design.torque_limits' in description.derived) is (robot.design is None)
+    assert config.design.motor_limits == robot.efforts
+    u1, u2, u3 = config.design.torque_limits
+    assert max(u1 + u3 - robot.efforts[0], u2 + u3 - robot.efforts[1],
+               u3 - robot.efforts[2]) <= 1e-9 * max(robot.efforts)
+    assert config.design.max_imag > math.sqrt(config.system.g / config.system.l_p)
 
 
 def test_the_reduced_bodies_are_the_merged_subtrees(robot, tmp_path):

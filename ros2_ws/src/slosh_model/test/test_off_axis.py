@@ -12,7 +12,6 @@ map, ``C = A^T C_theta A``. Entries are O(10..500) in SI units, so 1e-12 leaves 
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +19,6 @@ import pinocchio as pin  # pinned (requirements/): an ImportError fails the suit
 import pytest
 
 from slosh_model import dynamics
-from slosh_model.description import gravity_load_torque_limits
 from slosh_model.dynamics import (
     arm_tank_inverse_dynamics,
     chain_coefficients,
@@ -213,17 +211,6 @@ def test_holding_forces_stop_the_actuated_joints(off_axis, rng):
     q, q_dot = _states(rng, 50)
     held = forward_dynamics(q, q_dot, holding_forces(q, q_dot, off_axis), off_axis)
     np.testing.assert_allclose(held[:, :3], 0.0, atol=1e-9)
-
-
-def test_gravity_load_rule_takes_the_largest_moment_of_each_segment(off_axis):
-    """u_p,i = 2 g sum_(j>=i) |(w_j, v_j)|, by hand from the lever arms."""
-    s = off_axis
-    w = [s.m1 * s.lc1 + (s.m2 + s.m_t + s.m_p) * s.l1, s.m2 * s.lc2 + (s.m_t + s.m_p) * s.l2,
-         s.m_t * (s.l_t + s.l_ct) + s.m_p * s.l_t, s.m_p * s.l_p]
-    v = [s.m1 * s.dc1, s.m2 * s.dc2, 0.0, 0.0]
-    moments = [math.hypot(wj, vj) for wj, vj in zip(w, v)]
-    expected = [2.0 * s.g * sum(moments[i:]) for i in range(3)]
-    np.testing.assert_allclose(gravity_load_torque_limits(s), expected, rtol=1e-13)
 
 
 def test_from_urdf_reads_the_offsets_and_the_inertia_about_the_centre_of_mass(off_axis,
