@@ -49,11 +49,12 @@ def test_table1_urdf_round_trips_to_table_one(table1_urdf):
     assert 'table1.l_t' in notes[-1] and 'table1.m1' not in notes[-1]
 
 
-def _edited(urdf: Path, tmp_path: Path, old: str, new: str) -> Path:
+def _edited(urdf: Path, tmp_path: Path, old: str, new: str, count: int = -1) -> Path:
+    """The URDF with ``old`` replaced by ``new`` (its first ``count`` occurrences; all: -1)."""
     text = urdf.read_text(encoding='utf-8')
     assert old in text
     path = tmp_path / 'edited.urdf'
-    path.write_text(text.replace(old, new), encoding='utf-8')
+    path.write_text(text.replace(old, new, count), encoding='utf-8')
     return path
 
 
@@ -93,7 +94,7 @@ def test_off_axis_centre_of_mass_is_written_across_the_axis(table1_urdf, tmp_pat
     of mass and nothing is noted about it.
     """
     path = _edited(table1_urdf, tmp_path, '<origin xyz="0.5 0 0" rpy="0 0 0"/>\n      <mass',
-                   '<origin xyz="0.5 0 0.1" rpy="0 0 0"/>\n      <mass')
+                   '<origin xyz="0.5 0 0.1" rpy="0 0 0"/>\n      <mass', count=1)
     raw, notes = description_from_urdf(path, JOINTS)
     assert raw['table1']['lc1'] == pytest.approx(0.5, abs=1e-12)
     assert raw['table1']['dc1'] == pytest.approx(0.1, abs=1e-12)

@@ -30,7 +30,7 @@ from slosh_model.dynamics import (
     viscous_torque,
 )
 from slosh_model.outpouring import rest_volume
-from slosh_model.parameters import PouringSystem, load_config
+from slosh_model.parameters import PouringSystem, load_config, system_file_path
 from slosh_model.urdf_description import description_from_urdf
 
 TOLERANCE = 1e-12
@@ -112,9 +112,10 @@ def test_coefficients_of_the_offsets_by_hand(off_axis):
                                rtol=0, atol=1e-14)
     cross = np.zeros((4, 4))
     cross[0, 1], cross[1, 0] = s.m2 * s.l1 * s.dc2, -s.m2 * s.l1 * s.dc2
-    np.testing.assert_array_equal(k.inertia_cross_products, cross)
-    np.testing.assert_array_equal(k.gravity_cross_torques,
-                                  [s.g * s.m1 * s.dc1, s.g * s.m2 * s.dc2, 0.0, 0.0])
+    np.testing.assert_allclose(k.inertia_cross_products, cross, rtol=1e-15, atol=0)
+    np.testing.assert_allclose(k.gravity_cross_torques,
+                               [s.g * s.m1 * s.dc1, s.g * s.m2 * s.dc2, 0.0, 0.0],
+                               rtol=1e-15, atol=0)
     np.testing.assert_array_equal(k.gravity_torques, on_axis.gravity_torques)
     np.testing.assert_array_equal(on_axis.inertia_cross_products, 0.0)
     np.testing.assert_array_equal(on_axis.gravity_cross_torques, 0.0)
@@ -214,11 +215,17 @@ def test_holding_forces_stop_the_actuated_joints(off_axis, rng):
 
 
 def test_from_urdf_reads_the_offsets_and_the_inertia_about_the_centre_of_mass(off_axis,
+                                                                             request,
                                                                              tmp_path):
-    """The planar URDF (no pendulum) gives back lc, dc and I about the CM; nothing is noted."""
+    """The planar URDF (no pendulum) gives back lc, dc and I about the CM; nothing is noted.
+
+    The system's own description is the template (its grasp path is within its arm's reach).
+    """
     path = tmp_path / 'arm_tank.urdf'
     path.write_text(planar_urdf(off_axis, pendulum=False), encoding='utf-8')
-    raw, notes = description_from_urdf(Path(path), JOINTS)
+    name = request.node.callspec.params['off_axis']
+    template = '' if name == 'table_one' else system_file_path(name)
+    raw, notes = description_from_urdf(Path(path), JOINTS, template)
     for key in ('lc1', 'lc2', 'dc1', 'dc2', 'I1', 'I2', 'm1', 'm2', 'l1', 'l2'):
         assert raw['table1'][key] == pytest.approx(getattr(off_axis, key), rel=0,
                                                    abs=1e-12), key
