@@ -448,8 +448,10 @@ def _tune_shaped(request: TuneRequest, problem, config: ModelConfig,
                               screening=with_backward_start(ShapedSettings.screening,
                                                             request.backward_start_angle))
     began = time.perf_counter()
+    screened: list[tuple[ScenarioReport, ScenarioReport]] = []
     design = search_shaped(problem, config, np.random.default_rng(request.seed), settings,
-                           verification, progress=progress, should_stop=should_stop)
+                           verification, progress=progress, should_stop=should_stop,
+                           screened=screened)
     timings = {'shaped_search': time.perf_counter() - began}
     paper = np.asarray(config.design.paper_gains, dtype=float)
     key = (config, verification)
@@ -459,8 +461,10 @@ def _tune_shaped(request: TuneRequest, problem, config: ModelConfig,
     paper_forward, paper_backward = (Report.from_nonlinear(r) for r in _PAPER_NONLINEAR[key])
     if design is None:
         box = shaped_gain_box(settings)
-        reason = linear_bound(problem, box, box, math.inf, np.random.default_rng(request.seed),
-                              poles_only=True)
+        reason = (linear_bound(problem, box, box, math.inf,
+                               np.random.default_rng(request.seed), poles_only=True)
+                  or (nonlinear_bound(*(ScenarioReport.concatenate(reports)
+                                        for reports in zip(*screened))) if screened else ''))
         return TuneResult(False, 'no gains and zvd shaping passed the nonlinear forward and '
                           'backward tilts: ' + (reason or 'raise max_evaluations or relax the '
                                                 'constraints'),

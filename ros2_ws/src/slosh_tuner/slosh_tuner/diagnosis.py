@@ -144,8 +144,10 @@ def nonlinear_bound(forward: ScenarioReport, backward: ScenarioReport) -> str:
                 'N m or more on every candidate ({count}) that keeps (8) and (9), limit '
                 f'{limits[joint]:.4g} N m')
           for joint in range(3)),
-        Check(forward.robust & backward.robust, np.zeros(len(forward.robust)),
+        Check(forward.robust & backward.robust,
+              both(tuple(r.detuned_max_abs_eta for r in pair)),
               'the detuned plant: every candidate ({count}) that passes the nominal tilts '
-              'fails (8), (9) or the torque limits on a detuned corner'),
+              'fails (8), (9) or the torque limits on a detuned corner; there |eta| reaches '
+              f'{{figure:.4g}} rad or more, eta_c = {eta_c:.4g} rad'),
     ]
     return binding_constraint(checks)

@@ -96,8 +96,14 @@ def shaping_of(x: np.ndarray) -> tuple[ShapingParameters, ShapingParameters]:
 def search_shaped(problem: DesignProblem, config: ModelConfig, rng: np.random.Generator,
                   settings: ShapedSettings, verification: VerificationSettings, *,
                   progress: Callable[[HistoryEntry], None] | None = None,
-                  should_stop: Callable[[], bool] | None = None) -> ShapedDesign | None:
-    """Search gains and shaping together (module docstring); None if nothing passes."""
+                  should_stop: Callable[[], bool] | None = None,
+                  screened: list[tuple[ScenarioReport, ScenarioReport]] | None = None
+                  ) -> ShapedDesign | None:
+    """Search gains and shaping together (module docstring); None if nothing passes.
+
+    ``screened``, if given, receives the (forward, backward) reports of every batch of
+    candidates the nonlinear screening ran (for :func:`slosh_tuner.diagnosis.nonlinear_bound`).
+    """
     def evaluate(points: np.ndarray, threshold: float = np.inf
                  ) -> tuple[np.ndarray, np.ndarray]:
         linear = evaluate_linear(problem, points[:, :3], torque_threshold=0.0)
@@ -111,6 +117,8 @@ def search_shaped(problem: DesignProblem, config: ModelConfig, rng: np.random.Ge
             forward, backward = verify_nonlinear(
                 config, points[candidates, :3], settings.screening,
                 shaping=[shaping_of(points[k]) for k in candidates])
+            if screened is not None:
+                screened.append((forward, backward))
             feasible[candidates] = (forward.accepted & backward.accepted
                                     & np.isfinite(forward.settling_time))
             settling[candidates] = forward.settling_time

@@ -81,6 +81,8 @@ class ScenarioReport(ConstraintMargins):
     torque_limits: np.ndarray
     robust: np.ndarray
     """(N,) (8), (9) and the torque limits also held on every detuned plant."""
+    detuned_max_abs_eta: np.ndarray
+    """(N,) rad: the largest max |eta| over the detuned plants (0 without any)."""
 
     @property
     def feasible(self) -> np.ndarray:
@@ -114,7 +116,8 @@ class ScenarioReport(ConstraintMargins):
             reports[0], max_abs_eta=joined('max_abs_eta'),
             max_abs_tank_angle=joined('max_abs_tank_angle'),
             max_abs_generalized_force=joined('max_abs_generalized_force'),
-            settling_time=joined('settling_time'), robust=joined('robust'))
+            settling_time=joined('settling_time'), robust=joined('robust'),
+            detuned_max_abs_eta=joined('detuned_max_abs_eta'))
 
     def take(self, index: int | np.ndarray) -> ScenarioReport:
         """Keep the report of some candidates only."""
@@ -123,7 +126,8 @@ class ScenarioReport(ConstraintMargins):
             self, max_abs_eta=self.max_abs_eta[index],
             max_abs_tank_angle=self.max_abs_tank_angle[index],
             max_abs_generalized_force=self.max_abs_generalized_force[index],
-            settling_time=self.settling_time[index], robust=self.robust[index])
+            settling_time=self.settling_time[index], robust=self.robust[index],
+            detuned_max_abs_eta=self.detuned_max_abs_eta[index])
 
 
 def with_torque_limits(config: ModelConfig, torque_limits: np.ndarray) -> ModelConfig:
@@ -227,10 +231,12 @@ def _scenario_report(config: ModelConfig, f: np.ndarray, plants: tuple, scenario
         held = ((max_eta <= eta_c) & (max_tank <= eta_c)
                 & np.all(result.torque_margin >= 0.0, axis=-1))
     held = held.reshape(len(f), len(plants))
+    per_plant = np.asarray(max_eta, dtype=float).reshape(len(f), len(plants))
     return ScenarioReport(
         scenario=scenario.name, max_abs_eta=nominal(max_eta),
         max_abs_tank_angle=nominal(max_tank),
         max_abs_generalized_force=nominal(result.max_abs_generalized_force),
         settling_time=nominal(result.settling_time),
         critical_angle=config.design.critical_angle,
-        torque_limits=config.design.torque_limit_array, robust=held.all(axis=1))
+        torque_limits=config.design.torque_limit_array, robust=held.all(axis=1),
+        detuned_max_abs_eta=np.max(per_plant[:, 1:], axis=1, initial=0.0))

@@ -105,8 +105,12 @@ def test_the_nonlinear_check_every_candidate_failed_is_named(config):
     forward, backward = verify_nonlinear(config, candidates[:1])  # the paper's limits
     assert forward.feasible[0] and backward.feasible[0]
     assert not (forward.robust & backward.robust)[0]  # the paper's gains: the detuned corner
-    assert nonlinear_bound(forward, backward).startswith('the detuned plant: every candidate '
-                                                         '(1) that passes the nominal tilts')
+    detuned_eta = max(forward.detuned_max_abs_eta[0], backward.detuned_max_abs_eta[0])
+    assert detuned_eta > config.design.critical_angle  # what the corner breaks: (8)
+    assert nonlinear_bound(forward, backward) == (
+        'the detuned plant: every candidate (1) that passes the nominal tilts fails (8), (9) '
+        f'or the torque limits on a detuned corner; there |eta| reaches {detuned_eta:.4g} rad '
+        f'or more, eta_c = {config.design.critical_angle:.4g} rad')
 
 
 def test_a_tune_whose_tilts_need_more_than_the_limit_names_it(config):
