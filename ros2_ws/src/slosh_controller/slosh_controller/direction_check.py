@@ -8,8 +8,11 @@ or Pour goal, in plant time, and fires on either of two rules:
 1. *The tank runs away from its command.* A cycle moves against the command when the tank's
    rate opposes its error, ``e_t * dq_t < 0`` with ``e_t = q_dt - q_t``, and
    ``|dq_t| >= AGAINST_RATE``. The rule fires in an unbroken run of such cycles that has
-   lasted ``AGAINST_TIME`` s and in which ``|e_t|`` has grown by more than ``ERROR_GROWTH``
-   rad since the run began.
+   lasted ``AGAINST_TIME`` s, in which ``|e_t|`` has grown by more than ``ERROR_GROWTH``
+   rad since the run began, and in which the tank has not slowed down: ``|dq_t|`` at least
+   its value at the run's first cycle. A wrong sign feeds the error back positively, so the
+   tank speeds away; an overshoot past a target (a fast step response's, however large) is
+   braked by the law from the crossing on and never fires.
 2. *The tank accelerates against the law's command.* Eq. (3) commands the tank's
    acceleration: with the model's D-bar, C-bar, G-bar the tank moves as ``ddq_t = v_3``
    (plus the share of a clamped u_3, ``law_kernel``'s ``tank_acceleration``); only the
@@ -28,8 +31,8 @@ or Pour goal, in plant time, and fires on either of two rules:
 Why neither fires on a correct controller: the tank follows its command through the
 inverse-dynamics PD and the PID; it moves away from it only briefly, pushed by an initial
 rate against the command (Section IV starts at ``dq_t = +0.05`` rad/s against the forward
-tilt), the overshoot past a step target, the liquid's reaction or a backward tilt's start on
-the rim, and the residual of the model errors stays a few rad/s^2. The thresholds hold a
+tilt), the liquid's reaction or a backward tilt's start on the rim, or slowing down past a
+target it overshot, and the residual of the model errors stays a few rad/s^2. The thresholds hold a
 wide margin on the offline runs of the step and 'zvd' references, forward and backward, on
 the nominal plant and the detuned ones (c +-50 %, tank mass and liquid level +-10 %);
 ``test/test_direction_check.py`` measures both figures and shows the rules fire for flipped
@@ -68,6 +71,8 @@ class AgainstCommandCheck:
         """Phase time at which the current run against the command began (nan: none)."""
         self._start_error = 0.0
         """|e_t| at the run's first cycle."""
+        self._start_rate = 0.0
+        """|dq_t| at the run's first cycle."""
         self._last_time = math.nan
         self._last_rate = 0.0
         self._last_acceleration = 0.0
@@ -112,7 +117,10 @@ class AgainstCommandCheck:
             return False
         if math.isnan(self._since):
             self._since, self._start_error = phase_time, abs(tank_error)
+            self._start_rate = abs(tank_rate)
             return False
+        if abs(tank_rate) < self._start_rate:
+            return False  # slowing down: braked towards the command (an overshoot)
         growth = abs(tank_error) - self._start_error
         self.largest_growth = max(self.largest_growth, growth)
         return phase_time - self._since >= AGAINST_TIME and growth > ERROR_GROWTH

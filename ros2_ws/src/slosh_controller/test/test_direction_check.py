@@ -51,6 +51,17 @@ def test_a_tank_running_away_from_its_command_fires_after_the_growth_and_the_tim
     assert fired == pytest.approx(expected, abs=2 * DT)
 
 
+def test_an_overshoot_slowing_down_past_its_target_never_fires():
+    # A fast step response crosses its target at 1 rad/s and is braked at 5 rad/s^2: |e_t|
+    # grows to 0.1 rad (twice ERROR_GROWTH) over 0.2 s (four times AGAINST_TIME).
+    times = [k * DT for k in range(200)]
+    rates = [1.0 - 5.0 * t for t in times]
+    errors = [-(t - 2.5 * t * t) for t in times]
+    check = AgainstCommandCheck()
+    assert feed(check, errors, rates, [-5.0] * 200) is None
+    assert check.largest_growth == 0.0  # every cycle after the first is slower
+
+
 def test_a_run_broken_by_a_rate_towards_the_command_starts_again():
     rates = [-0.5 if k % 50 else 0.5 for k in range(301)]  # every 50 ms a cycle towards it
     # As commanded (no residual): the law's acceleration is the next rate change.
