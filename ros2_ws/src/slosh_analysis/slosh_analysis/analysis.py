@@ -24,6 +24,8 @@ import numpy as np
 
 from slosh_analysis.recorder import Recorder
 from slosh_model.constraints import SETTLING_BAND_FRACTION, max_abs_once_within, settling_time
+from slosh_model.joint_space import generalized_arm_tank
+from slosh_model.parameters import JointMap
 
 __all__ = ['PhaseWindow', 'RunSeries', 'phase_metrics', 'phase_windows', 'series_from_recorder']
 
@@ -89,13 +91,16 @@ class RunSeries:
         return self.q[index]
 
 
-def series_from_recorder(recorder: Recorder) -> RunSeries:
+def series_from_recorder(recorder: Recorder, joint_map: JointMap = JointMap()) -> RunSeries:
     """Deserialize the recorder's messages into :class:`RunSeries`.
 
     Parameters
     ----------
     recorder : Recorder
         After the run.
+    joint_map : JointMap
+        The description's: ``/joint_states`` is in the robot's convention, the series in the
+        model's (docs/CONVENTIONS.md, "Joint space").
 
     Returns
     -------
@@ -108,11 +113,13 @@ def series_from_recorder(recorder: Recorder) -> RunSeries:
 
     t = np.array([_stamp(m.header) for m in joints])
     keep = _dedupe(t)
-    position = np.array([list(m.position) for m in joints], dtype=float).reshape(-1, 3)[keep]
-    q = position.copy()
-    q[:, 2] = position.sum(axis=1)
-    effort = np.array([list(m.effort) or [np.nan] * 3 for m in joints],
-                      dtype=float).reshape(-1, 3)[keep]
+    robot_position = np.array([list(m.position) for m in joints],
+                              dtype=float).reshape(-1, 3)[keep]
+    position, _ = joint_map.to_model(robot_position, np.zeros(3))
+    q = generalized_arm_tank(position)
+    # The map is its own inverse on torques (sign^2 = 1): the model's tau from the robot's.
+    effort = joint_map.torque_to_robot(np.array([list(m.effort) or [np.nan] * 3 for m in joints],
+                                                dtype=float).reshape(-1, 3)[keep])
 
     st = np.array([_stamp(m.header) for m in status])
     skeep = _dedupe(st)

@@ -197,3 +197,34 @@ def test_phase_two_windows_check_the_backward_tilt_once_the_stream_stopped(tmp_p
     paths = write_figures(series, windows, tmp_path, 0.404, limits, (1.0, 1.0), 3.5e-4)
     assert [p.name for p in paths][-2:] == ['outpour.png', 'overview.png']
     assert len(paths) == 22 and all(p.stat().st_size > 10_000 for p in paths)
+
+
+def test_the_series_is_in_the_model_joint_space_whatever_the_robot_convention() -> None:
+    """/joint_states in a UR5-like convention (signs -1, offsets): q and tau are the model's.
+
+    The robot's angles are made from the model's by ``to_robot``; the series gives back
+    (q1, q2, q_t = theta1 + theta2 + theta3) of the model angles and the model's torques.
+    """
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+
+    from slosh_analysis.analysis import series_from_recorder
+    from slosh_model.parameters import JointMap
+    joint_map = JointMap(('shoulder_lift_joint', 'elbow_joint', 'wrist_1_joint'),
+                         (-1.0, -1.0, 1.0), (0.3, -0.2, -0.98))
+    model_angles = np.array([[1.2, -1.9, 0.7], [1.25, -1.85, 0.2]])
+    model_torques = np.array([[40.0, 17.0, 2.5], [-4.0, 1.0, -0.5]])
+    recorder = Recorder(node=None)
+    recorder.start()
+    for k, (angles, torques) in enumerate(zip(model_angles, model_torques)):
+        position, _ = joint_map.to_robot(angles, np.zeros(3))
+        msg = JointState(name=list(joint_map.names), position=list(position),
+                         effort=list(joint_map.torque_to_robot(torques)))
+        msg.header.stamp.sec = k + 1
+        recorder._on_joint_state(serialize_message(msg))
+    series = series_from_recorder(recorder, joint_map)
+    expected = model_angles.copy()
+    expected[:, 2] = model_angles.sum(axis=1)
+    np.testing.assert_allclose(series.q, expected, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(series.effort, model_torques, rtol=0, atol=1e-15)
+    assert series.joint_names == list(joint_map.names)

@@ -19,6 +19,7 @@ from slosh_analysis.live import LiveView
 from slosh_analysis.scene import SCENE_RATE
 from slosh_analysis.track import Sample
 from slosh_model.joint_space import generalized_arm_tank
+from slosh_model.parameters import JointMap
 from slosh_msgs.msg import ControllerStatus, LiquidState
 
 __all__ = ['LiveFeed', 'sample_of']
@@ -31,13 +32,17 @@ def _stamp(header) -> float:
     return header.stamp.sec + 1e-9 * header.stamp.nanosec
 
 
-def sample_of(joint_state: bytes, liquid_state: bytes | None, status: bytes | None
-              ) -> Sample | None:
-    """Return the Sample of the latest CDR messages (None without three joint positions)."""
+def sample_of(joint_state: bytes, liquid_state: bytes | None, status: bytes | None,
+              joint_map: JointMap = JointMap()) -> Sample | None:
+    """Return the Sample of the latest CDR messages (None without three joint positions).
+
+    ``joint_map`` is the description's: the joint states are in the robot's convention.
+    """
     joints = deserialize_message(joint_state, JointState)
     if len(joints.position) != 3:
         return None
-    q = generalized_arm_tank(np.asarray(joints.position, dtype=float))
+    position, _ = joint_map.to_model(np.asarray(joints.position, dtype=float), np.zeros(3))
+    q = generalized_arm_tank(position)
     nan = float('nan')
     liquid_angle = eta = volume = head = outflow_rate = nan
     if liquid_state is not None:
@@ -65,8 +70,10 @@ class LiveFeed:
         Hz of plant time (default the scene's 50 Hz).
     """
 
-    def __init__(self, view: LiveView, rate: float = SCENE_RATE) -> None:
+    def __init__(self, view: LiveView, rate: float = SCENE_RATE,
+                 joint_map: JointMap = JointMap()) -> None:
         self.view = view
+        self.joint_map = joint_map
         self.period_ns = int(round(1e9 / rate))
         self.next_ns: int | None = None
 
@@ -79,7 +86,7 @@ class LiveFeed:
         raw = (latest['/joint_states'], latest.get(LIQUID_TOPIC), latest.get(STATUS_TOPIC))
         self.view.submit(self._decoder(*raw))
 
-    @staticmethod
-    def _decoder(joint_state: bytes, liquid_state: bytes | None, status: bytes | None
+    def _decoder(self, joint_state: bytes, liquid_state: bytes | None, status: bytes | None
                  ) -> Callable[[], Sample | None]:
-        return lambda: sample_of(joint_state, liquid_state, status)
+        joint_map = self.joint_map
+        return lambda: sample_of(joint_state, liquid_state, status, joint_map)

@@ -429,7 +429,8 @@ class Pour:
         self.live = LiveView(config.system, config.design.critical_angle,
                              config.design.torque_limits, host=self.args.live_host,
                              port=self.args.live_port)
-        self.recorder.on_plant_time = LiveFeed(self.live).on_plant_time
+        self.recorder.on_plant_time = LiveFeed(self.live,
+                                             joint_map=config.joint_map).on_plant_time
         exposed = '' if self.args.live_host in ('127.0.0.1', 'localhost', '::1') else (
             ' (NOT loopback: reachable from the network)')
         step_line(f'live view: {self.live.url}{exposed}; in Foxglove: Open connection, '
@@ -479,7 +480,7 @@ class Pour:
         limits = [float(v) for v in in_force.get('torque_limits')
                   or config.design.torque_limits]
         with self.timer.stage('recording'):
-            series = series_from_recorder(self.recorder)
+            series = series_from_recorder(self.recorder, config.joint_map)
             step_line('writing recording.mcap')
             scene = recorded_channels(track_of_series(series, SCENE_RATE), config.system,
                                       eta_c, limits, self.recorder.wall_time_ns)
