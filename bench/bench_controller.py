@@ -29,12 +29,13 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import shutil
 import sys
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -414,7 +415,14 @@ def _summary(results: dict) -> None:
               f'{_verdict(ratio <= GOAL_P99_RATIO)}')
 
 
-def _main(args: argparse.Namespace) -> int:
+@contextlib.contextmanager
+def loop_session(prefix: str) -> Iterator[tuple[dict, Path]]:
+    """Reserve a ROS domain and a work directory for a loop, with the nodes' scripts.
+
+    Yields ``(tools, workdir)``, ``tools`` as the loops read them (``env``,
+    ``ManagedProcess``, ``plant``, ``controller``); afterwards the domain is released and its
+    Fast DDS files removed. Exits with a message when the console scripts are not on PATH.
+    """
     from slosh_testing.processes import (
         ManagedProcess,
         allocate_domain_id,
@@ -425,19 +433,28 @@ def _main(args: argparse.Namespace) -> int:
 
     plant, controller = shutil.which('slosh-plant-sim'), shutil.which('slosh-controller')
     if plant is None or controller is None:
-        print('slosh-plant-sim / slosh-controller not on PATH: `make setup`, `source env.sh`',
-              file=sys.stderr)
-        return 1
+        raise SystemExit('slosh-plant-sim / slosh-controller not on PATH: `make setup`, '
+                         '`source env.sh`')
+    domain = allocate_domain_id()
+    started = time.time()
+    workdir = Path(tempfile.mkdtemp(prefix=prefix))
+    tools = {'env': ros_environment(domain, log_dir=workdir / 'ros_log'),
+             'ManagedProcess': ManagedProcess, 'plant': plant, 'controller': controller}
+    try:
+        yield tools, workdir
+    finally:
+        release_domain_id(domain)
+        cleanup_fastdds_shm([domain], since=started, min_age=0.0)
+    print(f'(domain {domain}, logs in {workdir})')
+
+
+def _main(args: argparse.Namespace) -> int:
     results: dict = {}
     if args.cycles > 0:
         print(f'== compute per cycle ({args.cycles} cycles)')
         _compute(args.cycles, results)
-    domain = allocate_domain_id()
-    started = time.time()
-    workdir = Path(tempfile.mkdtemp(prefix='bench_controller_'))
-    tools = {'env': ros_environment(domain, log_dir=workdir / 'ros_log'),
-             'ManagedProcess': ManagedProcess, 'plant': plant, 'controller': controller}
-    try:
+    with loop_session('bench_controller_') as (tools, workdir):
+        plant, controller = tools['plant'], tools['controller']
         if args.lockstep_duration > 0:
             print('== lockstep')
             for qos in rclpy_baseline.QOS_CHOICES:
@@ -455,11 +472,7 @@ def _main(args: argparse.Namespace) -> int:
                            *_plant_params(args)]),
                 ('controller', [controller, '--ros-args', *_controller_params(args)])],
                 workdir, tools, results)
-    finally:
-        release_domain_id(domain)
-        cleanup_fastdds_shm([domain], since=started, min_age=0.0)
-    _summary(results)
-    print(f'(domain {domain}, logs in {workdir})')
+        _summary(results)
     return 0
 
 

@@ -25,10 +25,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
 import signal
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -110,28 +108,10 @@ def _reader_counts(workdir: Path, name: str) -> str:
 
 
 def _main(args: argparse.Namespace) -> int:
-    from slosh_testing.processes import (
-        ManagedProcess,
-        allocate_domain_id,
-        cleanup_fastdds_shm,
-        release_domain_id,
-        ros_environment,
-    )
-
-    plant, controller = shutil.which('slosh-plant-sim'), shutil.which('slosh-controller')
-    if plant is None or controller is None:
-        print('slosh-plant-sim / slosh-controller not on PATH: `make setup`, `source env.sh`',
-              file=sys.stderr)
-        return 1
     results: dict = {}
-    domain = allocate_domain_id()
-    started = time.time()
-    workdir = Path(tempfile.mkdtemp(prefix='bench_pour_loop_'))
-    tools = {'env': ros_environment(domain, log_dir=workdir / 'ros_log'),
-             'ManagedProcess': ManagedProcess, 'plant': plant, 'controller': controller}
     loops = {'bare': (), '+ /clock reader': (('clock_reader', _reader_command('clock-reader')),),
              '+ recorder': (('recorder', _reader_command('recorder')),)}
-    try:
+    with bench_controller.loop_session('bench_pour_loop_') as (tools, workdir):
         bench_controller._baseline_lockstep(args, 'reliable', workdir, tools, results)
         for label, attached in loops.items():
             bench_controller._lockstep(args, workdir, tools, results, label, attached)
@@ -142,16 +122,12 @@ def _main(args: argparse.Namespace) -> int:
                   f"{plant_figures.get('joint_publish_p50_us')} us, /clock p50 "
                   f"{plant_figures.get('clock_publish_p50_us')} us (p99 "
                   f"{plant_figures.get('clock_publish_p99_us')} us)")
-    finally:
-        release_domain_id(domain)
-        cleanup_fastdds_shm([domain], since=started, min_age=0.0)
     baseline = results.get('baseline lockstep reliable')
     print('== the lockstep loop against the bare reliable round trip of this run')
     for label in loops:
         if baseline and label in results:
             print(f'{label}: {results[label]:.0f} steps/s = {results[label] / baseline:.2f}x '
                   f'({baseline:.0f} steps/s)')
-    print(f'(domain {domain}, logs in {workdir})')
     return 0
 
 
