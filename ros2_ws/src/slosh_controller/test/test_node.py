@@ -50,6 +50,9 @@ FAST_SETTLE = ['-p', 'settle_tolerance:=0.05', '-p', f'settle_dwell:={SETTLE_DWE
 # Lockstep waits for each answer: a loaded CI machine may pause it longer than the default.
 PATIENT = ['-p', 'state_timeout:=1.0']
 TRAJECTORY_TOLERANCE = 1e-6  # rad, issue 4: "the plumbing adds no error"
+# s (wall) for a lockstep tilt's result: its <= 10 s of plant time pass at the machine's
+# speed (~1k steps/s idle, ten times fewer beside a busy loop), so this bounds only a hang.
+LOCKSTEP_GOAL_WAIT = 400.0
 
 
 def stamp_ns(msg: Any) -> int:
@@ -178,7 +181,7 @@ def test_forward_tilt_matches_the_offline_closed_loop(launch, harness):
 
     feedback: list[Any] = []
     handle = harness.send_goal(Tilt.Goal(direction=Tilt.Goal.FORWARD), feedback)
-    result = harness.result(handle, 60.0).result
+    result = harness.result(handle, LOCKSTEP_GOAL_WAIT).result
     assert result.success, result.message
     assert result.torque_limits_held
     assert 2.0 < result.settle_time < 10.0 and abs(result.final_tank_error) <= 0.05
@@ -445,7 +448,7 @@ def test_forward_tilt_with_the_zvd_reference_holds_the_constraints(launch, harne
                        'a status computed from a plant state')
     harness.spin_until(lambda: harness.liquid, 30.0, 'the plant states at the test node')
     handle = harness.send_goal(Tilt.Goal(direction=Tilt.Goal.FORWARD, tank_reference='zvd'))
-    result = harness.result(handle, 60.0).result
+    result = harness.result(handle, LOCKSTEP_GOAL_WAIT).result
     assert result.success, result.message
     assert result.torque_limits_held and max(result.max_abs_generalized_force) > 0.0
     eta_c = CONFIG.design.critical_angle

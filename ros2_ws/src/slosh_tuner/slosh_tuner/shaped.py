@@ -13,7 +13,8 @@ offset)``:
   with the reference designed for the candidate's gains from the scenario's start, (8), (9)
   and the torque limits hold on the nominal plant and on the detuned corners
   (:class:`~slosh_tuner.verification.VerificationSettings`); the shaping stays in its box
-  (:data:`SHAPING_LOWER` .. :data:`SHAPING_UPPER`: the offset inside the settling band).
+  (:data:`SHAPING_LOWER` .. :data:`SHAPING_UPPER`: the offset inside the settling band, both
+  offsets scaled with eta_c, :func:`offset_scale`).
   (c)-(e) of the linear model are figures of the step response, not of this reference: the
   nonlinear runs check the same quantities on the response that is actually commanded.
 - objective: eta's settling time on the nonlinear forward tilt (the backward one is far
@@ -31,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from slosh_model.parameters import ModelConfig
+from slosh_model.parameters import ModelConfig, paper_design
 from slosh_model.tank_reference import BACKWARD_SHAPING, FORWARD_SHAPING, ShapingParameters
 from slosh_tuner.evaluation import DesignProblem, evaluate_linear
 from slosh_tuner.search import HistoryEntry, SearchSettings, random_search
@@ -47,6 +48,18 @@ SHAPING_LOWER = np.array([0.0, 0.2, 0.0, -0.2, 0.2, 0.0])
 SHAPING_UPPER = np.array([3.0, 4.0, 0.008, 3.0, 4.0, 0.008])
 """Upper bounds; 8 mrad = the settling band 0.02 eta_c."""
 
+OFFSETS = np.array([5, 8])
+"""Indices in x of the two offsets (rad). :data:`START`, the bounds and the start box hold them
+for Table I's eta_c; :func:`offset_scale` carries them to another description's, so that
+an offset stays the same share of the settling band 0.02 eta_c."""
+
+
+def offset_scale(config: ModelConfig) -> np.ndarray:
+    """(9,) factors of x for ``config``: 1, but eta_c / Table I's eta_c at :data:`OFFSETS`."""
+    scale = np.ones(9)
+    scale[OFFSETS] = config.design.critical_angle / paper_design().critical_angle
+    return scale
+
 
 @dataclass(frozen=True)
 class ShapedSettings:
@@ -56,7 +69,7 @@ class ShapedSettings:
     """Candidates after the start point (each two tilts on every plant)."""
     batch_size: int = 8
     initial_half_width: tuple[float, ...] = (1.5, 0.5, 2.0, 0.2, 0.3, 0.001, 0.04, 0.1, 0.001)
-    """Half-widths of the start box around :data:`START`, in x's units."""
+    """Half-widths of the start box around :data:`START`, in x's units (Table I's eta_c)."""
     screening: VerificationSettings = VerificationSettings(forward_horizon=6.0,
                                                            backward_horizon=4.0)
 
@@ -104,12 +117,14 @@ def search_shaped(problem: DesignProblem, config: ModelConfig, rng: np.random.Ge
     ``screened``, if given, receives the (forward, backward) reports of every batch of
     candidates the nonlinear screening ran (for :func:`slosh_tuner.diagnosis.nonlinear_bound`).
     """
+    scale = offset_scale(config)
+    start, lower, upper = START * scale, SHAPING_LOWER * scale[3:], SHAPING_UPPER * scale[3:]
+
     def evaluate(points: np.ndarray, threshold: float = np.inf
                  ) -> tuple[np.ndarray, np.ndarray]:
         linear = evaluate_linear(problem, points[:, :3], torque_threshold=0.0)
         feasible = ((linear.slowest_real_part < 0.0) & (linear.max_abs_imag < problem.max_imag)
-                    & np.all((points[:, 3:] >= SHAPING_LOWER)
-                             & (points[:, 3:] <= SHAPING_UPPER), axis=1)
+                    & np.all((points[:, 3:] >= lower) & (points[:, 3:] <= upper), axis=1)
                     & (points[:, 6] >= -points[:, 7]))  # a backward lead of at most a blend
         settling = np.full(len(points), np.inf)
         candidates = np.flatnonzero(feasible)
@@ -130,12 +145,12 @@ def search_shaped(problem: DesignProblem, config: ModelConfig, rng: np.random.Ge
                                   entry.best_settling_time, entry.best_f[:3],
                                   entry.box_lower[:3], entry.box_upper[:3], entry.elapsed))
 
-    start_feasible, start_settling = evaluate(START[None])
-    half = np.asarray(settings.initial_half_width, dtype=float)
-    search = random_search(evaluate, START - half, START + half, rng, SearchSettings(
+    start_feasible, start_settling = evaluate(start[None])
+    half = np.asarray(settings.initial_half_width, dtype=float) * scale
+    search = random_search(evaluate, start - half, start + half, rng, SearchSettings(
         max_evaluations=settings.evaluations, time_budget=np.inf,
         batch_size=settings.batch_size), progress=report, should_stop=should_stop)
-    best, best_time = (START, start_settling[0]) if start_feasible[0] else (None, np.inf)
+    best, best_time = (start, start_settling[0]) if start_feasible[0] else (None, np.inf)
     if search.best_f is not None and search.best_settling_time < best_time:
         best = search.best_f
     if best is None:

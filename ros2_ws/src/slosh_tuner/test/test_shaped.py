@@ -13,7 +13,7 @@ from slosh_model.detuning import detuned_plant
 from slosh_model.parameters import load_config
 from slosh_model.tank_reference import TankLoop, design_tilt_reference
 from slosh_tuner.design import TuneRequest, tune
-from slosh_tuner.shaped import START, shaping_of
+from slosh_tuner.shaped import OFFSETS, START, offset_scale, shaping_of
 from slosh_tuner.verification import VerificationSettings
 
 CONFIG = load_config()
@@ -64,3 +64,17 @@ def test_shaping_of_splits_forward_and_backward():
     forward, backward = shaping_of(START)
     assert (forward.delay, forward.duration, forward.offset) == tuple(START[3:6])
     assert (backward.delay, backward.duration, backward.offset) == tuple(START[6:9])
+
+
+def test_the_offsets_scale_with_eta_c_and_table_one_keeps_its_start():
+    """An offset stays the same share of the settling band 0.02 eta_c on another tank."""
+    np.testing.assert_array_equal(offset_scale(CONFIG), np.ones(9))
+    other = load_config('compact_arm')
+    ratio = other.design.critical_angle / CONFIG.design.critical_angle
+    assert abs(ratio - 1.0) > 0.1  # the check can fail
+    expected = np.ones(9)
+    expected[OFFSETS] = ratio
+    np.testing.assert_allclose(offset_scale(other), expected, rtol=1e-15)
+    forward, backward = shaping_of(START * offset_scale(other))
+    assert forward.offset == pytest.approx(START[5] * ratio, rel=1e-15)
+    assert (forward.delay, forward.duration) == tuple(START[3:5])
