@@ -110,8 +110,12 @@ class Harness:
         """Process callbacks for a while (used to show that something does NOT happen)."""
         spin_for(self.executor, seconds)
 
-    def wait_ready(self, plant: Any, timeout: float = 20.0) -> None:
-        """Wait until the plant's first state arrived and it hears our commands."""
+    def wait_ready(self, plant: Any, timeout: float = 60.0) -> None:
+        """Wait until the plant's first state arrived and it hears our commands.
+
+        ``timeout`` (s, wall) covers the process's start-up to discovery: a clean clone's
+        Python 3.13 smoke run beside a busy loop took more than 20 s.
+        """
         self.spin_until(lambda: self.joint_states or not plant.running(), timeout,
                         'the first /joint_states message')
         assert plant.running(), f'the plant exited:\n{plant.log_text()}'
