@@ -162,11 +162,14 @@ def description_dict(config: ModelConfig) -> dict[str, Any]:
                        'arm_end': list(values.tuning_arm_end)},
         },
         'grasp_path': {key: _plain(value) for key, value in asdict(config.grasp_path).items()},
-        'joint_map': [{'name': name, 'sign': sign, 'offset': offset}
-                      for name, sign, offset in zip(config.joint_map.names,
-                                                    config.joint_map.signs,
-                                                    config.joint_map.offsets)],
+        'joint_map': joint_map_entries(config.joint_map),
     }
+
+
+def joint_map_entries(joint_map: JointMap) -> list[dict[str, Any]]:
+    """Return the description's ``joint_map`` section: ``{name, sign, offset}`` per joint."""
+    return [{'name': name, 'sign': sign, 'offset': offset}
+            for name, sign, offset in zip(joint_map.names, joint_map.signs, joint_map.offsets)]
 
 
 def _plain(value: Any) -> Any:

@@ -24,17 +24,19 @@ from slosh_model.description import (
     DERIVATIONS,
     DescriptionError,
     check_reach,
+    joint_map_entries,
     resolve_description,
 )
 from slosh_model.kinematics import inverse_kinematics
 from slosh_model.parameters import load_config, parameter_file_path, system_file_path
+from slosh_model.urdf import read_arm
 
 URDF_KEYS = ('m1', 'm2', 'l1', 'l2', 'I1', 'I2', 'lc1', 'lc2', 'dc1', 'dc2', 'm_t', 'I_t')
 """Table I keys that ``from-urdf`` writes; ``l_ct`` follows from the tank's centre of mass."""
 
 ROBOT_DESIGN_KEYS = ('torque_limits', 'max_imag')
-"""Design keys of the packaged description's robot: left to the loader where it derives them
-(a template that gives one gives it for this robot, and it is kept)."""
+"""Design keys of the packaged description's robot, both derived by the loader
+(:data:`DERIVATIONS`): left out unless the template gives them (then for this robot)."""
 
 ELBOWS = ('up', 'down')
 """Elbow branches: ``up`` is q2 < 0 (the model's, through (pi/2, -pi/2)), ``down`` q2 > 0."""
@@ -68,7 +70,6 @@ def description_from_urdf(urdf: str | Path, joints: Sequence[str], template: str
         an unreachable grasp path (with the arm's reach), ``--elbow down``, or a result that
         does not resolve.
     """
-    from slosh_model.urdf import read_arm
     if grasp.elbow not in ELBOWS:
         raise DescriptionError('--elbow', f'must be one of {", ".join(ELBOWS)}, '
                                f'got {grasp.elbow!r}')
@@ -83,21 +84,14 @@ def description_from_urdf(urdf: str | Path, joints: Sequence[str], template: str
     for key in URDF_KEYS:
         table[key] = arm.values[key]
     table['l_ct'] = arm.values['tank_center_of_mass'] - float(table['l_t'])
-    raw['joint_map'] = [{'name': name, 'sign': sign, 'offset': offset}
-                        for name, sign, offset in zip(arm.joint_map.names, arm.joint_map.signs,
-                                                      arm.joint_map.offsets)]
+    raw['joint_map'] = joint_map_entries(arm.joint_map)
     design = raw['design']
     design.pop('motor_limits', None)
     if arm.motor_limits is not None:
         design['motor_limits'] = list(arm.motor_limits)
     for key in ROBOT_DESIGN_KEYS:
-        if f'design.{key}' in given or key not in design:
-            continue
-        if f'design.{key}' in DERIVATIONS:
-            del design[key]
-        else:
-            notes.append(f'design.{key}: the template\'s {design[key]!r} kept (this loader '
-                         'does not derive it)')
+        if f'design.{key}' not in given:
+            design.pop(key, None)
     written = {f'table1.{name}' for name in (*URDF_KEYS, 'l_ct')} | {'joint_map'}
     written.add('design.motor_limits')
     if _set_grasp_path(raw, grasp, arm.values['l1'], arm.values['l2'], notes):
