@@ -57,6 +57,11 @@ POST_PROCESSING_TIMEOUT = 600.0
 """s to wait for each post-processing task (figures, animation, an offline column)."""
 STATE_TIMEOUT_MAX = 60.0
 """s: the largest state_timeout the controller accepts."""
+RECORDER_PRIORITY = 5
+"""``--realtime``: SCHED_FIFO of this process while the nodes run, below the plant's loop (10)
+and the controller (20). The recorder takes every 1 kHz message here; under normal scheduling,
+on 2 cores beside a busy loop, the 1 kHz pair left it less CPU than the messages need, and the
+replies to the pour's service calls queued behind the backlog for over 30 s."""
 
 
 class Interrupted(Exception):
@@ -257,6 +262,8 @@ class Pour:
         self.group: ProcessGroup | None = None
         self.processes: dict[str, ManagedProcess] = {}
         self.session: Any = None
+        self.scheduling = 'normal'
+        """This process's scheduling while the nodes ran (:meth:`_keep_pace`)."""
         self.clients: Any = None
         self.recorder: Any = None
         self.records: list[Any] = []
@@ -350,6 +357,8 @@ class Pour:
         from slosh_testing.ros_session import RosSession, Watchdog
 
         self.session = RosSession(self.domain_id, executor=self.args.executor)
+        if self.args.clock_mode != 'lockstep':
+            self._keep_pace()
         node = self.session.node
         self.clients = PourClients(self.session)
         self.session.on_close.append(self.clients.destroy)
@@ -409,6 +418,15 @@ class Pour:
         step_line(f'every node is up after {self.timer.elapsed():.1f} s; '
                   f'plant time {self.recorder.plant_time:.3f} s; recording with '
                   f'{self.recorder.reliability}')
+
+    def _keep_pace(self) -> None:
+        """Realtime: every thread of this process (the DDS threads, the session's spin thread)
+        under SCHED_FIFO ``RECORDER_PRIORITY`` until :meth:`stop_nodes`; the nodes started
+        before, so they keep their own scheduling."""
+        from slosh_common.scheduling import set_fifo_priority
+        self.scheduling, problem = set_fifo_priority(RECORDER_PRIORITY, whole_process=True)
+        step_line(f'this process (the recorder) runs under {self.scheduling} while the nodes run'
+                  + (f': {problem}' if problem else ''))
 
     def _check_model_ids(self) -> None:
         """Refuse to pour unless every node runs the pour's description (#10)."""
@@ -557,7 +575,8 @@ class Pour:
             'domain_id': self.domain_id,
             'params_file': str(self.params_file),
             'recording': {'file': 'recording.mcap', 'messages': counts,
-                          'reliability': self.recorder.reliability},
+                          'reliability': self.recorder.reliability,
+                          'scheduling': self.scheduling},
             'joint_names': series.joint_names,
             'figures': [p.name for p in figures],
             'animation': animation,
@@ -663,6 +682,9 @@ class Pour:
             alive = self.group.alive()
             if alive:
                 step_line(f'processes still alive after stopping: {alive}')
+        if self.scheduling != 'normal':  # post-processing must not run ahead of everything
+            from slosh_common.scheduling import set_normal_scheduling
+            set_normal_scheduling(whole_process=True)
 
     def shutdown(self) -> None:
         """Stop everything this run started; safe to call in any state."""

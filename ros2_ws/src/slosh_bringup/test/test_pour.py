@@ -22,7 +22,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from slosh_bringup.pour import STATE_TIMEOUT_MAX
+from slosh_bringup.pour import RECORDER_PRIORITY, STATE_TIMEOUT_MAX
+from slosh_common.scheduling import fifo_refusal
 from slosh_testing.processes import (
     ManagedProcess,
     domain_of_port,
@@ -46,10 +47,30 @@ POUR_ERROR_GOAL = 0.02
 POUR_TIMEOUT = 900.0
 
 
-def _pour_argv(out: Path, *extra: str) -> list[str]:
+def _pour_argv(out: Path, *extra: str, cache_dir: Path | None = None) -> list[str]:
+    """``slosh-pour --out out`` with ``extra``; the offline columns cached in ``cache_dir``
+    (default: beside ``out``, i.e. the test's own)."""
     script = shutil.which('slosh-pour')
     head = [script] if script else [sys.executable, '-m', 'slosh_bringup.pour']
-    return [*head, '--out', str(out), '--cache-dir', str(out.parent / 'cache'), *extra]
+    cache = cache_dir or out.parent / 'cache'
+    return [*head, '--out', str(out), '--cache-dir', str(cache), *extra]
+
+
+@pytest.fixture(scope='session')
+def column_cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """One offline-column cache for the pours of this session, shared by its xdist workers.
+
+    A column (the paper's gains, a reference's tuning) is computed by the first pour that
+    needs it and read by the next (two pours that miss it at once both compute it, and the
+    cache's writes are atomic); the cache's own behaviour (hits, misses, corrupt entries,
+    bit-identical columns) is tested in test_post_processing.py.
+    """
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get('PYTEST_XDIST_WORKER'):  # the workers' temporary roots share a parent
+        root = root.parent
+    cache = root / 'offline_columns'
+    cache.mkdir(exist_ok=True)
+    return cache
 
 
 def _start(argv: list[str], tmp_path: Path, token: str) -> ManagedProcess:
@@ -257,9 +278,9 @@ def _check_timing(summary: dict) -> None:
     assert sequential < timing['total'] == summary['wall_time'], timing
     steps = {step['name']: step['wall_elapsed'] for step in summary['steps']}
     assert timing['backward'] == pytest.approx(steps['backward'], abs=1e-9)
-    columns = summary['offline_columns']
-    assert columns['cached'] == [] and 'paper' in columns['computed'], columns
-    assert timing['offline_columns'] > 0.0
+    columns = summary['offline_columns']  # a session's cache: an earlier pour may hold some
+    assert 'paper' in columns['cached'] + columns['computed'], columns
+    assert (timing['offline_columns'] is not None) == bool(columns['computed']), timing
 
 
 def _check_run(out: Path, code: int, log: str, tuned: bool, eta_c: float = 0.404,
@@ -330,15 +351,15 @@ OTHER_GAINS = {'p': '1.1874', 'i': '0.8430', 'd': '0.5743'}
 SETTLING_HOLD = '2.0'
 
 
-def test_pour_with_paper_gains(tmp_path: Path) -> None:
+def test_pour_with_paper_gains(tmp_path: Path, column_cache: Path) -> None:
     token = uuid.uuid4().hex
     out = tmp_path / 'run'
     start = time.monotonic()
     params = _params_file(tmp_path, **OTHER_GAINS)
     process = _start(_pour_argv(out, '--gains', *PAPER_PID, '--params-file', str(params),
                                 '--no-outpour', '--hold-time', SETTLING_HOLD, '--live',
-                                '--live-port', '0', '--tank-reference', 'step'),
-                     tmp_path, token)
+                                '--live-port', '0', '--tank-reference', 'step',
+                                cache_dir=column_cache), tmp_path, token)
     live = _watch_live(process)
     code = _finish(process, token, POUR_TIMEOUT)
     summary = _check_run(out, code, process.log_text(), tuned=False)
@@ -358,11 +379,12 @@ def test_pour_with_paper_gains(tmp_path: Path) -> None:
           f'-frame animation')
 
 
-def test_pour_with_tuning(tmp_path: Path) -> None:
+def test_pour_with_tuning(tmp_path: Path, column_cache: Path) -> None:
     """What `make demo` runs: tune, then pour 20 % (forward tilt, Pour, backward tilt)."""
     token = uuid.uuid4().hex
     out = tmp_path / 'run'
-    process = _start(_pour_argv(out, '--seed', '1', '--no-animation'), tmp_path, token)
+    process = _start(_pour_argv(out, '--seed', '1', '--no-animation', cache_dir=column_cache),
+                     tmp_path, token)
     code = _finish(process, token, POUR_TIMEOUT)
     summary = _check_run(out, code, process.log_text(), tuned=True, outpour=True)
     assert summary['tuning']['applied'] is True
@@ -436,13 +458,16 @@ def test_node_that_never_comes_up_is_named(tmp_path: Path) -> None:
             'available') in log, log
 
 
-def test_realtime_pour_with_tilt_timeouts_fails_with_exit_1(tmp_path: Path) -> None:
+def test_realtime_pour_with_tilt_timeouts_fails_with_exit_1(tmp_path: Path, column_cache: Path) -> None:
     """--realtime end to end, and the FAIL verdict with exit status 1.
 
     The forward tilt times out (2.5 s of phase time; the arm motion takes 2 s, the paper's
     gains settle the tank later), so the pour runs through, reports FAIL and exits with 1.
     The controller waits up to the largest state_timeout for a state, so a stall of the
-    realtime loop on a loaded machine does not turn the timeout into "stale".
+    realtime loop on a loaded machine does not turn the timeout into "stale". Where FIFO is
+    permitted the pour's own process (the recorder) runs under it while the nodes run: beside
+    a busy loop it otherwise fell so far behind the 1 kHz messages that the replies to its
+    service calls came after 30 s.
     """
     token = uuid.uuid4().hex
     out = tmp_path / 'run'
@@ -450,7 +475,7 @@ def test_realtime_pour_with_tilt_timeouts_fails_with_exit_1(tmp_path: Path) -> N
                           state_timeout=repr(STATE_TIMEOUT_MAX))
     process = _start(_pour_argv(out, '--realtime', '--gains', *PAPER_PID, '--params-file',
                                 str(params), '--no-outpour', '--hold-time', '0.5',
-                                '--no-animation'), tmp_path, token)
+                                '--no-animation', cache_dir=column_cache), tmp_path, token)
     code = _finish(process, token, POUR_TIMEOUT)
     log = process.log_text()
     assert code == 1, f'exit status {code}:\n{log[-4000:]}'
@@ -469,6 +494,8 @@ def test_realtime_pour_with_tilt_timeouts_fails_with_exit_1(tmp_path: Path) -> N
     assert steps['backward']['plant_end'] - steps['forward']['plant_start'] >= 2.5 + 0.5
     assert steps['backward']['plant_end'] > steps['hold']['plant_end']
     assert summary['recording']['messages']['/joint_states'] > 0
+    assert summary['recording']['scheduling'] == (
+        'normal' if fifo_refusal(RECORDER_PRIORITY) else f'SCHED_FIFO {RECORDER_PRIORITY}')
     assert not _port_files_of(_domain(log)), 'Fast DDS port files of the run remain'
 
 
@@ -486,7 +513,7 @@ def test_a_node_that_dies_mid_pour_is_named(tmp_path: Path) -> None:
     assert not _port_files_of(_domain(log)), 'Fast DDS port files of the run remain'
 
 
-def test_pour_of_the_second_system(tmp_path: Path) -> None:
+def test_pour_of_the_second_system(tmp_path: Path, column_cache: Path) -> None:
     """`slosh-pour --model-file compact_arm` tunes, pours and passes (#10)."""
     from slosh_model.description import load_description
     description = load_description('compact_arm')
@@ -495,7 +522,8 @@ def test_pour_of_the_second_system(tmp_path: Path) -> None:
     # 100 evaluations find the gains that 800 do (seed 1: p, i, d = 9.1567, 11.7469, 2.4615).
     process = _start(_pour_argv(out, '--model-file', 'compact_arm', '--seed', '1',
                                 '--tune-max-evaluations', '100', '--no-outpour',
-                                '--hold-time', '1.0', '--no-animation'), tmp_path, token)
+                                '--hold-time', '1.0', '--no-animation', cache_dir=column_cache),
+                     tmp_path, token)
     code = _finish(process, token, POUR_TIMEOUT)
     summary = _check_run(out, code, process.log_text(), tuned=True,
                          eta_c=description.config.design.critical_angle)

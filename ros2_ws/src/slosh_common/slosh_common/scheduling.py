@@ -30,20 +30,34 @@ def set_fifo_priority(priority: int, whole_process: bool = False) -> tuple[str, 
     """
     if priority <= 0:
         return 'normal', ''
+    try:
+        _set_policy(os.SCHED_FIFO, priority, whole_process)
+    except (OSError, AttributeError) as error:
+        return 'normal', f'SCHED_FIFO {priority} not permitted ({error})'
+    return f'SCHED_FIFO {priority}', ''
+
+
+def set_normal_scheduling(whole_process: bool = False) -> None:
+    """Put the calling thread (or every thread of this process) back under SCHED_OTHER.
+
+    The way back from :func:`set_fifo_priority`, e.g. before a process starts work that must
+    not run ahead of everything else (always permitted).
+    """
+    _set_policy(os.SCHED_OTHER, 0, whole_process)
+
+
+def _set_policy(policy: int, priority: int, whole_process: bool) -> None:
+    """Give the caller (first) and, with ``whole_process``, every other thread ``policy``."""
     threads = [0]
     if whole_process:
         own = threading.get_native_id()
         threads += [int(task.name) for task in Path('/proc/self/task').iterdir()
                     if int(task.name) != own]
-    try:
-        for thread in threads:
-            try:
-                os.sched_setscheduler(thread, os.SCHED_FIFO, os.sched_param(priority))
-            except ProcessLookupError:
-                pass  # the thread ended meanwhile
-    except (OSError, AttributeError) as error:
-        return 'normal', f'SCHED_FIFO {priority} not permitted ({error})'
-    return f'SCHED_FIFO {priority}', ''
+    for thread in threads:
+        try:
+            os.sched_setscheduler(thread, policy, os.sched_param(priority))
+        except ProcessLookupError:
+            pass  # the thread ended meanwhile
 
 
 def fifo_refusal(priority: int) -> str:

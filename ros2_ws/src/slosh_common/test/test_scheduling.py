@@ -13,16 +13,20 @@ from slosh_common.scheduling import fifo_refusal, set_fifo_priority
 
 PROGRAM = '''
 import json, os, sys, threading
-from slosh_common.scheduling import set_fifo_priority
+from slosh_common.scheduling import set_fifo_priority, set_normal_scheduling
 stop = threading.Event()
 workers = [threading.Thread(target=stop.wait) for _ in range(3)]
 for worker in workers:
     worker.start()
 scheduling, problem = set_fifo_priority(int(sys.argv[2]), whole_process=sys.argv[1] == 'process')
-policies = {task: os.sched_getscheduler(int(task)) for task in os.listdir('/proc/self/task')}
+def policies():
+    return {task: os.sched_getscheduler(int(task)) for task in os.listdir('/proc/self/task')}
+under_fifo = policies()
+set_normal_scheduling(whole_process=sys.argv[1] == 'process')
 stop.set()
 print(json.dumps({'scheduling': scheduling, 'problem': problem,
-                  'main': str(threading.get_native_id()), 'policies': policies}))
+                  'main': str(threading.get_native_id()), 'policies': under_fifo,
+                  'after': policies()}))
 '''
 
 
@@ -45,7 +49,7 @@ def test_the_probe_leaves_the_caller_alone_and_names_a_refusal():
 
 
 @pytest.mark.parametrize('scope', ['thread', 'process'])
-def test_fifo_takes_the_caller_or_every_thread(scope):
+def test_fifo_takes_the_caller_or_every_thread_and_gives_them_back(scope):
     refusal = fifo_refusal(3)
     if refusal:
         pytest.skip(f'no SCHED_FIFO privilege here (CAP_SYS_NICE or an rtprio limit): {refusal}')
@@ -57,6 +61,7 @@ def test_fifo_takes_the_caller_or_every_thread(scope):
     for task, policy in policies.items():
         assert policy == (os.SCHED_FIFO if task == result['main'] else expected_others), (
             scope, policies)
+    assert set(result['after'].values()) == {os.SCHED_OTHER}, result['after']
 
 
 @pytest.mark.parametrize('scope', ['thread', 'process'])
