@@ -420,9 +420,11 @@ class Pour:
                   f'{self.recorder.reliability}')
 
     def _keep_pace(self) -> None:
-        """Realtime: every thread of this process (the DDS threads, the session's spin thread)
-        under SCHED_FIFO ``RECORDER_PRIORITY`` until :meth:`stop_nodes`; the nodes started
-        before, so they keep their own scheduling."""
+        """Realtime: this process under SCHED_FIFO ``RECORDER_PRIORITY`` until :meth:`stop_nodes`.
+
+        Every thread: the DDS threads and the session's spin thread. The nodes started
+        before, so they keep their own scheduling.
+        """
         from slosh_common.scheduling import set_fifo_priority
         self.scheduling, problem = set_fifo_priority(RECORDER_PRIORITY, whole_process=True)
         step_line(f'this process (the recorder) runs under {self.scheduling} while the nodes run'
