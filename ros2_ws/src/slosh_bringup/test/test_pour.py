@@ -48,8 +48,10 @@ POUR_TIMEOUT = 900.0
 
 
 def _pour_argv(out: Path, *extra: str, cache_dir: Path | None = None) -> list[str]:
-    """``slosh-pour --out out`` with ``extra``; the offline columns cached in ``cache_dir``
-    (default: beside ``out``, i.e. the test's own)."""
+    """``slosh-pour --out out`` with ``extra``, its offline columns cached in ``cache_dir``.
+
+    The default cache lies beside ``out``: the test's own.
+    """
     script = shutil.which('slosh-pour')
     head = [script] if script else [sys.executable, '-m', 'slosh_bringup.pour']
     cache = cache_dir or out.parent / 'cache'
@@ -458,7 +460,8 @@ def test_node_that_never_comes_up_is_named(tmp_path: Path) -> None:
             'available') in log, log
 
 
-def test_realtime_pour_with_tilt_timeouts_fails_with_exit_1(tmp_path: Path, column_cache: Path) -> None:
+def test_realtime_pour_with_tilt_timeouts_fails_with_exit_1(tmp_path: Path,
+                                                            column_cache: Path) -> None:
     """--realtime end to end, and the FAIL verdict with exit status 1.
 
     The forward tilt times out (2.5 s of phase time; the arm motion takes 2 s, the paper's
