@@ -423,7 +423,7 @@ def loop_session(prefix: str) -> Iterator[tuple[dict, Path]]:
     ``ManagedProcess``, ``plant``, ``controller``); afterwards the domain is released and its
     Fast DDS files removed. Exits with a message when the console scripts are not on PATH.
     """
-    from slosh_testing.processes import (
+    from slosh_common.processes import (
         ManagedProcess,
         allocate_domain_id,
         cleanup_fastdds_shm,

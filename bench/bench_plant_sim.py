@@ -212,7 +212,7 @@ def _subscriber(args: argparse.Namespace) -> int:
 def _run(label: str, publisher: list[str], hardware_id: str, args: argparse.Namespace,
          duration: float, lockstep: bool = False) -> dict:
     """Run ``publisher`` and the answering subscriber in a fresh domain; return the data."""
-    from slosh_testing.processes import (
+    from slosh_common.processes import (
         ManagedProcess,
         allocate_domain_id,
         cleanup_fastdds_shm,

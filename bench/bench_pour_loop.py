@@ -8,7 +8,7 @@ In one invocation, each figure a ratio against the bare reliable round trip of
    to ``/clock``, what any node with ``use_sim_time`` holds;
 3. **+ recorder**: beside them a process running the pour's recorder
    (``slosh_analysis.recorder.Recorder``: raw subscriptions to every topic of a pour, each
-   message kept) on a ``slosh_testing.ros_session.RosSession``, as ``slosh-pour`` does.
+   message kept) on a ``slosh_common.ros_session.RosSession``, as ``slosh-pour`` does.
 
 The loop's rate comes from the plant's ``/diagnostics`` (steps per second), with the plant's
 own cost of publishing ``/joint_states`` and ``/clock`` per step. Timings move
@@ -57,7 +57,7 @@ def _clock_reader() -> int:
 
     from rosgraph_msgs.msg import Clock
 
-    from slosh_testing.ros_session import RosSession
+    from slosh_common.ros_session import RosSession
     stop = _until_signalled()
     session = RosSession(int(os.environ['ROS_DOMAIN_ID']), node_name='bench_clock_reader')
     received = [0]
@@ -77,7 +77,7 @@ def _recorder() -> int:
     import os
 
     from slosh_analysis.recorder import RECORDED_TOPICS, Recorder
-    from slosh_testing.ros_session import RosSession
+    from slosh_common.ros_session import RosSession
     stop = _until_signalled()
     session = RosSession(int(os.environ['ROS_DOMAIN_ID']), node_name='bench_recorder')
     deadline = time.monotonic() + READY_TIMEOUT

@@ -131,7 +131,7 @@ class Observer:
 
     def spin_until(self, predicate, timeout: float, what: str):
         """Spin until ``predicate()`` is truthy; raise TimeoutError naming ``what``."""
-        from slosh_common.spin import spin_until
+        from slosh_testing.spin import spin_until
         return spin_until(self.executor, predicate, timeout, what)
 
     # -- tilt cycles -------------------------------------------------------------------------
@@ -174,7 +174,7 @@ def run(args: argparse.Namespace) -> dict:
     """Run the soak; return the figures."""
     import rclpy
 
-    from slosh_testing.processes import (
+    from slosh_common.processes import (
         ProcessGroup,
         allocate_domain_id,
         cleanup_fastdds_shm,

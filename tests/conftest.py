@@ -12,7 +12,7 @@ from typing import Any
 
 import pytest
 
-from slosh_common.spin import spin_until
+from slosh_testing.spin import spin_until
 
 ANSWER_WAIT = 2.0
 """s (wall): how long one try of an idempotent request waits for its answer."""

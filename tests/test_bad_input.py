@@ -36,7 +36,6 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from slosh_common.spin import spin_until
 from slosh_controller.parameters import PARAMETERS as CONTROLLER_PARAMETERS
 from slosh_controller.parameters import unstable_reason
 from slosh_model import joint_space
@@ -44,6 +43,7 @@ from slosh_model.parameters import initial_state, load_config
 from slosh_msgs.msg import ControllerStatus
 from slosh_msgs.srv import ResetPlant, TunePID
 from slosh_testing.processes import thread_scheduling
+from slosh_testing.spin import spin_until
 
 pytestmark = pytest.mark.ros
 

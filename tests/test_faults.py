@@ -33,14 +33,14 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from slosh_common.spin import spin_for, spin_until
+from slosh_common.processes import allocate_domain_id, release_domain_id
 from slosh_model import dynamics, joint_space
 from slosh_model.parameters import initial_state, load_config
 from slosh_msgs.action import Tilt
 from slosh_msgs.msg import ControllerStatus, LiquidState, TuneProgress
 from slosh_msgs.srv import ResetPlant, TunePID
 from slosh_testing.by_stamp import SerializedByStamp
-from slosh_testing.processes import allocate_domain_id, release_domain_id
+from slosh_testing.spin import spin_for, spin_until
 
 pytestmark = pytest.mark.ros
 

@@ -14,15 +14,15 @@ from pathlib import Path
 
 import pytest
 
-from slosh_testing.processes import (
+from slosh_common.processes import (
     ManagedProcess,
     ProcessGroup,
     allocate_domain_id,
     cleanup_fastdds_shm,
     group_members,
     release_domain_id,
-    worker_domain_range,
 )
+from slosh_testing.processes import worker_domain_range
 
 PROBE_TOPIC = '/slosh_isolation_probe'
 
@@ -170,7 +170,7 @@ def test_allocate_domain_id_is_unique_across_processes():
     mine = allocate_domain_id()
     try:
         code = (
-            'from slosh_testing.processes import allocate_domain_id; '
+            'from slosh_common.processes import allocate_domain_id; '
             'print(allocate_domain_id())'
         )
         theirs = int(subprocess.run([sys.executable, '-c', code], check=True,

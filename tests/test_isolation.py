@@ -26,9 +26,9 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from slosh_common.spin import spin_until
+from slosh_common.processes import allocate_domain_id, release_domain_id
 from slosh_msgs.msg import ControllerStatus
-from slosh_testing.processes import allocate_domain_id, release_domain_id
+from slosh_testing.spin import spin_until
 
 STARTUP = 60.0  # s (wall): start-up to discovery on a loaded 2-core machine
 # s: how long both sides are watched once each has discovered its own domain. Discovery on

@@ -11,16 +11,17 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>slosh_msgs</exec_depend>
+  <exec_depend>slosh_common</exec_depend>
   <exec_depend>slosh_model</exec_depend>
   <exec_depend>slosh_plant_sim</exec_depend>
   <exec_depend>slosh_controller</exec_depend>
   <exec_depend>slosh_tuner</exec_depend>
-  <exec_depend>slosh_testing</exec_depend>
   <exec_depend>slosh_analysis</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>slosh_testing</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -16,7 +16,10 @@ setup(
     zip_safe=False,
     maintainer='slosh maintainers',
     maintainer_email='slosh@example.com',
-    description='Node plumbing shared by the slosh nodes: parameter specs, QoS, main loop.',
+    description=(
+        'Node plumbing shared by the slosh nodes (parameter specs, QoS, main loop) and the '
+        'runtime for running them (process supervision, ROS session, lifecycle, readiness).'
+    ),
     license='Apache-2.0',
     tests_require=['pytest'],
 )

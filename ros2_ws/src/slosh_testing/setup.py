@@ -17,7 +17,7 @@ setup(
     maintainer='slosh maintainers',
     maintainer_email='slosh@example.com',
     description=(
-        'Process supervision for the slosh nodes and the pytest plugin with their fixtures.'
+        'Test-only code of slosh: the pytest plugin with its fixtures, on slosh_common.'
     ),
     license='Apache-2.0',
     tests_require=['pytest'],

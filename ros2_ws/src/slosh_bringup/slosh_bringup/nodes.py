@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
-from slosh_testing.processes import ManagedProcess, ProcessGroup
+from slosh_common.processes import ManagedProcess, ProcessGroup
 
 __all__ = ['NODES', 'NodeProcess', 'find_params_file', 'node_command', 'ros2cli_works',
            'start_nodes']
@@ -121,7 +121,7 @@ def start_nodes(group: ProcessGroup, env: Mapping[str, str], params_file: Path,
     group : ProcessGroup
         Owns the processes (and stops them); its ``log_dir`` receives ``<node>.log``.
     env : mapping
-        Their environment (:func:`slosh_testing.processes.ros_environment`).
+        Their environment (:func:`slosh_common.processes.ros_environment`).
     params_file : pathlib.Path
         The one parameter YAML.
     extra_args : mapping of node name to sequence of str

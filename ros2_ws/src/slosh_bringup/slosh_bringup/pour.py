@@ -37,8 +37,7 @@ from typing import Any
 from slosh_bringup.nodes import find_params_file, ros2cli_works, start_nodes
 from slosh_bringup.progress import step_line
 from slosh_bringup.stage_timer import StageTimer, format_timing
-from slosh_model.tank_reference import TANK_REFERENCES
-from slosh_testing.processes import (
+from slosh_common.processes import (
     ManagedProcess,
     ProcessGroup,
     allocate_domain_id,
@@ -47,6 +46,7 @@ from slosh_testing.processes import (
     release_domain_id,
     ros_environment,
 )
+from slosh_model.tank_reference import TANK_REFERENCES
 
 __all__ = ['Interrupted', 'build_parser', 'commanded_volume', 'load_pour_description', 'main']
 
@@ -352,9 +352,9 @@ class Pour:
         """Create the ROS session and wait until every node is reachable."""
         from slosh_analysis.recorder import Recorder
         from slosh_bringup.scenario import CONTROLLER, PourClients
-        from slosh_testing.lifecycle import LifecycleClient
-        from slosh_testing.readiness import Requirement, wait_until_ready
-        from slosh_testing.ros_session import RosSession, Watchdog
+        from slosh_common.lifecycle import LifecycleClient
+        from slosh_common.readiness import Requirement, wait_until_ready
+        from slosh_common.ros_session import RosSession, Watchdog
 
         self.session = RosSession(self.domain_id, executor=self.args.executor)
         if self.args.clock_mode != 'lockstep':
@@ -433,7 +433,7 @@ class Pour:
     def _check_model_ids(self) -> None:
         """Refuse to pour unless every node runs the pour's description (#10)."""
         from slosh_bringup.model_check import fetch_model_ids, mismatch_reason
-        from slosh_testing.ros_session import Watchdog
+        from slosh_common.ros_session import Watchdog
         ids = fetch_model_ids(self.session, timeout=self.args.startup_timeout,
                               check=Watchdog(self.processes).check)
         reason = mismatch_reason(self.description.model_id, ids, self.description.source)
@@ -460,7 +460,7 @@ class Pour:
     def run_scenario(self) -> None:
         """Run the five steps (see :mod:`slosh_bringup.scenario`)."""
         from slosh_bringup.scenario import ScenarioOptions, run_scenario
-        from slosh_testing.ros_session import Watchdog
+        from slosh_common.ros_session import Watchdog
         args = self.args
         options = ScenarioOptions(
             seed=args.seed, gains=tuple(args.gains) if args.gains else None,

@@ -25,10 +25,11 @@ from rclpy.parameter_client import AsyncParameterClient
 from slosh_analysis.recorder import Recorder
 from slosh_bringup.progress import ProgressBar, step_line
 from slosh_bringup.stage_timer import StageTimer
+from slosh_common.polling import poll_until
+from slosh_common.ros_session import RosSession, Watchdog
 from slosh_msgs.action import Pour, Tilt
 from slosh_msgs.msg import TuneProgress
 from slosh_msgs.srv import ResetPlant, TunePID
-from slosh_testing.ros_session import RosSession, Watchdog
 
 __all__ = ['CONTROLLER', 'STAGE_OF_STEP', 'PourClients', 'ScenarioOptions', 'StepRecord',
            'run_scenario']
@@ -144,25 +145,28 @@ def _tune(clients: PourClients, options: ScenarioOptions, watchdog: Watchdog,
               f"'{options.tank_reference}', apply_to '{CONTROLLER}')")
     future = clients.tune.call_async(request)
     bar = ProgressBar('tuning', plain_interval=5.0)
-    deadline = time.monotonic() + options.tune_timeout
+
+    def checks() -> None:
+        watchdog.check()
+        clients.session.check()
+
+    def show_progress() -> None:
+        progress = clients.latest_progress
+        if progress is not None:
+            fraction = (progress.evaluations / options.tune_max_evaluations
+                        if options.tune_max_evaluations else
+                        progress.elapsed / options.tune_time_budget
+                        if options.tune_time_budget else None)
+            best = progress.best_settling_time
+            bar.update(fraction, f'{progress.evaluations} evaluations '
+                       f'({progress.feasible_evaluations} feasible), best settling '
+                       f'{best:.3f} s, {progress.elapsed:.1f} s')
+        time.sleep(0.02)
     try:
-        while not future.done():
-            watchdog.check()
-            clients.session.check()
-            if time.monotonic() > deadline:
-                raise TimeoutError(f'slosh_tuner: no TunePID response within '
-                                   f'{options.tune_timeout:g} s')
-            progress = clients.latest_progress
-            if progress is not None:
-                fraction = (progress.evaluations / options.tune_max_evaluations
-                            if options.tune_max_evaluations else
-                            progress.elapsed / options.tune_time_budget
-                            if options.tune_time_budget else None)
-                best = progress.best_settling_time
-                bar.update(fraction, f'{progress.evaluations} evaluations '
-                           f'({progress.feasible_evaluations} feasible), best settling '
-                           f'{best:.3f} s, {progress.elapsed:.1f} s')
-            time.sleep(0.02)
+        if not poll_until(future.done, options.tune_timeout, check=checks,
+                          pause=show_progress):
+            raise TimeoutError(f'slosh_tuner: no TunePID response within '
+                               f'{options.tune_timeout:g} s')
     finally:
         bar.close()
     if future.exception() is not None:
@@ -261,17 +265,20 @@ def _run_goal(client: ActionClient, goal: Any, what: str, clients: PourClients,
     record.plant_start = recorder.plant_time
     result_future = clients.session.in_spin_thread(handle.get_result_async)
     bar = ProgressBar(what)
-    deadline = time.monotonic() + options.tilt_timeout
+
+    def checks() -> None:
+        check()
+        clients.session.check()
+
+    def show_feedback() -> None:
+        if 'feedback' in latest:
+            show(bar, latest['feedback'], False)
+        time.sleep(0.01)
     try:
-        while not result_future.done():
-            check()
-            clients.session.check()
-            if time.monotonic() > deadline:
-                raise TimeoutError(f'slosh_controller: the {what} gave no result within '
-                                   f'{options.tilt_timeout:g} s')
-            if 'feedback' in latest:
-                show(bar, latest['feedback'], False)
-            time.sleep(0.01)
+        if not poll_until(result_future.done, options.tilt_timeout, check=checks,
+                          pause=show_feedback):
+            raise TimeoutError(f'slosh_controller: the {what} gave no result within '
+                               f'{options.tilt_timeout:g} s')
         if 'feedback' in latest:
             show(bar, latest['feedback'], True)
     finally:
@@ -364,13 +371,15 @@ def _hold(options: ScenarioOptions, recorder: Recorder, watchdog: Watchdog,
 
 
 def recorder_session_wait(predicate: Any, options: ScenarioOptions, check: Any) -> None:
-    """Poll ``predicate`` every 10 ms, calling ``check``, within ``options.tilt_timeout``."""
-    deadline = time.monotonic() + options.tilt_timeout
-    while not predicate():
-        check()
-        if time.monotonic() > deadline:
-            raise TimeoutError(f'no progress within {options.tilt_timeout:g} s')
-        time.sleep(0.01)
+    """Poll ``predicate`` every 10 ms, calling ``check``, within ``options.tilt_timeout``.
+
+    Raises
+    ------
+    TimeoutError
+        If ``predicate`` stayed falsy for ``options.tilt_timeout`` s.
+    """
+    if not poll_until(predicate, options.tilt_timeout, interval=0.01, check=check):
+        raise TimeoutError(f'no progress within {options.tilt_timeout:g} s')
 
 
 def run_scenario(clients: PourClients, recorder: Recorder, watchdog: Watchdog,
@@ -380,7 +389,7 @@ def run_scenario(clients: PourClients, recorder: Recorder, watchdog: Watchdog,
     Parameters
     ----------
     clients : PourClients
-        Ready clients (see :mod:`slosh_testing.readiness`).
+        Ready clients (see :mod:`slosh_common.readiness`).
     recorder : Recorder
         Subscribed; it starts keeping messages right before the reset.
     watchdog : Watchdog

@@ -23,13 +23,9 @@ import numpy as np
 import pytest
 
 from slosh_bringup.pour import RECORDER_PRIORITY, STATE_TIMEOUT_MAX
+from slosh_common.polling import wait_until
+from slosh_common.processes import ManagedProcess, domain_of_port, find_processes_with_env
 from slosh_common.scheduling import fifo_refusal
-from slosh_testing.processes import (
-    ManagedProcess,
-    domain_of_port,
-    find_processes_with_env,
-    wait_until,
-)
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 

@@ -6,7 +6,7 @@ import threading
 
 import pytest
 
-from slosh_testing.ros_session import RosSession
+from slosh_common.ros_session import RosSession
 
 pytestmark = pytest.mark.ros
 

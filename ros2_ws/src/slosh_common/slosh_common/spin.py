@@ -25,7 +25,6 @@ from __future__ import annotations
 import signal
 import sys
 import threading
-import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -146,55 +145,3 @@ def run_nodes(make_nodes: Callable[[], Sequence[Node]], args: list[str] | None =
     finally:
         rclpy.try_shutdown()
     return 0
-
-
-def spin_until(executor: Executor | Sequence[Executor], predicate: Callable[[], Any],
-               timeout: float, what: str) -> Any:
-    """Spin ``executor`` (or each of several) until ``predicate()`` is truthy; return it.
-
-    Raises
-    ------
-    TimeoutError
-        After ``timeout`` s, naming ``what`` never happened.
-    """
-    executors = executor if isinstance(executor, Sequence) else (executor,)
-    deadline = time.monotonic() + timeout
-    while True:
-        result = predicate()
-        if result:
-            return result
-        if time.monotonic() > deadline:
-            raise TimeoutError(f'timed out after {timeout:g} s waiting for {what}')
-        for each in executors:
-            each.spin_once(timeout_sec=0.01)
-
-
-def spin_for(executor: Executor, seconds: float) -> None:
-    """Process callbacks for ``seconds`` (to show that something does NOT happen)."""
-    deadline = time.monotonic() + seconds
-    while time.monotonic() < deadline:
-        executor.spin_once(timeout_sec=0.01)
-
-
-GOAL_RESPONSE_TIMEOUT = 10.0
-"""s: the longest an action server may take to accept or reject a goal."""
-
-
-def send_goal(executor: Executor, client: Any, goal: Any, feedback: list | None = None,
-              timeout: float = GOAL_RESPONSE_TIMEOUT) -> Any:
-    """Send an action ``goal`` and spin until the server answers; return the goal handle.
-
-    ``feedback``, when given, receives every feedback message of the goal.
-    """
-    future = client.send_goal_async(goal, feedback_callback=None if feedback is None else
-                                    (lambda message: feedback.append(message.feedback)))
-    spin_until(executor, future.done, timeout, 'the goal response')
-    return future.result()
-
-
-def goal_result(executor: Executor, handle: Any, timeout: float,
-                what: str = 'the result') -> Any:
-    """Spin until the goal of ``handle`` ends; return its wrapped result (status, result)."""
-    future = handle.get_result_async()
-    spin_until(executor, future.done, timeout, what)
-    return future.result()

@@ -26,7 +26,7 @@ import sys
 
 import pytest
 
-from slosh_testing.processes import ros_environment
+from slosh_common.processes import ros_environment
 
 RUNS = 20
 EXECUTORS = 500

@@ -23,7 +23,8 @@ from rclpy.experimental import EventsExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
-from slosh_common.spin import goal_result, send_goal, spin_until
+from slosh_common.lifecycle import activate_node
+from slosh_common.ros_session import Watchdog
 from slosh_controller.direction_check import AGAINST_COMMAND
 from slosh_model.description import load_description
 from slosh_model.joint_space import generalized_arm_tank
@@ -32,8 +33,7 @@ from slosh_model.parameters import parameter_file_path
 from slosh_msgs.action import Tilt
 from slosh_msgs.msg import ControllerStatus, LiquidState
 from slosh_testing.by_stamp import SerializedByStamp
-from slosh_testing.lifecycle import activate_node
-from slosh_testing.ros_session import Watchdog
+from slosh_testing.spin import goal_result, send_goal, spin_until
 
 pytestmark = pytest.mark.ros
 

@@ -1,7 +1,7 @@
 """/slosh_controller as a managed node: its lifecycle over DDS, with real processes (#27).
 
 A test node drives every transition through the standard ``lifecycle_msgs`` services
-(``slosh_testing.lifecycle``) while a lockstep plant publishes states, and counts the torque
+(``slosh_common.lifecycle``) while a lockstep plant publishes states, and counts the torque
 commands on ``/effort_controller/commands`` with a reliable reader: none before activation,
 commands while active, none after deactivation. The first command after an activation holds
 the measured pose: against a plant at rest it is the gravity load of that pose, computed here
@@ -26,15 +26,15 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from slosh_common.lifecycle import LifecycleClient, LifecycleError, activate_node
+from slosh_common.ros_session import Watchdog
 from slosh_common.serialized import JointStateEncoder
-from slosh_common.spin import goal_result, send_goal, spin_until
 from slosh_controller.node import INACTIVE_REFUSAL
 from slosh_model import joint_space
 from slosh_model.parameters import PouringSystem, load_config
 from slosh_msgs.action import Tilt
 from slosh_msgs.srv import ResetPlant
-from slosh_testing.lifecycle import LifecycleClient, LifecycleError, activate_node
-from slosh_testing.ros_session import Watchdog
+from slosh_testing.spin import goal_result, send_goal, spin_until
 
 pytestmark = pytest.mark.ros
 

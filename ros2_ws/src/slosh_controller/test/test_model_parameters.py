@@ -15,13 +15,13 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 
-from slosh_common.spin import spin_until
+from slosh_common.lifecycle import activate_node
+from slosh_common.ros_session import Watchdog
 from slosh_model.description import at_liquid_level, load_description
 from slosh_msgs.action import Tilt
 from slosh_msgs.msg import LiquidState
 from slosh_msgs.srv import ResetPlant
-from slosh_testing.lifecycle import activate_node
-from slosh_testing.ros_session import Watchdog
+from slosh_testing.spin import spin_until
 
 pytestmark = pytest.mark.ros
 

@@ -22,9 +22,10 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from slosh_common.lifecycle import activate_node
+from slosh_common.ros_session import Watchdog
 from slosh_common.scheduling import fifo_refusal
 from slosh_common.serialized import JointStateEncoder
-from slosh_common.spin import goal_result, send_goal, spin_for, spin_until
 from slosh_controller.closed_loop import forward_tilt, simulate_tilt
 from slosh_controller.law import PidGains
 from slosh_model import joint_space
@@ -33,9 +34,8 @@ from slosh_msgs.action import Tilt
 from slosh_msgs.msg import ControllerStatus, LiquidState
 from slosh_plant_sim.plant import PlantSimulator
 from slosh_testing.by_stamp import SerializedByStamp
-from slosh_testing.lifecycle import activate_node
 from slosh_testing.processes import thread_scheduling
-from slosh_testing.ros_session import Watchdog
+from slosh_testing.spin import goal_result, send_goal, spin_for, spin_until
 
 pytestmark = pytest.mark.ros
 

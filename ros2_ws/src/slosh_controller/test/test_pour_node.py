@@ -20,7 +20,8 @@ from rclpy.experimental import EventsExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
-from slosh_common.spin import goal_result, send_goal, spin_for, spin_until
+from slosh_common.lifecycle import activate_node
+from slosh_common.ros_session import Watchdog
 from slosh_controller.pour_action import POUR
 from slosh_model import joint_space
 from slosh_model.outpouring import rest_volume
@@ -28,8 +29,7 @@ from slosh_model.parameters import load_config
 from slosh_msgs.action import Pour, Tilt
 from slosh_msgs.msg import ControllerStatus, LiquidState
 from slosh_testing.by_stamp import SerializedByStamp
-from slosh_testing.lifecycle import activate_node
-from slosh_testing.ros_session import Watchdog
+from slosh_testing.spin import goal_result, send_goal, spin_for, spin_until
 
 pytestmark = pytest.mark.ros
 

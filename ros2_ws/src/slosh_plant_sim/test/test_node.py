@@ -22,13 +22,13 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from slosh_common.spin import spin_for, spin_until
+from slosh_common.processes import allocate_domain_id, release_domain_id
 from slosh_model import dynamics, joint_space, outpouring
 from slosh_model.parameters import initial_state, load_config
 from slosh_msgs.msg import LiquidState
 from slosh_msgs.srv import ResetPlant
 from slosh_plant_sim.load_cell import full_tank_weight, static_weight
-from slosh_testing.processes import allocate_domain_id, release_domain_id
+from slosh_testing.spin import spin_for, spin_until
 
 pytestmark = pytest.mark.ros
 

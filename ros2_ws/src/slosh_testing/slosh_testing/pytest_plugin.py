@@ -6,14 +6,14 @@ it wherever the package is installed: a package whose tests use these fixtures d
 
 ROS tests run real node processes, each in its own process group, in a ``ROS_DOMAIN_ID``
 reserved for the session (unique on the machine, see
-:func:`slosh_testing.processes.allocate_domain_id`), with DDS on loopback only.
+:func:`slosh_common.processes.allocate_domain_id`), with DDS on loopback only.
 
 Fixtures
 --------
 ros_domain : int (session)
     The session's domain ID.
 ros_env : dict (session)
-    Environment for ROS processes: :func:`slosh_testing.processes.ros_environment`.
+    Environment for ROS processes: :func:`slosh_common.processes.ros_environment`.
 launch : callable
     ``launch(executable, *args, name=None, env=None, ros_args=None) -> ManagedProcess``
     starts a console script (``slosh-plant-sim``...) or any command, logging to the test's
@@ -27,7 +27,8 @@ ros_node : callable
     ``ros_node(name='test_node', domain_id=None) -> rclpy.node.Node`` in a fresh
     ``rclpy.context.Context`` of the session's domain, shut down in teardown.
 wait_for : callable
-    ``wait_for(predicate, timeout, what)``: polls, fails the test naming ``what``.
+    ``wait_for(predicate, timeout, what)``: polls (:func:`slosh_common.polling.wait_until`),
+    fails the test naming ``what``.
 
 Before anything is collected, the plugin drops numba's cache of the kernels if their sources
 changed since it was filled (:mod:`slosh_testing.kernel_cache`, as ``make setup`` does).
@@ -47,8 +48,8 @@ from typing import Any
 
 import pytest
 
-from slosh_testing import kernel_cache
-from slosh_testing.processes import (
+from slosh_common.polling import wait_until
+from slosh_common.processes import (
     DOMAIN_RANGE_ENV,
     ManagedProcess,
     ProcessGroup,
@@ -57,9 +58,9 @@ from slosh_testing.processes import (
     find_processes_with_env,
     release_domain_id,
     ros_environment,
-    wait_until,
-    worker_domain_range,
 )
+from slosh_testing import kernel_cache
+from slosh_testing.processes import worker_domain_range
 
 #: Marks every process a test session starts, to find orphans at the end.
 RUN_TOKEN_ENV = 'SLOSH_TEST_RUN'
@@ -68,9 +69,10 @@ _SESSION_START = time.time()
 _state: dict[str, Any] = {'domains': set(), 'cleanup_ran': False}
 
 
-def _wait_for(predicate: Callable[[], Any], timeout: float, what: str, interval: float = 0.02):
+def _wait_for(predicate: Callable[[], Any], timeout: float, what: str,
+              interval: float = 0.02) -> Any:
     try:
-        return wait_until(predicate, timeout, what, interval)
+        return wait_until(predicate, timeout, what, interval=interval)
     except TimeoutError as error:
         pytest.fail(str(error), pytrace=False)
 

@@ -19,6 +19,7 @@ from rclpy.parameter_client import AsyncParameterClient
 from rclpy.validate_namespace import validate_namespace
 from rclpy.validate_node_name import validate_node_name
 
+from slosh_common.polling import poll_until
 from slosh_tuner.design import TuneResult
 from slosh_tuner.messages import shaping_values
 
@@ -45,16 +46,17 @@ def find_apply_to(node: Node, name: str, callback_group: CallbackGroup | None = 
         validate_node_name(base)
     except (InvalidNamespaceException, InvalidNodeNameException) as error:
         return None, f'apply_to {full!r} is not a node name: {str(error).splitlines()[0]}'
-    deadline = time.monotonic() + DISCOVERY_TIMEOUT
-    while True:
-        known = {(ns.rstrip('/') + '/' + each) for each, ns in
-                 node.get_node_names_and_namespaces()}
-        if full in known:
-            return AsyncParameterClient(node, full, callback_group=callback_group), ''
-        if time.monotonic() >= deadline:
-            return None, (f'apply_to node {full!r} does not exist (not discovered within '
-                          f'{DISCOVERY_TIMEOUT:g} s; known: {sorted(known)})')
-        time.sleep(0.05)
+    known: set[str] = set()
+
+    def discovered() -> bool:
+        known.clear()
+        known.update(ns.rstrip('/') + '/' + each
+                     for each, ns in node.get_node_names_and_namespaces())
+        return full in known
+    if poll_until(discovered, DISCOVERY_TIMEOUT, interval=0.05):
+        return AsyncParameterClient(node, full, callback_group=callback_group), ''
+    return None, (f'apply_to node {full!r} does not exist (not discovered within '
+                  f'{DISCOVERY_TIMEOUT:g} s; known: {sorted(known)})')
 
 
 def apply(client: AsyncParameterClient, parameters: list[Parameter]) -> tuple[bool, str]:

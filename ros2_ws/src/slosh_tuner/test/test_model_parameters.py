@@ -9,9 +9,9 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 
-from slosh_common.spin import spin_until
 from slosh_model.description import load_description
 from slosh_msgs.srv import TunePID
+from slosh_testing.spin import spin_until
 
 pytestmark = pytest.mark.ros
 

@@ -27,10 +27,10 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter_client import AsyncParameterClient
 
+from slosh_common.processes import ProcessGroup, allocate_domain_id, release_domain_id
 from slosh_controller.parameters import unstable_reason
 from slosh_msgs.msg import TuneProgress
 from slosh_msgs.srv import TunePID
-from slosh_testing.processes import ProcessGroup, allocate_domain_id, release_domain_id
 from slosh_tuner.apply_to import DISCOVERY_TIMEOUT
 
 pytestmark = pytest.mark.ros

@@ -9,7 +9,7 @@ same in one call, and the only way the project's harnesses and ``slosh-pour`` ac
 ``/slosh_controller``.
 
 The client works from a node spun elsewhere (the pour's
-:class:`~slosh_testing.ros_session.RosSession` thread: pass no ``spin_once``) or from a test
+:class:`~slosh_common.ros_session.RosSession` thread: pass no ``spin_once``) or from a test
 that spins its own executor (pass ``spin_once``). A request whose answer does not come
 within :data:`ATTEMPT_TIMEOUT` is given up and the state read again before anything is
 sent again: rmw_fastrtps drops the answer to a client whose reader the server has not matched
@@ -26,6 +26,8 @@ from typing import Any
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetAvailableTransitions, GetState
 from rclpy.node import Node
+
+from slosh_common.polling import poll_until
 
 __all__ = ['ATTEMPT_TIMEOUT', 'TRANSITIONS', 'LifecycleClient', 'LifecycleError',
            'activate_node']
@@ -204,16 +206,8 @@ class LifecycleClient:
 
     def _poll(self, predicate: Callable[[], Any], until: float) -> bool:
         """Poll ``predicate`` until truthy (True) or ``until`` (False), spinning or sleeping."""
-        while not predicate():
-            if self._check is not None:
-                self._check()
-            if time.monotonic() >= until:
-                return False
-            if self._spin_once is not None:
-                self._spin_once()
-            else:
-                time.sleep(POLL_INTERVAL)
-        return True
+        return bool(poll_until(predicate, until - time.monotonic(), interval=POLL_INTERVAL,
+                               check=self._check, pause=self._spin_once))
 
 
 def activate_node(node: Node, target: str, timeout: float, *,

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import queue
 import threading
-import time
 from collections.abc import Callable, Mapping
 from concurrent.futures import Future
 from typing import Any, TypeVar
@@ -25,7 +24,8 @@ from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from slosh_testing.processes import ManagedProcess
+from slosh_common.polling import poll_until, wait_until
+from slosh_common.processes import ManagedProcess
 
 __all__ = ['NodeFailure', 'RosSession', 'Watchdog']
 
@@ -142,12 +142,8 @@ class RosSession:
         """
         done: Future = Future()
         self._calls.put((call, done))
-        deadline = time.monotonic() + timeout
-        while not done.done():
-            self.check()
-            if time.monotonic() >= deadline:
-                raise RuntimeError(f'the spin thread did not run {call!r} within {timeout:g} s')
-            time.sleep(POLL_INTERVAL)
+        if not poll_until(done.done, timeout, interval=POLL_INTERVAL, check=self.check):
+            raise RuntimeError(f'the spin thread did not run {call!r} within {timeout:g} s')
         return done.result()
 
     def check(self) -> None:
@@ -162,7 +158,7 @@ class RosSession:
         Parameters
         ----------
         predicate : callable
-            Polled without arguments.
+            Polled without arguments (:func:`slosh_common.polling.wait_until`).
         timeout : float
             Seconds.
         what : str
@@ -180,17 +176,11 @@ class RosSession:
         TimeoutError
             Naming ``what``.
         """
-        deadline = time.monotonic() + timeout
-        while True:
-            result = predicate()
-            if result:
-                return result
+        def checks() -> None:
             self.check()
             if check is not None:
                 check()
-            if time.monotonic() >= deadline:
-                raise TimeoutError(f'timed out after {timeout:g} s waiting for {what}')
-            time.sleep(POLL_INTERVAL)
+        return wait_until(predicate, timeout, what, interval=POLL_INTERVAL, check=checks)
 
     def result(self, future: Any, timeout: float, what: str,
                check: Callable[[], None] | None = None) -> Any:

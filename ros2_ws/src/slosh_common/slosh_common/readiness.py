@@ -13,8 +13,9 @@ import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
-from slosh_testing.processes import ManagedProcess
-from slosh_testing.ros_session import NodeFailure, RosSession, Watchdog, describe_log
+from slosh_common.polling import poll_until
+from slosh_common.processes import ManagedProcess
+from slosh_common.ros_session import NodeFailure, RosSession, Watchdog, describe_log
 
 __all__ = ['Requirement', 'wait_until_ready']
 
@@ -63,7 +64,8 @@ def wait_until_ready(session: RosSession, requirements: list[Requirement],
     start = time.monotonic()
     pending = list(requirements)
     ready_after: dict[str, float] = {}
-    while pending:
+
+    def all_ready() -> bool:
         for requirement in list(pending):
             if requirement.ready():
                 elapsed = time.monotonic() - start
@@ -71,18 +73,20 @@ def wait_until_ready(session: RosSession, requirements: list[Requirement],
                 pending.remove(requirement)
                 if on_ready is not None:
                     on_ready(requirement, elapsed)
-        if not pending:
-            break
+        return not pending
+
+    def checks() -> None:
         watchdog.check()
         session.check()
-        if time.monotonic() - start >= timeout:
-            lines = []
-            for node in dict.fromkeys(r.node for r in pending):
-                missing = ', '.join(r.what for r in pending if r.node == node)
-                process = processes.get(node)
-                log = describe_log(process) if process is not None else ''
-                lines.append(f'{node} never came up within {timeout:g} s: {missing} not '
-                             f'available{log}')
-            raise NodeFailure('\n'.join(lines))
-        time.sleep(0.01)
+
+    if not poll_until(all_ready, timeout - (time.monotonic() - start), interval=0.01,
+                      check=checks):
+        lines = []
+        for node in dict.fromkeys(r.node for r in pending):
+            missing = ', '.join(r.what for r in pending if r.node == node)
+            process = processes.get(node)
+            log = describe_log(process) if process is not None else ''
+            lines.append(f'{node} never came up within {timeout:g} s: {missing} not '
+                         f'available{log}')
+        raise NodeFailure('\n'.join(lines))
     return ready_after
