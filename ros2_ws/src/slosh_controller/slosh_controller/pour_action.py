@@ -25,7 +25,7 @@ from slosh_controller.law import PhaseReference
 from slosh_controller.parameters import ControllerSettings
 from slosh_controller.tilt_action import FixedPose
 from slosh_controller.volume_estimator import LoadCellNoise, VolumeEstimator
-from slosh_model.outpouring import rest_volume
+from slosh_model.outpouring import full_tank_weight, rest_volume
 from slosh_model.parameters import ModelConfig
 from slosh_model.pour_design import PourPlan, PourProfile
 from slosh_model.tank_reference import TankLoop
@@ -122,9 +122,7 @@ def prepare_pour(request: PourRequest, q_bar: tuple[float, float, float],
                          f'{TARE_SAMPLES} load-cell samples arrived to tare with: enable '
                          'the load cell, or wait')
     else:
-        full_weight = (system.m_t + system.liquid_density * system.R * system.tank_depth
-                       * system.h_t) * system.g
-        noise = LoadCellNoise(weight=settings.load_cell_noise * full_weight)
+        noise = LoadCellNoise(weight=settings.load_cell_noise * full_tank_weight(system))
         tare = float(np.mean(tare_weights[-TARE_SAMPLES:]))
         estimator = VolumeEstimator(system, request.contents, noise=noise, tare=tare)
     return PourPhase(request, plan, estimator, arm=(float(q_bar[0]), float(q_bar[1])))

@@ -96,6 +96,26 @@ def rest_volume(system: PouringSystem) -> float:
     return system.R * system.tank_depth * system.h_s
 
 
+def full_volume(system: PouringSystem) -> float:
+    """R W h_t: the tank's volume up to the rim (m^3)."""
+    return system.R * system.tank_depth * system.h_t
+
+
+def static_weight(system: PouringSystem, volume: float) -> float:
+    """(m_t + rho V) g: the weight of the tank and the volume V of liquid in it (N).
+
+    What a load cell under the tank reads once the tank is still (docs/OUTPOURING.md): the
+    plant's cell (``slosh_plant_sim.load_cell``), the offline loop's, and the controller's
+    full scale of the cell's noise (:func:`full_tank_weight`).
+    """
+    return (system.m_t + system.liquid_density * volume) * system.g
+
+
+def full_tank_weight(system: PouringSystem) -> float:
+    """Return the weight with the tank filled to the rim (V = R W h_t), a cell's full scale, N."""
+    return static_weight(system, full_volume(system))
+
+
 def upright_level(volume: float, system: PouringSystem) -> float:
     """h_s(V) = V / (R W): the mean level of the volume with the tank upright (m)."""
     return volume / (system.R * system.tank_depth)
@@ -120,7 +140,7 @@ def head_for_rate(rate: float, system: PouringSystem) -> float:
 
 def check_volume(volume: float, system: PouringSystem) -> None:
     """Raise ValueError unless 0 < V < R W h_t (liquid left, below the rim upright)."""
-    full = system.R * system.tank_depth * system.h_t
+    full = full_volume(system)
     if not (math.isfinite(volume) and 0.0 < volume < full):
         raise ValueError(f'volume must lie in (0, R W h_t = {full:.6g}) m^3, got {volume!r}')
 

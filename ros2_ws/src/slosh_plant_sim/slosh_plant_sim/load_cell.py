@@ -5,7 +5,9 @@ static weight along gravity, ``(m_t + rho V) g`` (N). The dynamic forces (the ta
 liquid's accelerations, the jet's momentum) are neglected, so the reading is what the cell
 shows once the tank is still. The noise is white and Gaussian, with standard deviation
 ``noise`` times the full-tank weight ``(m_t + rho R W h_t) g``, drawn from a generator seeded
-with ``seed`` so that a run is reproducible.
+with ``seed`` so that a run is reproducible. The weights are ``slosh_model.outpouring``'s
+:func:`~slosh_model.outpouring.static_weight` and
+:func:`~slosh_model.outpouring.full_tank_weight`, which the controller uses too.
 """
 
 from __future__ import annotations
@@ -14,17 +16,8 @@ import math
 
 import numpy as np
 
+from slosh_model.outpouring import full_tank_weight, static_weight
 from slosh_model.parameters import PouringSystem
-
-
-def static_weight(system: PouringSystem, volume: float) -> float:
-    """(m_t + rho V) g: the weight of the tank and the volume V of liquid, N."""
-    return (system.m_t + system.liquid_density * volume) * system.g
-
-
-def full_tank_weight(system: PouringSystem) -> float:
-    """Return the weight with the tank filled to the rim (V = R W h_t), the full scale, N."""
-    return static_weight(system, system.R * system.tank_depth * system.h_t)
 
 
 class LoadCell:

@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from slosh_model.outpouring import full_tank_weight, static_weight
 from slosh_model.parameters import load_config
-from slosh_plant_sim.load_cell import LoadCell, full_tank_weight, static_weight
+from slosh_plant_sim.load_cell import LoadCell
 
 SYSTEM = load_config().system
 WEIGHT_AT_V0 = (1.68 + 2.744) * 9.81

@@ -24,10 +24,10 @@ from std_msgs.msg import Float64MultiArray
 
 from slosh_common.processes import allocate_domain_id, release_domain_id
 from slosh_model import dynamics, joint_space, outpouring
+from slosh_model.outpouring import full_tank_weight, static_weight
 from slosh_model.parameters import initial_state, load_config
 from slosh_msgs.msg import LiquidState
 from slosh_msgs.srv import ResetPlant
-from slosh_plant_sim.load_cell import full_tank_weight, static_weight
 from slosh_testing.spin import spin_for, spin_until
 
 pytestmark = pytest.mark.ros

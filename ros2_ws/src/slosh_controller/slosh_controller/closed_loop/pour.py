@@ -34,7 +34,7 @@ from slosh_controller.supervisor import SUCCEEDED, Job, TiltSupervisor
 from slosh_controller.tilt_action import BACKWARD, FORWARD, TiltOutcome, resolve_request
 from slosh_model.description import at_volume
 from slosh_model.dynamics import volume_coefficients, volume_plant_step
-from slosh_model.outpouring import outflow_rate, rest_volume
+from slosh_model.outpouring import full_tank_weight, outflow_rate, rest_volume, static_weight
 from slosh_model.parameters import ModelConfig, PouringSystem, initial_state, load_config
 
 
@@ -121,8 +121,7 @@ def simulate_pour(command: float, *, config: ModelConfig | None = None,
     x = np.concatenate([q_default if q0 is None else q0,
                         q_dot_default if q_dot0 is None else q_dot0, [fill]]).astype(float)
     rng, weights, coefficients = np.random.default_rng(seed), [], volume_coefficients(plant)
-    noise = load_cell_noise * (plant.m_t + plant.liquid_density * plant.R * plant.tank_depth
-                               * plant.h_t) * plant.g
+    noise = load_cell_noise * full_tank_weight(plant)
     load_cell = settings.volume_feedback == 'load_cell'
     submit(tilt(FORWARD), 'forward')
     stage, marks = 'forward', {}
@@ -177,8 +176,7 @@ def simulate_pour(command: float, *, config: ModelConfig | None = None,
                 stopped_once = True
         flowing = rate > 0.0
         if load_cell:
-            weight = (plant.m_t + plant.liquid_density * volume) * plant.g + noise * (
-                rng.standard_normal())
+            weight = static_weight(plant, volume) + noise * rng.standard_normal()
             if pour_phase is not None and supervisor.phase is pour_phase:
                 pour_phase.estimator.correct(weight)
             else:
