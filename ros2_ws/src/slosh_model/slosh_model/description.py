@@ -35,6 +35,7 @@ from slosh_model.outpouring import (
     system_at_volume,
 )
 from slosh_model.parameters import (
+    DescriptionError,
     DesignConstants,
     GraspPath,
     InitialValues,
@@ -102,16 +103,6 @@ _TUNING_KEYS = ('tank_offset_fraction', 'liquid_angle_fraction', 'tank_rate', 'l
 _SECTIONS = ('table1', 'design', 'initial_values', 'grasp_path')
 _OPTIONAL_SECTIONS = ('joint_map',)
 _JOINT_MAP_KEYS = ('name', 'sign', 'offset')
-
-
-class DescriptionError(ValueError):
-    """A description that cannot be used: ``key`` is the dotted key, ``reason`` says why."""
-
-    def __init__(self, key: str, reason: str) -> None:
-        """Build the message ``'<key>: <reason>'``."""
-        super().__init__(f'{key}: {reason}')
-        self.key = key
-        self.reason = reason
 
 
 @dataclass(frozen=True)

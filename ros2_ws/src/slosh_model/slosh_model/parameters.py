@@ -46,6 +46,16 @@ def system_file_path(name_or_path: str | Path) -> Path:
     return Path(text)
 
 
+class DescriptionError(ValueError):
+    """A description that cannot be used: ``key`` is the dotted key, ``reason`` says why."""
+
+    def __init__(self, key: str, reason: str) -> None:
+        """Build the message ``'<key>: <reason>'``."""
+        super().__init__(f'{key}: {reason}')
+        self.key = key
+        self.reason = reason
+
+
 def critical_angle(tank_height: float, liquid_level: float, wall_distance: float) -> float:
     r"""Critical angle eta_c of eq. (7): the free surface reaches the rim.
 
@@ -291,7 +301,7 @@ def load_config(path: str | Path | None = None) -> ModelConfig:
 
     Raises
     ------
-    slosh_model.description.DescriptionError
+    DescriptionError
         (a ValueError) naming the offending key and the reason.
     """
     if path is None or str(path) == '':

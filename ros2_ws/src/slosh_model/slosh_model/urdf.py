@@ -38,9 +38,8 @@ from pathlib import Path
 
 import numpy as np
 
-from slosh_model.description import DescriptionError
 from slosh_model.joint_space import joint_coordinates
-from slosh_model.parameters import JointMap
+from slosh_model.parameters import DescriptionError, JointMap
 
 PARALLEL_TOLERANCE = 1e-9
 """|sin| of the angle between two joint axes that still counts as parallel."""
