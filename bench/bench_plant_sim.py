@@ -339,14 +339,15 @@ def _median_cost_us(call: Callable[[], object], steps: int, rounds: int = 7) -> 
 
 def _print_step_cost(steps: int) -> None:
     """Print the plant step's cost (no ROS) as ratios to the 8-state compiled RK4 step."""
-    from slosh_model import dynamics, joint_space, outpouring
+    from slosh_model import dynamics, joint_space
+    from slosh_model.liquid import rest_volume
     from slosh_model.parameters import initial_state, load_config
     from slosh_plant_sim.plant import PlantSimulator
 
     config = load_config()
     q0, q_dot0 = initial_state('rest', config)
     x8 = np.concatenate([q0, q_dot0])
-    x9 = np.append(x8, outpouring.rest_volume(config.system))
+    x9 = np.append(x8, rest_volume(config.system))
     chain = dynamics.chain_coefficients(config.system)
     volume = dynamics.volume_coefficients(config.system)
     u = np.zeros(3)

@@ -9,7 +9,8 @@ import numpy as np
 from slosh_controller.closed_loop import backward_tilt, forward_tilt, simulate_tilt
 from slosh_controller.law import LawSettings, PidGains, TiltLaw, hold_reference
 from slosh_controller.pour_action import warm_up_design
-from slosh_model import dynamics, outpouring
+from slosh_model import dynamics
+from slosh_model.liquid import rest_volume
 from slosh_model.parameters import initial_state, load_config
 
 
@@ -22,11 +23,11 @@ def main() -> None:
         dynamics.forward_dynamics(q, q_dot, np.zeros(3), system)
         dynamics.plant_step(x, np.zeros(3), 1e-3, system)
         dynamics.arm_tank_inverse_dynamics(q[:3], q_dot[:3], np.zeros(3), system)
-    with_volume = np.append(x, outpouring.rest_volume(config.system))
+    with_volume = np.append(x, rest_volume(config.system))
     for system in (config.system, dynamics.volume_coefficients(config.system)):
         for braked in (False, True):
             dynamics.volume_plant_step(with_volume, np.zeros(3), 1e-3, system, braked=braked)
-    dynamics.volume_coefficients(config.system).at_volume(outpouring.rest_volume(config.system))
+    dynamics.volume_coefficients(config.system).at_volume(rest_volume(config.system))
     warm_up_design(config)  # a small pour's design: the flow kernels
     gains = PidGains.from_paper(*config.design.paper_gains)
     law = TiltLaw(config.system, LawSettings(gains=gains))

@@ -43,7 +43,7 @@ from slosh_controller.closed_loop import backward_tilt, forward_tilt, simulate_t
 from slosh_controller.closed_loop.scenarios import DEFAULT_HORIZON, TiltScenario
 from slosh_controller.law import PidGains
 from slosh_model.detuning import detuned_plant
-from slosh_model.outpouring import critical_angle_at_volume, rest_volume
+from slosh_model.liquid import critical_angle_at_volume, rest_volume
 from slosh_model.parameters import ModelConfig, PouringSystem, load_config
 
 ScenarioName = Literal['forward', 'backward']

@@ -21,7 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from slosh_model.outpouring import rest_volume, rim_surface_height
+from slosh_model.liquid import rest_volume
+from slosh_model.outpouring import rim_surface_height
 from slosh_model.parameters import PouringSystem
 
 __all__ = ['STREAM_DROP', 'STREAM_POINTS', 'PourPose', 'margin_color', 'pose', 'stream']

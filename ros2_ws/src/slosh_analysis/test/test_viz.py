@@ -86,7 +86,8 @@ def test_geometry_liquid_holds_the_volume(fraction, eta):
     Both cases of docs/OUTPOURING.md: walls wet, and the bottom exposed (a small volume at a
     steep eta).
     """
-    from slosh_model.outpouring import head, rest_volume
+    from slosh_model.liquid import rest_volume
+    from slosh_model.outpouring import head
     volume = fraction * rest_volume(SYSTEM)
     assert head(volume, eta, SYSTEM) == 0.0
     at = pose(START[0], START[1], -0.3, eta, SYSTEM, volume)
@@ -98,7 +99,7 @@ def test_geometry_liquid_holds_the_volume(fraction, eta):
 
 
 def test_geometry_level_falls_with_the_volume():
-    from slosh_model.outpouring import rest_volume
+    from slosh_model.liquid import rest_volume
     full = pose(START[0], START[1], 0.0, 0.0, SYSTEM)
     half = pose(START[0], START[1], 0.0, 0.0, SYSTEM, 0.5 * rest_volume(SYSTEM))
     assert full.liquid[2, 1] - half.liquid[2, 1] == pytest.approx(SYSTEM.h_s / 2)

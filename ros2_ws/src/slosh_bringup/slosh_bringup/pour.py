@@ -171,7 +171,7 @@ def commanded_volume(args: argparse.Namespace, system: Any) -> float | None:
     ValueError
         If the volume is not finite, not positive, or not less than the contents.
     """
-    from slosh_model.outpouring import rest_volume
+    from slosh_model.liquid import rest_volume
     if args.no_outpour:
         return None
     contents = rest_volume(system)
@@ -278,7 +278,7 @@ class Pour:
     @property
     def contents(self) -> float:
         """m^3 of liquid in the tank at the reset: the description's R W h_s."""
-        from slosh_model.outpouring import rest_volume
+        from slosh_model.liquid import rest_volume
         return rest_volume(self.description.config.system)
 
     # -- set-up ------------------------------------------------------------------------------
@@ -611,7 +611,7 @@ class Pour:
 
     def _critical_angle_after(self, window: Any, series: Any) -> float:
         """Return eta_c of a window: after phase II, at the volume left (docs/OUTPOURING.md)."""
-        from slosh_model.outpouring import check_volume, critical_angle_at_volume
+        from slosh_model.liquid import check_volume, critical_angle_at_volume
         config = self.description.config
         eta_c = float(config.design.critical_angle)
         if self.volume is None or window.name != 'backward' or not len(series.volume):

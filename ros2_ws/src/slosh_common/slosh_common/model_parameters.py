@@ -6,7 +6,7 @@ Every slosh node calls :func:`declare_model_parameters` once (docs/INTERFACES.md
   ``compact_arm``) is loaded and validated by :mod:`slosh_model.description`; a bad file stops
   the node at start with the key and the reason;
 - ``liquid_level`` (m, h_s; default the file's) overrides the file's level and recomputes m_p,
-  l_p and eta_c (:func:`slosh_model.description.at_liquid_level`). The node says when a new
+  l_p and eta_c (:func:`slosh_model.liquid.at_liquid_level`). The node says when a new
   level may be taken (``refuse``: a reason, or '') and what to do with it (``on_change``);
 - ``model_id`` (read-only string) is the short hash of the file's resolved values. Given as an
   override it is a check: the node refuses to start unless its description resolves to it.
@@ -23,12 +23,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from slosh_common.parameter_spec import ParameterSpec
-from slosh_model.description import (
-    Description,
-    DescriptionError,
-    at_liquid_level,
-    load_description,
-)
+from slosh_model.description import Description, DescriptionError, load_description
+from slosh_model.liquid import at_liquid_level
 from slosh_model.parameters import ModelConfig, parameter_file_path
 
 MODEL_FILE, LIQUID_LEVEL, MODEL_ID = 'model_file', 'liquid_level', 'model_id'

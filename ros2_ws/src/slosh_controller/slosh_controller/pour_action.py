@@ -25,7 +25,7 @@ from slosh_controller.law import PhaseReference
 from slosh_controller.parameters import ControllerSettings
 from slosh_controller.tilt_action import FixedPose
 from slosh_controller.volume_estimator import LoadCellNoise, VolumeEstimator
-from slosh_model.outpouring import rest_volume
+from slosh_model.liquid import rest_volume
 from slosh_model.parameters import ModelConfig
 from slosh_model.pour_design import PourPlan, PourProfile
 from slosh_model.tank_reference import TankLoop

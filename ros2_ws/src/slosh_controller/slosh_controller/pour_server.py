@@ -44,7 +44,7 @@ from slosh_controller.pour_action import (
 from slosh_controller.state_input import StateInput
 from slosh_controller.supervisor import TiltSupervisor
 from slosh_controller.tilt_server import run_goal
-from slosh_model.description import at_volume
+from slosh_model.liquid import at_volume
 from slosh_model.parameters import ModelConfig
 from slosh_msgs.action import Pour
 

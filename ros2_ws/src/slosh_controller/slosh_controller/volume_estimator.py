@@ -23,7 +23,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from slosh_model.dynamics import ChainCoefficients, chain_coefficients, liquid_acceleration
-from slosh_model.outpouring import outflow_rate, system_at_volume
+from slosh_model.liquid import system_at_volume
+from slosh_model.outpouring import outflow_rate
 from slosh_model.parameters import PouringSystem
 
 MODEL_REFRESH = 0.05

@@ -16,7 +16,8 @@ from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 
 from slosh_common.spin import spin_until
-from slosh_model.description import at_liquid_level, load_description
+from slosh_model.description import load_description
+from slosh_model.liquid import at_liquid_level
 from slosh_msgs.action import Tilt
 from slosh_msgs.msg import LiquidState
 from slosh_msgs.srv import ResetPlant

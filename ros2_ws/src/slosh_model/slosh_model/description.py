@@ -20,7 +20,7 @@ import hashlib
 import json
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -28,12 +28,7 @@ import numpy as np
 import yaml
 
 from slosh_model.joint_space import motor_torques
-from slosh_model.outpouring import (
-    check_volume,
-    critical_angle_at_volume,
-    rest_volume,
-    system_at_volume,
-)
+from slosh_model.liquid import liquid_mass
 from slosh_model.parameters import (
     DescriptionError,
     DesignConstants,
@@ -488,69 +483,6 @@ def _distance_to_segment(point: np.ndarray, start: np.ndarray, end: np.ndarray) 
     fraction = 0.0 if length_squared == 0.0 else float(
         np.clip((point - start) @ direction / length_squared, 0.0, 1.0))
     return float(np.hypot(*(start + fraction * direction - point)))
-
-
-def liquid_mass(density: float, wall_distance: float, depth: float, level: float) -> float:
-    """m_p = rho R W h_s: the liquid of a rectangular tank at rest (kg).
-
-    Examples
-    --------
-    >>> round(liquid_mass(1000.0, 0.14, 0.14, 0.14), 6)
-    2.744
-    """
-    return density * wall_distance * depth * level
-
-
-def at_liquid_level(config: ModelConfig, liquid_level: float) -> ModelConfig:
-    """``config`` at another rest level h_s: m_p, l_p and eta_c recomputed.
-
-    m_p scales with the level (m_p = rho R W h_s); l_p scales by the ratio of eq. (2)'s
-    lengths and eta_c moves by eq. (7)'s difference, so a value the file gave at its own level
-    keeps its offset from the equation, and a derived value is the equation's. Torque and
-    motor limits, i_m, gains and paths are the robot's and stay (derived ones as the file's
-    level gave them).
-
-    Raises
-    ------
-    DescriptionError
-        ``liquid_level`` outside (0, h_t), or one that leaves no margin to the rim.
-    """
-    system = config.system
-    if not (math.isfinite(liquid_level) and 0.0 < liquid_level < system.h_t):
-        raise DescriptionError('liquid_level', f'must lie in (0, h_t = {system.h_t:g}) m, '
-                               f'got {liquid_level!r}')
-    if liquid_level == system.h_s:
-        return config
-    leveled = system.with_liquid_level(liquid_level)
-    result = _with_liquid(config, leveled, rest_volume(leveled))
-    eta_c = result.design.critical_angle
-    if eta_c <= 0.0:
-        raise DescriptionError('liquid_level', f'{liquid_level!r} m leaves eta_c = '
-                               f'{eta_c:.4g} rad: no margin to the rim')
-    return result
-
-
-def at_volume(config: ModelConfig, volume: float) -> ModelConfig:
-    """``config`` with ``volume`` V of liquid left (a pour's end state): eta_c(V).
-
-    The twin of :func:`at_liquid_level` for a tilted tank that poured: the liquid's parameters
-    follow V (:func:`~slosh_model.outpouring.system_at_volume`, docs/OUTPOURING.md) and eta_c
-    moves by eq. (7)'s difference. The controller's model after a pour and the tuner's
-    ``volume[]`` request both use it.
-
-    Raises
-    ------
-    ValueError
-        ``volume`` outside (0, the rest volume].
-    """
-    check_volume(volume, config.system)
-    return _with_liquid(config, system_at_volume(config.system, volume), volume)
-
-
-def _with_liquid(config: ModelConfig, system: PouringSystem, volume: float) -> ModelConfig:
-    """``config`` with ``system`` (holding ``volume``) and eta_c moved to that volume."""
-    eta_c = critical_angle_at_volume(config.system, config.design.critical_angle, volume)
-    return replace(config, system=system, design=replace(config.design, critical_angle=eta_c))
 
 
 def _mapping(raw: Any, key: str, *, allowed: Sequence[str],

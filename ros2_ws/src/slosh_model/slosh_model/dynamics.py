@@ -42,7 +42,7 @@ from slosh_model.kernels import (
     plant_rk4_kernel,
     volume_plant_rk4_kernel,
 )
-from slosh_model.outpouring import rest_volume
+from slosh_model.liquid import rest_volume
 from slosh_model.parameters import PouringSystem
 
 SEGMENT_MAP = np.array([[1.0, 0.0, 0.0, 0.0],

@@ -25,7 +25,8 @@ import math
 import numpy as np
 from numba import njit
 
-from slosh_model.outpouring import liquid_segment, outflow_rate_scalar
+from slosh_model.liquid import liquid_segment
+from slosh_model.outpouring import outflow_rate_scalar
 
 # Columns of the ``liquid`` array of the volume kernels.
 LINK_1 = 0
@@ -171,7 +172,7 @@ def liquid_chain_row(volume: float, dry_products: np.ndarray,
     """Write P and g w at the volume V into ``products`` (4, 4), ``gravity_torques`` (4,).
 
     ``P = P_dry + m_p a a^T``, ``g w = g w_dry + g m_p a`` with ``a = (l1, l2, l_t, l_p)`` and
-    ``(m_p, l_t, l_p)`` of :func:`slosh_model.outpouring.liquid_segment` at V. Returns the
+    ``(m_p, l_t, l_p)`` of :func:`slosh_model.liquid.liquid_segment` at V. Returns the
     viscous coefficient ``c l_p^2``.
     """
     mass, pivot, length = liquid_segment(volume, liquid[REST_VOLUME], liquid[REST_MASS],

@@ -1,6 +1,7 @@
-"""Phase II: the outflow over a rim and the liquid parameters that follow the volume.
+"""Phase II: the outflow over a rim.
 
-The model of docs/OUTPOURING.md, written once. The scalar functions are compiled (numba) so
+The model of docs/OUTPOURING.md, written once (the liquid parameters that follow the volume:
+:mod:`slosh_model.liquid`). The scalar functions are compiled (numba) so
 that the plant's RK4 kernel integrates the volume with the other states; the same functions
 are called from Python. Symbols: ``V`` volume (m^3), ``eta = q_p - q_t`` the free surface's
 angle to the tank bottom, ``R`` the wall distance, ``W`` the tank depth (``tank_depth``),
@@ -14,7 +15,8 @@ import math
 from numba import njit
 from scipy.optimize import brentq
 
-from slosh_model.parameters import PouringSystem, critical_angle, pendulum_length
+from slosh_model.liquid import check_volume, upright_level
+from slosh_model.parameters import PouringSystem, critical_angle
 
 WEIR_FACTOR = 2.0 / 3.0
 """The 2/3 of the sharp-crested weir, Q = C_d W (2/3) sqrt(2 g) h^(3/2)."""
@@ -73,34 +75,6 @@ def outflow_rate_scalar(volume: float, eta: float, wall_distance: float, depth: 
     return weir_rate(head, depth, discharge_coefficient, gravity)
 
 
-@njit(cache=True)
-def liquid_segment(volume: float, rest_volume: float, rest_mass: float,
-                   rest_pendulum_length: float, rest_pivot: float, wall_distance: float,
-                   depth: float) -> tuple[float, float, float]:
-    """(m_p, l_t, l_p) at the volume V: the pendulum's mass, pivot and length.
-
-    ``m_p = rho V`` (written ``m_p0 V / V0``), ``l_t = l_t0 + (h_s0 - h_s(V))`` (the pivot
-    rides the free surface), ``l_p = l_p0 l(h_s(V)) / l(h_s0)`` with eq. (2)'s pendulum length
-    ``l(h)`` (:func:`~slosh_model.parameters.pendulum_length`; the ratio is free of g).
-    """
-    rest_level = rest_volume / (wall_distance * depth)
-    level = volume / (wall_distance * depth)
-    length_ratio = (pendulum_length(level, wall_distance, 1.0)
-                    / pendulum_length(rest_level, wall_distance, 1.0))
-    return (rest_mass * volume / rest_volume, rest_pivot + (rest_level - level),
-            rest_pendulum_length * length_ratio)
-
-
-def rest_volume(system: PouringSystem) -> float:
-    """V0 = R W h_s: the description's liquid volume (m^3)."""
-    return system.R * system.tank_depth * system.h_s
-
-
-def upright_level(volume: float, system: PouringSystem) -> float:
-    """h_s(V) = V / (R W): the mean level of the volume with the tank upright (m)."""
-    return volume / (system.R * system.tank_depth)
-
-
 def head(volume: float, eta: float, system: PouringSystem) -> float:
     """Return the head above the rim at volume V and surface angle eta (m)."""
     return head_over_rim(volume, eta, system.R, system.tank_depth, system.h_t)
@@ -116,35 +90,6 @@ def head_for_rate(rate: float, system: PouringSystem) -> float:
     """Invert the weir: the head that makes the outflow ``rate`` (m)."""
     unit = weir_rate(1.0, system.tank_depth, system.discharge_coefficient, system.g)
     return (rate / unit) ** (2.0 / 3.0)
-
-
-def check_volume(volume: float, system: PouringSystem) -> None:
-    """Raise ValueError unless 0 < V < R W h_t (liquid left, below the rim upright)."""
-    full = system.R * system.tank_depth * system.h_t
-    if not (math.isfinite(volume) and 0.0 < volume < full):
-        raise ValueError(f'volume must lie in (0, R W h_t = {full:.6g}) m^3, got {volume!r}')
-
-
-def system_at_volume(system: PouringSystem, volume: float) -> PouringSystem:
-    """``system`` with its liquid at volume V: h_s, m_p, l_t, l_ct and l_p follow V.
-
-    The tank's own center of mass stays where it is (``l_t + l_ct`` constant).
-    """
-    check_volume(volume, system)
-    v0 = rest_volume(system)
-    if volume == v0:
-        return system
-    m_p, l_t, l_p = liquid_segment(volume, v0, system.m_p, system.l_p, system.l_t,
-                                   system.R, system.tank_depth)
-    return system.replace(h_s=upright_level(volume, system), m_p=m_p, l_p=l_p, l_t=l_t,
-                          l_ct=system.l_ct - (l_t - system.l_t))
-
-
-def critical_angle_at_volume(system: PouringSystem, design_critical_angle: float,
-                             volume: float) -> float:
-    """eta_c(V): eq. (7) at h_s(V) plus the design's offset from eq. (7) at h_s0 (rad)."""
-    offset = design_critical_angle - critical_angle(system.h_t, system.h_s, system.R)
-    return critical_angle(system.h_t, upright_level(volume, system), system.R) + offset
 
 
 def onset_angle(volume: float, system: PouringSystem) -> float:

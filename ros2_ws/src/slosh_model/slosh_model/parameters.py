@@ -111,7 +111,7 @@ def pendulum_length(liquid_level: float, wall_distance: float, gravity: float) -
 SIGNED_FIELDS = frozenset({'l_ct', 'dc1', 'dc2'})
 """Fields that may be negative: l_ct, the pivot-to-tank-CM offset, changes sign when a low
 volume lowers the pendulum's pivot (the free surface) below the tank's own center of mass
-(:func:`slosh_model.outpouring.system_at_volume`); dc1 and dc2, a link's center of mass across
+(:func:`slosh_model.liquid.system_at_volume`); dc1 and dc2, a link's center of mass across
 its axis, lie on either side of it."""
 
 

@@ -34,13 +34,8 @@ from numba import njit
 from scipy.interpolate import CubicSpline
 
 from slosh_model.dynamics import chain_coefficients, liquid_acceleration
-from slosh_model.outpouring import (
-    check_volume,
-    onset_angle,
-    outflow_rate_scalar,
-    surface_angle_for_rate,
-    system_at_volume,
-)
+from slosh_model.liquid import check_volume, system_at_volume
+from slosh_model.outpouring import onset_angle, outflow_rate_scalar, surface_angle_for_rate
 from slosh_model.parameters import PouringSystem
 from slosh_model.tank_reference import Shaper, TankLoop, pendulum_mode, septic_blend
 

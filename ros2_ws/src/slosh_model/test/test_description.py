@@ -14,7 +14,6 @@ from slosh_model.description import (
     DERIVATIONS,
     MAX_IMAG_MARGIN,
     DescriptionError,
-    at_liquid_level,
     derived_max_imag,
     load_description,
     model_id,
@@ -23,6 +22,7 @@ from slosh_model.description import (
 )
 from slosh_model.dynamics import chain_coefficients
 from slosh_model.joint_space import motor_torques
+from slosh_model.liquid import at_liquid_level
 from slosh_model.parameters import (
     critical_angle,
     load_config,

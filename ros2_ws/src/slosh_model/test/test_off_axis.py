@@ -29,7 +29,7 @@ from slosh_model.dynamics import (
     mass_matrix,
     viscous_torque,
 )
-from slosh_model.outpouring import rest_volume
+from slosh_model.liquid import rest_volume
 from slosh_model.parameters import PouringSystem, load_config, system_file_path
 from slosh_model.urdf_description import description_from_urdf
 

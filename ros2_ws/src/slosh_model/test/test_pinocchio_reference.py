@@ -20,7 +20,7 @@ from slosh_model.dynamics import (
     mass_matrix,
     viscous_torque,
 )
-from slosh_model.outpouring import rest_volume, system_at_volume
+from slosh_model.liquid import rest_volume, system_at_volume
 from slosh_model.parameters import load_config
 
 TOLERANCE = 1e-9  # the brief's bound; measured agreement is ~1e-12

@@ -12,7 +12,8 @@ import math
 import numpy as np
 import pytest
 
-from slosh_model import dynamics, outpouring
+from slosh_model import dynamics
+from slosh_model.liquid import critical_angle_at_volume, rest_volume, system_at_volume
 from slosh_model.parameters import critical_angle, load_config
 
 
@@ -27,7 +28,7 @@ def test_parameters_follow_the_volume(config, fraction):
     s = config.system
     volume = fraction * 2.744e-3
     level = fraction * 0.14
-    at = outpouring.system_at_volume(s, volume)
+    at = system_at_volume(s, volume)
     assert at.h_s == pytest.approx(level, rel=1e-12)
     assert at.m_p == pytest.approx(1000.0 * volume, rel=1e-12)
     assert at.l_t == pytest.approx(0.033 + 0.14 - level, rel=1e-12)
@@ -44,11 +45,11 @@ def test_the_critical_angle_follows_the_volume(config):
     """eta_c(V) = eq. (7) at h_s(V) + (0.404 - eq. (7) at 0.14): the design value at V0."""
     s, design = config.system, config.design.critical_angle
     assert design == 0.404
-    assert outpouring.critical_angle_at_volume(s, design, 2.744e-3) == pytest.approx(
+    assert critical_angle_at_volume(s, design, 2.744e-3) == pytest.approx(
         0.404, abs=1e-15)
     offset = 0.404 - math.atan(2.0 * (0.17 - 0.14) / 0.14)
     expected = math.atan(2.0 * (0.17 - 0.112) / 0.14) + offset
-    assert outpouring.critical_angle_at_volume(s, design, 0.8 * 2.744e-3) == pytest.approx(
+    assert critical_angle_at_volume(s, design, 0.8 * 2.744e-3) == pytest.approx(
         expected, rel=1e-12)
     assert expected == pytest.approx(critical_angle(0.17, 0.112, 0.14) + offset, rel=1e-14)
 
@@ -57,9 +58,9 @@ def test_the_critical_angle_follows_the_volume(config):
 def test_dry_part_plus_pendulum_is_the_chain_at_the_volume(config, fraction):
     """The kernel's P, g w, J, c l_p^2 at V equal chain_coefficients(system_at_volume(V))."""
     s = config.system
-    volume = fraction * outpouring.rest_volume(s)
+    volume = fraction * rest_volume(s)
     split = dynamics.volume_coefficients(s).at_volume(volume)
-    whole = dynamics.chain_coefficients(outpouring.system_at_volume(s, volume))
+    whole = dynamics.chain_coefficients(system_at_volume(s, volume))
     np.testing.assert_allclose(split.inertia_products, whole.inertia_products, rtol=1e-14,
                                atol=1e-14)
     np.testing.assert_allclose(split.gravity_torques, whole.gravity_torques, rtol=1e-14,

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from slosh_model import dynamics, integrator, outpouring
+from slosh_model.liquid import rest_volume, system_at_volume
 from slosh_model.parameters import initial_state, load_config
 
 DT = 1e-3
@@ -27,7 +28,7 @@ def reference_field(t: float, x: np.ndarray, u: np.ndarray, system) -> np.ndarra
     q, q_dot, volume = x[:4], x[4:8], x[8]
     rate = outpouring.outflow_rate(volume, q[3] - q[2], system)
     return np.concatenate([q_dot, dynamics.forward_dynamics(
-        q, q_dot, u, outpouring.system_at_volume(system, volume)), [-rate, rate]])
+        q, q_dot, u, system_at_volume(system, volume)), [-rate, rate]])
 
 
 def braked_reference_field(t: float, x: np.ndarray, u: np.ndarray, system) -> np.ndarray:
@@ -35,7 +36,7 @@ def braked_reference_field(t: float, x: np.ndarray, u: np.ndarray, system) -> np
     volume = x[8]
     rate = outpouring.outflow_rate(volume, x[3] - x[2], system)
     return np.concatenate([dynamics.braked_vector_field(
-        t, x[:8], u, outpouring.system_at_volume(system, volume)), [-rate, rate]])
+        t, x[:8], u, system_at_volume(system, volume)), [-rate, rate]])
 
 
 def pouring_states(rng: np.random.Generator, count: int, volume: float,
@@ -58,7 +59,7 @@ def test_without_outflow_the_volume_path_is_todays_plant_step(system, rng):
     x[:, :3] = rng.uniform(-0.3, 0.3, (count, 3))
     x[:, 3] = x[:, 2] + rng.uniform(-0.3, 0.3, count)  # |eta| < 0.3 < eq. (7)'s 0.405
     x[:, 4:8] = rng.uniform(-3.0, 3.0, (count, 4))
-    x[:, 8] = outpouring.rest_volume(system)
+    x[:, 8] = rest_volume(system)
     u = rng.uniform(-50.0, 50.0, (count, 3))
     for substeps in (1, 3):
         stepped = dynamics.volume_plant_step(x, u, DT, system, substeps=substeps)
@@ -70,7 +71,7 @@ def test_without_outflow_the_volume_path_is_todays_plant_step(system, rng):
 @pytest.mark.parametrize('fraction', [1.0, 0.8, 0.45])
 def test_compiled_rk4_matches_numpy_rk4_while_pouring(system, rng, fraction):
     """Pouring states at V0, 0.8 V0 and 0.45 V0 (bottom exposed at steep tilts): 5 steps."""
-    volume = fraction * outpouring.rest_volume(system)
+    volume = fraction * rest_volume(system)
     x = pouring_states(rng, 12, volume, system)
     u = rng.uniform(-50.0, 50.0, (12, 3))
     poured = 0
@@ -87,7 +88,7 @@ def test_compiled_rk4_matches_numpy_rk4_while_pouring(system, rng, fraction):
 
 def test_braked_compiled_rk4_matches_numpy_rk4(system, rng):
     """Braked at a pouring tilt: only the liquid moves, and it still pours."""
-    x = pouring_states(rng, 8, 0.9 * outpouring.rest_volume(system), system)
+    x = pouring_states(rng, 8, 0.9 * rest_volume(system), system)
     x[:, 4:7] = 0.0
     for row in x:
         compiled, reference = row.copy(), np.append(row, 0.0)
@@ -129,7 +130,7 @@ def test_a_long_pour_conserves_the_volume(system):
     Poured is the second method's integral of Q (its state P), left the compiled plant's V;
     more than a tenth of V0 leaves, and the flow has stopped at the end.
     """
-    v0 = outpouring.rest_volume(system)
+    v0 = rest_volume(system)
     q0, q_dot0 = initial_state('rest')
     q0 = q0.copy()
     q0[2] = -0.35
@@ -158,7 +159,7 @@ def test_a_long_pour_conserves_the_volume(system):
 def test_a_batch_of_plants_steps_each_as_alone(system, rng):
     """A tuple of systems (e.g. a Monte Carlo with C_d +-10 %): row k is plant k's step."""
     plants = (system, system.replace(discharge_coefficient=0.66, m_t=2.0))
-    x = pouring_states(rng, 2, outpouring.rest_volume(system), system)
+    x = pouring_states(rng, 2, rest_volume(system), system)
     u = rng.uniform(-20.0, 20.0, (2, 3))
     batch = dynamics.volume_plant_step(x, u, DT, plants, substeps=2)
     for row, plant in enumerate(plants):

@@ -26,7 +26,7 @@ what a robot driver would be, minus the transport:
   (``dynamics.volume_plant_step``, braked or not). The poured volume is what left since the
   last reset, ``V_reset - V``.
 - **Spill bookkeeping.** After every step, ``|eta| > eta_c(V)`` (constraint (8), eta_c
-  following the volume: ``outpouring.critical_angle_at_volume``) is checked on the new state;
+  following the volume: ``liquid.critical_angle_at_volume``) is checked on the new state;
   an entry into spilling counts one episode, and every step that ends spilling adds ``dt`` to
   the spill duration.
 - **Time.** Plant time is ``steps * dt`` (no accumulated rounding) and never goes back: a reset
@@ -49,6 +49,7 @@ import numpy as np
 
 from slosh_model import constraints, dynamics, joint_space, outpouring
 from slosh_model.kernels import volume_plant_period_kernel
+from slosh_model.liquid import check_volume, critical_angle_at_volume, rest_volume
 from slosh_model.parameters import ModelConfig, PouringSystem
 
 
@@ -148,7 +149,7 @@ def validate_volume(values: Sequence[float] | np.ndarray, system: PouringSystem,
                     step: float) -> float | None:
     """Check a reset's volume: empty (None is returned: use the default) or one volume V.
 
-    Besides ``0 < V < R W h_t`` (:func:`slosh_model.outpouring.check_volume`), V must be at
+    Besides ``0 < V < R W h_t`` (:func:`slosh_model.liquid.check_volume`), V must be at
     least ``c h / rho`` for the RK4 step h: the liquid's damping rate ``c / m_p(V)`` grows
     without bound as the tank empties, and beyond ``1/h`` (RK4 is stable to 2.78/h) the
     explicit step would blow up.
@@ -164,7 +165,7 @@ def validate_volume(values: Sequence[float] | np.ndarray, system: PouringSystem,
     if array.size != 1:
         raise ValueError(f'volume must be empty or have 1 element [V], got {array.size}')
     volume = float(array[0])
-    outpouring.check_volume(volume, system)
+    check_volume(volume, system)
     least = system.c * step / system.liquid_density
     if volume < least:
         raise ValueError(f'volume must be at least c h / rho = {least:.3g} m^3 to be '
@@ -242,7 +243,7 @@ class PlantSimulator:
         self._system = config.system
         self._coefficients = dynamics.volume_coefficients(config.system)
         self._design_critical_angle = float(config.design.critical_angle)
-        self._rest_volume = outpouring.rest_volume(config.system)
+        self._rest_volume = rest_volume(config.system)
         self._critical_angle_volume = math.nan  # eta_c(V) is recomputed when V changes
         self._chain_volume = math.nan  # and so are the braked plant's coefficients
 
@@ -293,7 +294,7 @@ class PlantSimulator:
         """eta_c(V) at the current volume, rad."""
         volume = self._x[8]
         if volume != self._critical_angle_volume:
-            self._critical_angle = outpouring.critical_angle_at_volume(
+            self._critical_angle = critical_angle_at_volume(
                 self._system, self._design_critical_angle, volume)
             self._critical_angle_volume = volume
         return self._critical_angle
@@ -403,7 +404,7 @@ class PlantSimulator:
             initial values given at construction.
         config : ModelConfig, optional — from now on, this tank and liquid (e.g. another
             ``liquid_level``: m_p, l_p and eta_c of
-            :func:`slosh_model.description.at_liquid_level`).
+            :func:`slosh_model.liquid.at_liquid_level`).
         volume : None, empty, or [V] — the liquid volume, m^3, in (0, R W h_t) and not below
             :func:`validate_volume`'s least; None or empty restores the description's
             ``R W h_s`` (of ``config`` when given).

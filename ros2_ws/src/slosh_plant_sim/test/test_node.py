@@ -23,7 +23,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from slosh_common.spin import spin_for, spin_until
-from slosh_model import dynamics, joint_space, outpouring
+from slosh_model import dynamics, joint_space
+from slosh_model.liquid import critical_angle_at_volume, rest_volume
 from slosh_model.parameters import initial_state, load_config
 from slosh_msgs.msg import LiquidState
 from slosh_msgs.srv import ResetPlant
@@ -34,7 +35,7 @@ pytestmark = pytest.mark.ros
 
 CONFIG = load_config()
 SYSTEM = CONFIG.system
-V0 = outpouring.rest_volume(SYSTEM)
+V0 = rest_volume(SYSTEM)
 JOINTS = ['arm_joint_1', 'arm_joint_2', 'tank_joint']
 LOCKSTEP = ['-p', 'clock_mode:=lockstep']
 
@@ -503,8 +504,8 @@ def test_a_tilt_past_the_onset_pours_and_liquid_state_reports_it(lockstep_plant,
     trapezoid = np.sum(0.5 * (rate[1:] + rate[:-1]) * np.diff(times))
     assert poured[-1] - poured[0] == pytest.approx(trapezoid, rel=0.02)
     last = liquid[-1]
-    eta_c = outpouring.critical_angle_at_volume(SYSTEM, CONFIG.design.critical_angle,
-                                                last.volume)
+    eta_c = critical_angle_at_volume(SYSTEM, CONFIG.design.critical_angle,
+                                     last.volume)
     assert eta_c > CONFIG.design.critical_angle
     assert last.eta_margin == pytest.approx(eta_c - abs(last.eta), abs=1e-12)
     assert last.tank_margin < 0.0 and last.spilling == (last.eta_margin < 0.0)

@@ -8,7 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from slosh_model import constraints, dynamics, integrator, joint_space, outpouring
+from slosh_model import constraints, dynamics, integrator, joint_space
+from slosh_model.liquid import critical_angle_at_volume, rest_volume
 from slosh_model.parameters import JointMap, initial_state, load_config
 from slosh_plant_sim.plant import PlantSimulator, validate_command, validate_state_vector
 
@@ -163,8 +164,8 @@ def test_spill_episodes_and_duration():
     q = plant.state[:4]
     assert liquid.eta == pytest.approx(constraints.surface_tank_angle(q))
     # The waves poured over the rims: eta_c follows the lower volume (docs/OUTPOURING.md).
-    assert liquid.volume < outpouring.rest_volume(CONFIG.system)
-    eta_c = outpouring.critical_angle_at_volume(CONFIG.system, ETA_C, liquid.volume)
+    assert liquid.volume < rest_volume(CONFIG.system)
+    eta_c = critical_angle_at_volume(CONFIG.system, ETA_C, liquid.volume)
     assert eta_c > ETA_C
     assert liquid.tank_margin == pytest.approx(eta_c - abs(q[2]), rel=1e-12)
     assert liquid.eta_margin == pytest.approx(eta_c - abs(liquid.eta), rel=1e-12)

@@ -8,13 +8,14 @@ import numpy as np
 import pytest
 
 from slosh_model import dynamics, outpouring
+from slosh_model.liquid import critical_angle_at_volume, rest_volume
 from slosh_model.parameters import initial_state, load_config
 from slosh_plant_sim.plant import PlantSimulator
 
 DT = 1e-3
 CONFIG = load_config()
 SYSTEM = CONFIG.system
-V0 = outpouring.rest_volume(SYSTEM)
+V0 = rest_volume(SYSTEM)
 
 
 def tilted_plant(q_t: float, **kwargs) -> PlantSimulator:
@@ -62,8 +63,8 @@ def test_a_braked_tank_past_the_onset_pours_and_reports_it():
         eta = sample.eta
         assert sample.head == outpouring.head(sample.volume, eta, SYSTEM)
         assert sample.outflow_rate == outpouring.outflow_rate(sample.volume, eta, SYSTEM)
-    eta_c = outpouring.critical_angle_at_volume(SYSTEM, CONFIG.design.critical_angle,
-                                                volume[-1])
+    eta_c = critical_angle_at_volume(SYSTEM, CONFIG.design.critical_angle,
+                                     volume[-1])
     assert plant.critical_angle == eta_c > CONFIG.design.critical_angle
     assert samples[-1].eta_margin == pytest.approx(eta_c - abs(samples[-1].eta), abs=1e-15)
 

@@ -41,7 +41,8 @@ from slosh_common.model_parameters import (
 from slosh_common.parameter_spec import ParameterSpec
 from slosh_common.ros_parameters import declare_parameters
 from slosh_common.spin import run_nodes, spin_until_shutdown
-from slosh_model.description import DescriptionError, at_liquid_level, at_volume
+from slosh_model.description import DescriptionError
+from slosh_model.liquid import at_liquid_level, at_volume
 from slosh_model.parameters import ModelConfig
 from slosh_msgs.msg import TuneProgress
 from slosh_msgs.srv import TunePID
