@@ -13,15 +13,33 @@ and the reason.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import shlex
 import sys
+from collections.abc import Mapping
+from dataclasses import asdict
 from pathlib import Path
+from typing import Any
 
 import yaml
 
-from slosh_model.description import DescriptionError, load_description, show
-from slosh_model.parameters import parameter_file_path, shipped_systems, system_file_path
+from slosh_model.description import (
+    DERIVATIONS,
+    Description,
+    DescriptionError,
+    derived_max_imag,
+    load_description,
+    motion_rule_limits,
+)
+from slosh_model.liquid import liquid_mass
+from slosh_model.parameters import (
+    critical_angle,
+    parameter_file_path,
+    pendulum_length,
+    shipped_systems,
+    system_file_path,
+)
 from slosh_model.urdf_description import (
     ELBOWS,
     URDF_KEYS,
@@ -94,6 +112,66 @@ def main(argv: list[str] | None = None) -> int:
     except DescriptionError as error:
         print(f'slosh-model: error: {error}', file=sys.stderr)
         return 2
+
+
+def show(description: Description) -> str:
+    """Render the description resolved, as YAML a loader reads back, derived values annotated.
+
+    Each derived value carries ``# derived: <equation>``; a given l_p or eta_c carries what
+    its equation would give, so a reader sees both.
+    """
+    config = description.config
+    system = config.system
+    notes = {key: f'derived: {DERIVATIONS[key]}' for key in description.derived}
+    checks = {
+        'table1.l_p': ('eq. (2)', pendulum_length(system.h_s, system.R, system.g)),
+        'table1.m_p': ('rho R W h_s', liquid_mass(system.liquid_density, system.R,
+                                                  system.tank_depth, system.h_s)),
+        'design.critical_angle': ('eq. (7)', critical_angle(system.h_t, system.h_s, system.R)),
+        'design.max_imag': ('sqrt(g / l_p) x the margin', derived_max_imag(system)),
+    }
+    design = config.design
+    if 'design.torque_limits' not in description.derived:
+        try:
+            checks['design.torque_limits'] = ('the motion rule', list(motion_rule_limits(
+                system, asdict(design), config.grasp_path, config.initial_values,
+                config.joint_map, None if 'design.motor_limits' in description.derived
+                else design.motor_limits)))
+        except DescriptionError as error:
+            notes['design.torque_limits'] = f'given (the motion rule refuses: {error})'
+    for key, (name, value) in checks.items():
+        shown = ('[' + ', '.join(f'{v:.6g}' for v in value) + ']' if isinstance(value, list)
+                 else f'{value:.6g}')
+        notes.setdefault(key, f'given ({name} gives {shown})')
+    lines = [f'# pouring-system description resolved from {description.source}',
+             f'# model_id: {description.model_id}']
+    document = description.as_dict()
+    joint_map = document.pop('joint_map')
+    _emit(document, '', 0, notes, lines)
+    lines.append('joint_map:  # model angle = sign * robot angle + offset; '
+                 'robot torque = sign * tau')
+    lines += [f"  - {{name: {json.dumps(joint['name'])}, sign: {_format(joint['sign'])}, "
+              f"offset: {_format(joint['offset'])}}}" for joint in joint_map]
+    return '\n'.join(lines) + '\n'
+
+
+def _emit(node: Mapping[str, Any], prefix: str, depth: int, notes: Mapping[str, str],
+          lines: list[str]) -> None:
+    for name, value in node.items():
+        key = f'{prefix}{name}'
+        indent = '  ' * depth
+        if isinstance(value, Mapping):
+            lines.append(f'{indent}{name}:')
+            _emit(value, f'{key}.', depth + 1, notes, lines)
+            continue
+        note = f'  # {notes[key]}' if key in notes else ''
+        lines.append(f'{indent}{name}: {_format(value)}{note}')
+
+
+def _format(value: Any) -> str:
+    if isinstance(value, list):
+        return '[' + ', '.join(_format(item) for item in value) + ']'
+    return repr(float(value))
 
 
 def parse_locks(entries: list[str]) -> dict[str, float]:

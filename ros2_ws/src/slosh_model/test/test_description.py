@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import yaml
 
+from slosh_model.cli import show
 from slosh_model.description import (
     DERIVATIONS,
     MAX_IMAG_MARGIN,
@@ -18,7 +19,6 @@ from slosh_model.description import (
     load_description,
     model_id,
     resolve_description,
-    show,
 )
 from slosh_model.dynamics import chain_coefficients
 from slosh_model.joint_space import motor_torques
