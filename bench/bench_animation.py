@@ -33,7 +33,7 @@ import numpy as np  # noqa: E402
 from slosh_analysis.animation import FRAME_RATE, write_animation  # noqa: E402
 from slosh_analysis.scene import SCENE_RATE, encoded_track  # noqa: E402
 from slosh_analysis.track import resample  # noqa: E402
-from slosh_model.parameters import load_config  # noqa: E402
+from slosh_model.description import load_config  # noqa: E402
 
 
 def pour_like(duration: float, critical_angle: float) -> dict:

@@ -27,9 +27,9 @@ import numpy as np
 
 from slosh_controller.closed_loop import forward_tilt, simulate_tilt
 from slosh_controller.law import LawSettings, PidGains, TiltLaw
+from slosh_model.description import load_config
 from slosh_model.dynamics import plant_vector_field
 from slosh_model.integrator import reference_step
-from slosh_model.parameters import load_config
 from slosh_model.trajectories import TabulatedTrajectory
 
 DT = 1e-3

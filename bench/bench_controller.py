@@ -70,7 +70,7 @@ def _compute(cycles: int, results: dict) -> None:
     from slosh_controller.node import ControllerNode
     from slosh_controller.parameters import ControllerSettings
     from slosh_controller.tilt_action import fast_hold_reference, resolve_request
-    from slosh_model.parameters import load_config
+    from slosh_model.description import load_config
 
     config = load_config()
     scenario = forward_tilt(config)

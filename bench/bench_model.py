@@ -31,9 +31,9 @@ import time
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from slosh_model.description import initial_state, table_one
 from slosh_model.dynamics import chain_coefficients, gravity_vector, plant_step, plant_vector_field
 from slosh_model.integrator import rk4_step
-from slosh_model.parameters import initial_state, table_one
 
 DT = 1e-3
 RUN_SECONDS = 30.0

@@ -32,8 +32,8 @@ from slosh_controller.law import ControlCycle
 from slosh_controller.parameters import ControllerSettings
 from slosh_controller.pour_action import prepare_pour, resolve_pour_request, warm_up_design
 from slosh_controller.tilt_action import fast_hold_reference
+from slosh_model.description import load_config
 from slosh_model.liquid import rest_volume
-from slosh_model.parameters import load_config
 from slosh_model.pour_design import PourProfile, flow_profile
 
 GAINS = {'gains.p': 8.0, 'gains.d': 2.4191, 'gains.i': 10.0}

@@ -141,7 +141,7 @@ def _subscriber(args: argparse.Namespace) -> int:
 
     from slosh_common.gc_policy import GcPolicy
     from slosh_model import dynamics, joint_space
-    from slosh_model.parameters import load_config
+    from slosh_model.description import load_config
 
     system = load_config().system
     capacity = int(args.duration * args.rate * 1.5) + 10000
@@ -340,8 +340,8 @@ def _median_cost_us(call: Callable[[], object], steps: int, rounds: int = 7) -> 
 def _print_step_cost(steps: int) -> None:
     """Print the plant step's cost (no ROS) as ratios to the 8-state compiled RK4 step."""
     from slosh_model import dynamics, joint_space
+    from slosh_model.description import initial_state, load_config
     from slosh_model.liquid import rest_volume
-    from slosh_model.parameters import initial_state, load_config
     from slosh_plant_sim.plant import PlantSimulator
 
     config = load_config()

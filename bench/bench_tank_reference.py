@@ -35,7 +35,8 @@ from slosh_analysis.monte_carlo import draw_unit_samples, initial_states, sample
 from slosh_controller.closed_loop import backward_tilt, forward_tilt, simulate_tilt
 from slosh_controller.closed_loop.scenarios import TiltScenario
 from slosh_controller.law import PhaseReference, PidGains
-from slosh_model.parameters import ModelConfig, load_config
+from slosh_model.description import load_config
+from slosh_model.parameters import ModelConfig
 from slosh_model.tank_reference import (
     ShapedTankReference,
     ShapingParameters,

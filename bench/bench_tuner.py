@@ -30,7 +30,7 @@ from scipy.integrate import solve_ivp
 
 from slosh_controller.law import LawSettings, PidGains, law_on_the_arm_path
 from slosh_model.constraints import SETTLING_BAND_FRACTION
-from slosh_model.parameters import load_config
+from slosh_model.description import load_config
 from slosh_tuner.design import TuneRequest, tune
 from slosh_tuner.evaluation import (
     evaluate_linear,

@@ -27,7 +27,7 @@ from slosh_analysis.monte_carlo import (
     sweep_parameter,
 )
 from slosh_controller.law import PidGains
-from slosh_model.parameters import load_config
+from slosh_model.description import load_config
 
 
 def _parse(argv: list[str] | None) -> argparse.Namespace:

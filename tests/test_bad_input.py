@@ -40,7 +40,7 @@ from slosh_common.spin import spin_until
 from slosh_controller.parameters import PARAMETERS as CONTROLLER_PARAMETERS
 from slosh_controller.parameters import unstable_reason
 from slosh_model import joint_space
-from slosh_model.parameters import initial_state, load_config
+from slosh_model.description import initial_state, load_config
 from slosh_msgs.msg import ControllerStatus
 from slosh_msgs.srv import ResetPlant, TunePID
 from slosh_testing.processes import thread_scheduling

@@ -35,7 +35,7 @@ from std_msgs.msg import Float64MultiArray
 
 from slosh_common.spin import spin_for, spin_until
 from slosh_model import dynamics, joint_space
-from slosh_model.parameters import initial_state, load_config
+from slosh_model.description import initial_state, load_config
 from slosh_msgs.action import Tilt
 from slosh_msgs.msg import ControllerStatus, LiquidState, TuneProgress
 from slosh_msgs.srv import ResetPlant, TunePID

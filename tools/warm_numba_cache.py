@@ -10,8 +10,8 @@ from slosh_controller.closed_loop import backward_tilt, forward_tilt, simulate_t
 from slosh_controller.law import LawSettings, PidGains, TiltLaw, hold_reference
 from slosh_controller.pour_action import warm_up_design
 from slosh_model import dynamics
+from slosh_model.description import initial_state, load_config
 from slosh_model.liquid import rest_volume
-from slosh_model.parameters import initial_state, load_config
 
 
 def main() -> None:

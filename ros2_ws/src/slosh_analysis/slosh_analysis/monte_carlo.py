@@ -42,9 +42,10 @@ import numpy as np
 from slosh_controller.closed_loop import backward_tilt, forward_tilt, simulate_tilt
 from slosh_controller.closed_loop.scenarios import DEFAULT_HORIZON, TiltScenario
 from slosh_controller.law import PidGains
+from slosh_model.description import load_config
 from slosh_model.detuning import detuned_plant
 from slosh_model.liquid import critical_angle_at_volume, rest_volume
-from slosh_model.parameters import ModelConfig, PouringSystem, load_config
+from slosh_model.parameters import ModelConfig, PouringSystem
 
 ScenarioName = Literal['forward', 'backward']
 SCENARIOS: tuple[str, ...] = ('forward', 'backward')

@@ -22,7 +22,7 @@ from slosh_analysis.monte_carlo import (
 )
 from slosh_controller.closed_loop import forward_tilt, simulate_tilt
 from slosh_controller.law import PidGains
-from slosh_model.parameters import load_config
+from slosh_model.description import load_config
 
 PAPER_GAINS = PidGains.from_paper(1.8566, 2.4191, 0.5634)
 ETA_C = 0.404

@@ -125,7 +125,7 @@ def test_the_pour_settling_time_is_the_offline_closed_loops() -> None:
     """Same run, same figure: eta(inf) = eta_c forward, measured from the goal's start."""
     from slosh_controller.closed_loop import forward_tilt, simulate_tilt
     from slosh_controller.law import PidGains
-    from slosh_model.parameters import load_config
+    from slosh_model.description import load_config
     design = load_config().design
     f1, f2, f3 = design.paper_gains
     result = simulate_tilt(PidGains(p=f1, i=f3, d=f2), forward_tilt())

@@ -22,7 +22,7 @@ from slosh_analysis.scene import (
     scene_update,
 )
 from slosh_analysis.track import Sample, grid, resample
-from slosh_model.parameters import load_config
+from slosh_model.description import load_config
 from slosh_testing.foxglove_client import SUBPROTOCOLS, receive
 
 CONFIG = load_config()

@@ -78,7 +78,7 @@ def paper_gain_figures(model_file: str = '') -> dict[str, Any]:
         phases, plus ``constraints_held``, ``tracking_rms``, ``saturated_steps``,
         ``horizon``), ``spilled`` and ``constraints_held``.
     """
-    from slosh_model.parameters import load_config
+    from slosh_model.description import load_config
 
     config = load_config(model_file or None)
     return _tilts(config, config.design.paper_gains)
@@ -86,7 +86,7 @@ def paper_gain_figures(model_file: str = '') -> dict[str, Any]:
 
 def tuned_figures(reference: str, seed: int, model_file: str = '') -> dict[str, Any]:
     """Tune offline for ``reference`` (TunePID's defaults, ``seed``) and run the result."""
-    from slosh_model.parameters import load_config
+    from slosh_model.description import load_config
     from slosh_tuner.design import TuneRequest, tune
 
     config = load_config(model_file or None)

@@ -44,7 +44,7 @@ def test_lockstep_gives_the_controller_the_stall_timeout_realtime_fifo() -> None
 
 def test_the_commanded_volume_of_phase_two() -> None:
     from slosh_bringup.pour import commanded_volume
-    from slosh_model.parameters import load_config
+    from slosh_model.description import load_config
     system = load_config().system
     contents = system.R * system.tank_depth * system.h_s
 

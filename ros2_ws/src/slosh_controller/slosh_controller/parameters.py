@@ -24,7 +24,8 @@ import numpy as np
 
 from slosh_common.parameter_spec import ParameterSpec, check_all
 from slosh_controller.law import ANTIWINDUP_STRATEGIES, LawSettings, PidGains
-from slosh_model.parameters import DEFAULT_JOINT_NAMES, ModelConfig, load_config
+from slosh_model.description import load_config
+from slosh_model.parameters import DEFAULT_JOINT_NAMES, ModelConfig
 from slosh_model.pour_design import DEFAULT_FLOW_RATE
 from slosh_model.tank_reference import (
     BACKWARD_SHAPING,

@@ -22,8 +22,9 @@ from slosh_controller.state_input import StateInput
 from slosh_controller.supervisor import Job, TiltSupervisor
 from slosh_controller.tilt_action import FORWARD, resolve_request
 from slosh_model import joint_space
+from slosh_model.description import initial_state, load_config
 from slosh_model.dynamics import chain_coefficients, plant_step
-from slosh_model.parameters import JointMap, PouringSystem, initial_state, load_config
+from slosh_model.parameters import JointMap, PouringSystem
 
 CONFIG = load_config()
 DT = 1e-3

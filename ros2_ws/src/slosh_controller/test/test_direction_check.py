@@ -23,9 +23,10 @@ from slosh_controller.direction_check import (
 )
 from slosh_controller.supervisor import ABORTED, SUCCEEDED
 from slosh_controller.tilt_action import BACKWARD, FORWARD
+from slosh_model.description import load_config
 from slosh_model.detuning import detuned_plant
 from slosh_model.liquid import rest_volume
-from slosh_model.parameters import JointMap, load_config
+from slosh_model.parameters import JointMap
 
 CONFIG = load_config()
 DT = 1e-3

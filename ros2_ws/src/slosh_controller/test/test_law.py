@@ -36,6 +36,7 @@ from slosh_controller.law import (
     hold_reference,
     tank_inertia,
 )
+from slosh_model.description import initial_state, load_config
 from slosh_model.dynamics import (
     coriolis_matrix,
     forward_dynamics,
@@ -45,7 +46,6 @@ from slosh_model.dynamics import (
 )
 from slosh_model.joint_space import generalized_forces, motor_torques
 from slosh_model.kinematics import inverse_kinematics
-from slosh_model.parameters import initial_state, load_config
 from slosh_model.trajectories import HoldPosition
 
 PAPER_GAINS = PidGains.from_paper(1.8566, 2.4191, 0.5634)  # Section III: f1, f2, f3

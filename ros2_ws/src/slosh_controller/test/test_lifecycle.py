@@ -30,7 +30,8 @@ from slosh_common.serialized import JointStateEncoder
 from slosh_common.spin import goal_result, send_goal, spin_until
 from slosh_controller.node import INACTIVE_REFUSAL
 from slosh_model import joint_space
-from slosh_model.parameters import PouringSystem, load_config
+from slosh_model.description import load_config
+from slosh_model.parameters import PouringSystem
 from slosh_msgs.action import Tilt
 from slosh_msgs.srv import ResetPlant
 from slosh_testing.lifecycle import LifecycleClient, LifecycleError, activate_node

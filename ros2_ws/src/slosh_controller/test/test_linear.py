@@ -17,6 +17,7 @@ from scipy.linalg import expm
 from slosh_controller.closed_loop import linearize
 from slosh_controller.closed_loop.linear import DEFAULT_ARM_CONFIGURATION
 from slosh_controller.law import LawSettings, PhaseReference, PidGains, TankReference, TiltLaw
+from slosh_model.description import load_config
 from slosh_model.dynamics import (
     coriolis_matrix,
     forward_dynamics,
@@ -24,7 +25,6 @@ from slosh_model.dynamics import (
     liquid_acceleration,
     mass_matrix,
 )
-from slosh_model.parameters import load_config
 from slosh_model.trajectories import HoldPosition
 
 PAPER_GAINS = PidGains.from_paper(1.8566, 2.4191, 0.5634)

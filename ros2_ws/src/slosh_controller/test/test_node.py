@@ -28,7 +28,7 @@ from slosh_common.spin import goal_result, send_goal, spin_for, spin_until
 from slosh_controller.closed_loop import forward_tilt, simulate_tilt
 from slosh_controller.law import PidGains
 from slosh_model import joint_space
-from slosh_model.parameters import initial_state, load_config
+from slosh_model.description import initial_state, load_config
 from slosh_msgs.action import Tilt
 from slosh_msgs.msg import ControllerStatus, LiquidState
 from slosh_plant_sim.plant import PlantSimulator

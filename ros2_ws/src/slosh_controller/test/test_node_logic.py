@@ -21,7 +21,7 @@ from slosh_controller.tilt_action import (
     fast_hold_reference,
     resolve_request,
 )
-from slosh_model.parameters import load_config
+from slosh_model.description import load_config
 
 CONFIG = load_config()
 CURRENT = ControllerSettings.from_values({})

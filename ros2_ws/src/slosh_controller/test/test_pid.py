@@ -23,7 +23,7 @@ from slosh_controller.law import (
     tank_inertia,
 )
 from slosh_controller.pid import Pid
-from slosh_model.parameters import load_config
+from slosh_model.description import load_config
 from slosh_model.trajectories import HoldPosition
 
 

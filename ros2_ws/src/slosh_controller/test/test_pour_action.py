@@ -20,9 +20,9 @@ from slosh_controller.pour_action import (
 )
 from slosh_controller.supervisor import ABORTED, Job, TiltSupervisor
 from slosh_controller.volume_estimator import LoadCellNoise, VolumeEstimator
+from slosh_model.description import load_config
 from slosh_model.liquid import at_volume, critical_angle_at_volume, rest_volume
 from slosh_model.outpouring import outflow_rate
-from slosh_model.parameters import load_config
 
 CONFIG = load_config()
 SYSTEM = CONFIG.system

@@ -23,8 +23,8 @@ from sensor_msgs.msg import JointState
 from slosh_common.spin import goal_result, send_goal, spin_for, spin_until
 from slosh_controller.pour_action import POUR
 from slosh_model import joint_space
+from slosh_model.description import load_config
 from slosh_model.liquid import rest_volume
-from slosh_model.parameters import load_config
 from slosh_msgs.action import Pour, Tilt
 from slosh_msgs.msg import ControllerStatus, LiquidState
 from slosh_testing.by_stamp import SerializedByStamp

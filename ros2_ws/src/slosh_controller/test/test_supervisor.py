@@ -16,7 +16,7 @@ from slosh_controller.closed_loop.scenarios import TiltScenario
 from slosh_controller.law import PhaseReference
 from slosh_controller.supervisor import ABORTED, CANCELED, SUCCEEDED
 from slosh_controller.tilt_action import BACKWARD
-from slosh_model.parameters import load_config
+from slosh_model.description import load_config
 from slosh_model.tank_reference import FORWARD_SHAPING
 
 CONFIG = load_config()

@@ -16,8 +16,8 @@ import pytest
 
 from slosh_controller.closed_loop import forward_tilt, simulate_tilt
 from slosh_controller.law import PidGains
+from slosh_model.description import load_config
 from slosh_model.kinematics import grasp_point
-from slosh_model.parameters import load_config
 from slosh_model.trajectories import GraspLine
 
 CONFIG = load_config()

@@ -21,6 +21,7 @@ import json
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +31,7 @@ import yaml
 from slosh_model.joint_space import motor_torques
 from slosh_model.liquid import liquid_mass
 from slosh_model.parameters import (
+    INITIAL_STATE_PRESETS,
     DescriptionError,
     DesignConstants,
     GraspPath,
@@ -38,6 +40,7 @@ from slosh_model.parameters import (
     ModelConfig,
     PouringSystem,
     critical_angle,
+    parameter_file_path,
     pendulum_length,
     system_file_path,
 )
@@ -180,6 +183,36 @@ def load_description(path: str | Path) -> Description:
     except yaml.YAMLError as error:
         raise DescriptionError(str(file), f'not valid YAML ({error})') from None
     return resolve_description(raw, source=str(file))
+
+
+def load_config(path: str | Path | None = None) -> ModelConfig:
+    """Load and validate a pouring-system description (default: the packaged Table I).
+
+    ``path`` is a YAML file or the name of a shipped system (:func:`system_file_path`).
+
+    Raises
+    ------
+    DescriptionError
+        (a ValueError) naming the offending key and the reason.
+    """
+    if path is None or str(path) == '':
+        return _packaged_config()
+    return load_description(path).config
+
+
+@lru_cache(maxsize=1)
+def _packaged_config() -> ModelConfig:
+    return load_description(parameter_file_path()).config
+
+
+def table_one() -> PouringSystem:
+    """Table I as printed in the paper."""
+    return load_config().system
+
+
+def paper_design() -> DesignConstants:
+    """Return the paper's Section III constants."""
+    return load_config().design
 
 
 def resolve_description(raw: Any, source: str = '<mapping>') -> Description:
@@ -526,3 +559,19 @@ def _vector(table: Mapping[str, Any], name: str, section: str, size: int) -> tup
     if not isinstance(value, Sequence) or isinstance(value, str) or len(value) != size:
         raise DescriptionError(key, f'must be a list of {size} numbers, got {value!r}')
     return tuple(_finite(item, f'{key}[{index}]') for index, item in enumerate(value))
+
+
+def initial_state(preset: str = 'section_iv', config: ModelConfig | None = None
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Return (q, dq) of a named preset, each (4,): ``'section_iv'`` or ``'rest'``.
+
+    ``config`` defaults to the packaged YAML.
+    """
+    values = (config or load_config()).initial_values
+    q = np.array(values.section_iv_q)
+    if preset == 'section_iv':
+        return q, np.array(values.section_iv_q_dot)
+    if preset == 'rest':
+        q[2:] = 0.0
+        return q, np.zeros(4)
+    raise ValueError(f'preset must be one of {INITIAL_STATE_PRESETS}, got {preset!r}')

@@ -2,7 +2,8 @@
 
 Everything physical is loaded from a pouring-system description: by default
 ``pouring_system.yaml`` next to this module (Table I), or any file of the same schema
-(:mod:`slosh_model.description` validates it and derives what is left out).
+(:func:`slosh_model.description.load_config` reads it, validates it and derives what is left
+out).
 """
 
 from __future__ import annotations
@@ -10,7 +11,6 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from functools import lru_cache
 from importlib import resources
 from pathlib import Path
 
@@ -294,53 +294,5 @@ class ModelConfig:
     joint_map: JointMap = JointMap()
 
 
-def load_config(path: str | Path | None = None) -> ModelConfig:
-    """Load and validate a pouring-system description (default: the packaged Table I).
-
-    ``path`` is a YAML file or the name of a shipped system (:func:`system_file_path`).
-
-    Raises
-    ------
-    DescriptionError
-        (a ValueError) naming the offending key and the reason.
-    """
-    if path is None or str(path) == '':
-        return _packaged_config()
-    from slosh_model.description import load_description
-    return load_description(path).config
-
-
-@lru_cache(maxsize=1)
-def _packaged_config() -> ModelConfig:
-    from slosh_model.description import load_description
-    return load_description(parameter_file_path()).config
-
-
-def table_one() -> PouringSystem:
-    """Table I as printed in the paper."""
-    return load_config().system
-
-
-def paper_design() -> DesignConstants:
-    """Return the paper's Section III constants."""
-    return load_config().design
-
-
 INITIAL_STATE_PRESETS = ('section_iv', 'rest')
 """Named initial states: Section IV's disturbed start, or at rest on the same pose."""
-
-
-def initial_state(preset: str = 'section_iv', config: ModelConfig | None = None
-                  ) -> tuple[np.ndarray, np.ndarray]:
-    """Return (q, dq) of a named preset, each (4,): ``'section_iv'`` or ``'rest'``.
-
-    ``config`` defaults to the packaged YAML.
-    """
-    values = (config or load_config()).initial_values
-    q = np.array(values.section_iv_q)
-    if preset == 'section_iv':
-        return q, np.array(values.section_iv_q_dot)
-    if preset == 'rest':
-        q[2:] = 0.0
-        return q, np.zeros(4)
-    raise ValueError(f'preset must be one of {INITIAL_STATE_PRESETS}, got {preset!r}')

@@ -95,7 +95,7 @@ def read_arm(urdf: str | Path, joints: Sequence[str],
         are not parallel and horizontal.
     """
     try:
-        import pinocchio as pin
+        import pinocchio as pin  # lazy: heavy and optional, only from-urdf needs it
     except ImportError:
         raise DescriptionError('from-urdf', "needs Pinocchio: pip install pin (it is in "
                                "requirements/requirements.txt)") from None

@@ -25,10 +25,11 @@ from slosh_model.description import (
     DescriptionError,
     check_reach,
     joint_map_entries,
+    load_config,
     resolve_description,
 )
 from slosh_model.kinematics import inverse_kinematics
-from slosh_model.parameters import load_config, parameter_file_path, system_file_path
+from slosh_model.parameters import parameter_file_path, system_file_path
 from slosh_model.urdf import read_arm
 
 URDF_KEYS = ('m1', 'm2', 'l1', 'l2', 'I1', 'I2', 'lc1', 'lc2', 'dc1', 'dc2', 'm_t', 'I_t')

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from slosh_model.parameters import PouringSystem, table_one
+from slosh_model.description import table_one
+from slosh_model.parameters import PouringSystem
 
 RELATIVE_MAP = np.array([[1.0, 0.0, 0.0, 0.0],
                          [0.0, 1.0, 0.0, 0.0],

@@ -13,10 +13,11 @@ from slosh_model.cli import main
 from slosh_model.description import (
     DERIVATIONS,
     DescriptionError,
+    load_config,
     load_description,
     resolve_description,
 )
-from slosh_model.parameters import JointMap, load_config
+from slosh_model.parameters import JointMap
 from slosh_model.urdf_description import description_from_urdf
 
 JOINTS = ('arm_joint_1', 'arm_joint_2', 'tank_joint')

@@ -16,6 +16,7 @@ from slosh_model.description import (
     MAX_IMAG_MARGIN,
     DescriptionError,
     derived_max_imag,
+    load_config,
     load_description,
     model_id,
     resolve_description,
@@ -25,7 +26,6 @@ from slosh_model.joint_space import motor_torques
 from slosh_model.liquid import at_liquid_level
 from slosh_model.parameters import (
     critical_angle,
-    load_config,
     parameter_file_path,
     pendulum_length,
     shipped_systems,

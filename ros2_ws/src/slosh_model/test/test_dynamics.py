@@ -8,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
+from slosh_model.description import table_one
 from slosh_model.dynamics import (
     braked_vector_field,
     coriolis_matrix,
@@ -19,7 +20,6 @@ from slosh_model.dynamics import (
     plant_vector_field,
     viscous_torque,
 )
-from slosh_model.parameters import table_one
 
 EPS = np.finfo(float).eps
 angles = arrays(float, 4, elements=st.floats(-2 * np.pi, 2 * np.pi))

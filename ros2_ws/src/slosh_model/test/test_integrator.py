@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from slosh_model.description import initial_state
 from slosh_model.dynamics import (
     gravity_vector,
     kinetic_energy,
@@ -12,7 +13,6 @@ from slosh_model.dynamics import (
     potential_energy,
 )
 from slosh_model.integrator import reference_step, rk4_step, simulate_reference
-from slosh_model.parameters import initial_state
 
 
 def _section_iv_state() -> np.ndarray:

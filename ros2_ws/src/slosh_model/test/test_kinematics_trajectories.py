@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from slosh_model.description import load_config
 from slosh_model.kinematics import grasp_point, inverse_kinematics, joint_rates
-from slosh_model.parameters import load_config
 from slosh_model.trajectories import (
     GraspLine,
     HoldPosition,
@@ -192,7 +192,7 @@ def test_hold_position(system):
 
 def test_tuning_trajectory_of_the_packaged_description_is_section_iii():
     """The description's arm_start/arm_end rebuild the paper's quadratics to rounding."""
-    from slosh_model.parameters import load_config
+    from slosh_model.description import load_config
     from slosh_model.trajectories import tuning_trajectory
     t = np.linspace(-0.5, 2.5, 61)
     ours, paper = tuning_trajectory(load_config().initial_values)(t), paper_tuning_trajectory(t)

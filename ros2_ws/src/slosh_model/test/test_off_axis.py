@@ -19,6 +19,7 @@ import pinocchio as pin  # pinned (requirements/): an ImportError fails the suit
 import pytest
 
 from slosh_model import dynamics
+from slosh_model.description import load_config
 from slosh_model.dynamics import (
     arm_tank_inverse_dynamics,
     chain_coefficients,
@@ -30,7 +31,7 @@ from slosh_model.dynamics import (
     viscous_torque,
 )
 from slosh_model.liquid import rest_volume
-from slosh_model.parameters import PouringSystem, load_config, system_file_path
+from slosh_model.parameters import PouringSystem, system_file_path
 from slosh_model.urdf_description import description_from_urdf
 
 TOLERANCE = 1e-12

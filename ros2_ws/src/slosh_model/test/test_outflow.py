@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 from slosh_model import dynamics, kernels, outpouring
-from slosh_model.parameters import critical_angle, load_config
+from slosh_model.description import load_config
+from slosh_model.parameters import critical_angle
 
 WEIR_UNIT = 0.6 * 0.14 * (2.0 / 3.0) * math.sqrt(2.0 * 9.81)
 """m^(3/2)/s: Q = WEIR_UNIT h^(3/2) for Table I's tank."""

@@ -9,12 +9,11 @@ import numpy as np
 import pytest
 import yaml
 
+from slosh_model.description import initial_state, load_config
 from slosh_model.parameters import (
     SIGNED_FIELDS,
     PouringSystem,
     critical_angle,
-    initial_state,
-    load_config,
     natural_frequency,
     parameter_file_path,
     pendulum_length,

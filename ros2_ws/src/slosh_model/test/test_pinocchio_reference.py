@@ -13,6 +13,7 @@ import numpy as np
 import pinocchio as pin  # pinned (requirements/): an ImportError fails the suite, never skips
 import pytest
 
+from slosh_model.description import load_config
 from slosh_model.dynamics import (
     coriolis_matrix,
     forward_dynamics,
@@ -21,7 +22,6 @@ from slosh_model.dynamics import (
     viscous_torque,
 )
 from slosh_model.liquid import rest_volume, system_at_volume
-from slosh_model.parameters import load_config
 
 TOLERANCE = 1e-9  # the brief's bound; measured agreement is ~1e-12
 

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from slosh_model.description import load_config
 from slosh_model.liquid import rest_volume
 from slosh_model.outpouring import onset_angle, outflow_rate
-from slosh_model.parameters import load_config
 from slosh_model.pour_design import TAIL_STEP, PourPlan, PourProfile, flow_profile
 from slosh_model.tank_reference import TankLoop
 

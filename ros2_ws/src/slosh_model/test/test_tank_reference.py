@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from slosh_model.parameters import load_config
+from slosh_model.description import load_config
 from slosh_model.tank_reference import (
     ShapedTankReference,
     Shaper,

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from slosh_model.description import load_config
 from slosh_model.dynamics import coriolis_matrix, gravity_vector, mass_matrix
 from slosh_model.joint_space import motor_torques
 from slosh_model.kinematics import inverse_kinematics
-from slosh_model.parameters import load_config
 from slosh_model.torque_limits import (
     NOMINAL_TILT_DT,
     NOMINAL_TILT_SETTLING,

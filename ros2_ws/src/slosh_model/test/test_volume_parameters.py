@@ -13,8 +13,9 @@ import numpy as np
 import pytest
 
 from slosh_model import dynamics
+from slosh_model.description import load_config
 from slosh_model.liquid import critical_angle_at_volume, rest_volume, system_at_volume
-from slosh_model.parameters import critical_angle, load_config
+from slosh_model.parameters import critical_angle
 
 
 @pytest.fixture(scope='module')

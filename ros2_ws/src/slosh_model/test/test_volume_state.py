@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from slosh_model import dynamics, integrator, outpouring
+from slosh_model.description import initial_state, load_config
 from slosh_model.liquid import rest_volume, system_at_volume
-from slosh_model.parameters import initial_state, load_config
 
 DT = 1e-3
 

@@ -54,7 +54,7 @@ from slosh_common.ros_parameters import declare_parameters, parameter_changes
 from slosh_common.scheduling import set_fifo_priority
 from slosh_common.serialized import decode_float64_array
 from slosh_common.spin import SPIN_TIMEOUT, run_nodes, spin_until_shutdown, spinning
-from slosh_model.parameters import initial_state
+from slosh_model.description import initial_state
 from slosh_msgs.srv import ResetPlant
 from slosh_plant_sim.loop_stats import LoopStats
 from slosh_plant_sim.messages import plant_diagnostics

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from slosh_model.parameters import load_config
+from slosh_model.description import load_config
 from slosh_plant_sim.load_cell import LoadCell, full_tank_weight, static_weight
 
 SYSTEM = load_config().system

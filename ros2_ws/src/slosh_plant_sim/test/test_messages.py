@@ -9,7 +9,8 @@ from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from slosh_model.parameters import DEFAULT_JOINT_NAMES, initial_state, load_config
+from slosh_model.description import initial_state, load_config
+from slosh_model.parameters import DEFAULT_JOINT_NAMES
 from slosh_msgs.msg import LiquidState
 from slosh_plant_sim.loop_stats import LoopStats
 from slosh_plant_sim.messages import (

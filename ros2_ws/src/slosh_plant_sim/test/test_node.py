@@ -24,8 +24,8 @@ from std_msgs.msg import Float64MultiArray
 
 from slosh_common.spin import spin_for, spin_until
 from slosh_model import dynamics, joint_space
+from slosh_model.description import initial_state, load_config
 from slosh_model.liquid import critical_angle_at_volume, rest_volume
-from slosh_model.parameters import initial_state, load_config
 from slosh_msgs.msg import LiquidState
 from slosh_msgs.srv import ResetPlant
 from slosh_plant_sim.load_cell import full_tank_weight, static_weight

@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from slosh_model import constraints, dynamics, integrator, joint_space
+from slosh_model.description import initial_state, load_config
 from slosh_model.liquid import critical_angle_at_volume, rest_volume
-from slosh_model.parameters import JointMap, initial_state, load_config
+from slosh_model.parameters import JointMap
 from slosh_plant_sim.plant import PlantSimulator, validate_command, validate_state_vector
 
 DT = 1e-3

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from slosh_model import dynamics, outpouring
+from slosh_model.description import initial_state, load_config
 from slosh_model.liquid import critical_angle_at_volume, rest_volume
-from slosh_model.parameters import initial_state, load_config
 from slosh_plant_sim.plant import PlantSimulator
 
 DT = 1e-3

@@ -108,7 +108,7 @@ def make_request(args: argparse.Namespace):
 
 def write_plot(path: Path, args: argparse.Namespace, response) -> Path:
     """Write the search plot of ``response`` (:mod:`slosh_tuner.search_plot`)."""
-    from slosh_model.parameters import load_config
+    from slosh_model.description import load_config
     from slosh_tuner.design import initial_box
     from slosh_tuner.search_plot import write_search_plot
     config = load_config()
@@ -134,7 +134,7 @@ def _number(value: float, digits: int = 4) -> str:
 
 def format_response(response, model_file: str = '') -> str:
     """Format the response as a table: gains, margins, timings, ours vs the paper's."""
-    from slosh_model.parameters import load_config
+    from slosh_model.description import load_config
     f1p, f2p, f3p = load_config(model_file or None).design.paper_gains
     if response.message.startswith('refused'):
         return f'FAILED: {response.message}'

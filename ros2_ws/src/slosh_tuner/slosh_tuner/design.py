@@ -46,7 +46,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from slosh_controller.closed_loop.linear import LINEAR_MODELS
-from slosh_model.parameters import ModelConfig, load_config
+from slosh_model.description import load_config
+from slosh_model.parameters import ModelConfig
 from slosh_model.tank_reference import TANK_REFERENCES, ShapingParameters
 from slosh_tuner.diagnosis import linear_bound, nonlinear_bound
 from slosh_tuner.evaluation import LinearEvaluation, evaluate_linear, make_problem

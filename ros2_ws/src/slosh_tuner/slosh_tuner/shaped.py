@@ -32,7 +32,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from slosh_model.parameters import ModelConfig, paper_design
+from slosh_model.description import paper_design
+from slosh_model.parameters import ModelConfig
 from slosh_model.tank_reference import BACKWARD_SHAPING, FORWARD_SHAPING, ShapingParameters
 from slosh_tuner.evaluation import DesignProblem, evaluate_linear
 from slosh_tuner.search import HistoryEntry, SearchSettings, random_search

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from slosh_model.parameters import load_config
+from slosh_model.description import load_config
 from slosh_tuner.design import TuneRequest, TuneResult, tune
 
 SEED = 1

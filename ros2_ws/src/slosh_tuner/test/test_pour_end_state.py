@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from slosh_model.description import load_config
 from slosh_model.liquid import at_volume, critical_angle_at_volume, rest_volume, system_at_volume
-from slosh_model.parameters import load_config
 from slosh_tuner.design import TuneRequest, tune
 from slosh_tuner.verification import VerificationSettings, after_the_stream, verify_nonlinear
 

@@ -9,8 +9,8 @@ import pytest
 
 from slosh_controller.closed_loop import backward_tilt, forward_tilt, simulate_tilt
 from slosh_controller.law import PidGains
+from slosh_model.description import load_config
 from slosh_model.detuning import detuned_plant
-from slosh_model.parameters import load_config
 from slosh_model.tank_reference import TankLoop, design_tilt_reference
 from slosh_tuner.design import TuneRequest, tune
 from slosh_tuner.shaped import OFFSETS, START, offset_scale, shaping_of

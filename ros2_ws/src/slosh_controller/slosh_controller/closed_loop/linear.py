@@ -25,8 +25,9 @@ from typing import Literal
 import numpy as np
 
 from slosh_controller.law import PidGains
+from slosh_model.description import load_config
 from slosh_model.dynamics import chain_coefficients, mass_matrix
-from slosh_model.parameters import ModelConfig, load_config
+from slosh_model.parameters import ModelConfig
 
 LinearModel = Literal['locked', 'full']
 LINEAR_MODELS: tuple[str, ...] = ('locked', 'full')

@@ -21,9 +21,10 @@ from slosh_model.constraints import (
     settling_time,
     surface_tank_angle,
 )
+from slosh_model.description import load_config
 from slosh_model.dynamics import SystemLike, chain_coefficients
 from slosh_model.joint_space import motor_torques
-from slosh_model.parameters import ModelConfig, load_config
+from slosh_model.parameters import ModelConfig
 
 
 @dataclass(frozen=True)

@@ -32,10 +32,11 @@ from slosh_controller.pour_action import (
 )
 from slosh_controller.supervisor import SUCCEEDED, Job, TiltSupervisor
 from slosh_controller.tilt_action import BACKWARD, FORWARD, TiltOutcome, resolve_request
+from slosh_model.description import initial_state, load_config
 from slosh_model.dynamics import volume_coefficients, volume_plant_step
 from slosh_model.liquid import at_volume, rest_volume
 from slosh_model.outpouring import outflow_rate
-from slosh_model.parameters import ModelConfig, PouringSystem, initial_state, load_config
+from slosh_model.parameters import ModelConfig, PouringSystem
 
 
 @dataclass(frozen=True)

@@ -14,8 +14,9 @@ from typing import Literal
 import numpy as np
 
 from slosh_controller.law import PhaseReference, TankReference
+from slosh_model.description import initial_state, load_config
 from slosh_model.kinematics import inverse_kinematics
-from slosh_model.parameters import ModelConfig, initial_state, load_config
+from slosh_model.parameters import ModelConfig
 from slosh_model.trajectories import GraspLine, HoldPosition
 
 DEFAULT_HORIZON = 20.0
