@@ -19,7 +19,7 @@ REAL_ROOT = Path(__file__).resolve().parents[4]
 """The slosh workspace this test file belongs to (ros2_ws/src/slosh_testing/test/...)."""
 
 # A kernel in one module calling a compiled scalar of another, as slosh_model's kernels
-# call outpouring.py's; numba's cache checks only the kernel's own file.
+# call outpouring.py's and liquid.py's; numba's cache checks only the kernel's own file.
 WEIR = '''from numba import njit
 
 FACTOR = {factor}
@@ -86,6 +86,7 @@ def test_every_cached_kernel_module_of_the_workspace_is_a_kernel_source():
     assert cached <= sources, sorted(map(str, cached - sources))
     names = {path.relative_to(src).as_posix() for path in sources}
     assert 'slosh_model/slosh_model/outpouring.py' in names  # the scalars kernels.py calls
+    assert 'slosh_model/slosh_model/liquid.py' in names  # liquid_segment, which kernels.py calls
 
 
 def test_a_changed_kernel_source_is_noticed_and_other_edits_are_not(tmp_path):
