@@ -24,8 +24,8 @@ from slosh_common.lifecycle import activate_node
 from slosh_common.ros_session import Watchdog
 from slosh_controller.pour_action import POUR
 from slosh_model import joint_space
-from slosh_model.outpouring import rest_volume
-from slosh_model.parameters import load_config
+from slosh_model.description import load_config
+from slosh_model.liquid import rest_volume
 from slosh_msgs.action import Pour, Tilt
 from slosh_msgs.msg import ControllerStatus, LiquidState
 from slosh_testing.by_stamp import SerializedByStamp

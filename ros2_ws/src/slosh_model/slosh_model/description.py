@@ -20,7 +20,8 @@ import hashlib
 import json
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -28,13 +29,10 @@ import numpy as np
 import yaml
 
 from slosh_model.joint_space import motor_torques
-from slosh_model.outpouring import (
-    check_volume,
-    critical_angle_at_volume,
-    rest_volume,
-    system_at_volume,
-)
+from slosh_model.liquid import liquid_mass
 from slosh_model.parameters import (
+    INITIAL_STATE_PRESETS,
+    DescriptionError,
     DesignConstants,
     GraspPath,
     InitialValues,
@@ -42,6 +40,7 @@ from slosh_model.parameters import (
     ModelConfig,
     PouringSystem,
     critical_angle,
+    parameter_file_path,
     pendulum_length,
     system_file_path,
 )
@@ -102,16 +101,6 @@ _TUNING_KEYS = ('tank_offset_fraction', 'liquid_angle_fraction', 'tank_rate', 'l
 _SECTIONS = ('table1', 'design', 'initial_values', 'grasp_path')
 _OPTIONAL_SECTIONS = ('joint_map',)
 _JOINT_MAP_KEYS = ('name', 'sign', 'offset')
-
-
-class DescriptionError(ValueError):
-    """A description that cannot be used: ``key`` is the dotted key, ``reason`` says why."""
-
-    def __init__(self, key: str, reason: str) -> None:
-        """Build the message ``'<key>: <reason>'``."""
-        super().__init__(f'{key}: {reason}')
-        self.key = key
-        self.reason = reason
 
 
 @dataclass(frozen=True)
@@ -194,6 +183,36 @@ def load_description(path: str | Path) -> Description:
     except yaml.YAMLError as error:
         raise DescriptionError(str(file), f'not valid YAML ({error})') from None
     return resolve_description(raw, source=str(file))
+
+
+def load_config(path: str | Path | None = None) -> ModelConfig:
+    """Load and validate a pouring-system description (default: the packaged Table I).
+
+    ``path`` is a YAML file or the name of a shipped system (:func:`system_file_path`).
+
+    Raises
+    ------
+    DescriptionError
+        (a ValueError) naming the offending key and the reason.
+    """
+    if path is None or str(path) == '':
+        return _packaged_config()
+    return load_description(path).config
+
+
+@lru_cache(maxsize=1)
+def _packaged_config() -> ModelConfig:
+    return load_description(parameter_file_path()).config
+
+
+def table_one() -> PouringSystem:
+    """Table I as printed in the paper."""
+    return load_config().system
+
+
+def paper_design() -> DesignConstants:
+    """Return the paper's Section III constants."""
+    return load_config().design
 
 
 def resolve_description(raw: Any, source: str = '<mapping>') -> Description:
@@ -499,69 +518,6 @@ def _distance_to_segment(point: np.ndarray, start: np.ndarray, end: np.ndarray) 
     return float(np.hypot(*(start + fraction * direction - point)))
 
 
-def liquid_mass(density: float, wall_distance: float, depth: float, level: float) -> float:
-    """m_p = rho R W h_s: the liquid of a rectangular tank at rest (kg).
-
-    Examples
-    --------
-    >>> round(liquid_mass(1000.0, 0.14, 0.14, 0.14), 6)
-    2.744
-    """
-    return density * wall_distance * depth * level
-
-
-def at_liquid_level(config: ModelConfig, liquid_level: float) -> ModelConfig:
-    """``config`` at another rest level h_s: m_p, l_p and eta_c recomputed.
-
-    m_p scales with the level (m_p = rho R W h_s); l_p scales by the ratio of eq. (2)'s
-    lengths and eta_c moves by eq. (7)'s difference, so a value the file gave at its own level
-    keeps its offset from the equation, and a derived value is the equation's. Torque and
-    motor limits, i_m, gains and paths are the robot's and stay (derived ones as the file's
-    level gave them).
-
-    Raises
-    ------
-    DescriptionError
-        ``liquid_level`` outside (0, h_t), or one that leaves no margin to the rim.
-    """
-    system = config.system
-    if not (math.isfinite(liquid_level) and 0.0 < liquid_level < system.h_t):
-        raise DescriptionError('liquid_level', f'must lie in (0, h_t = {system.h_t:g}) m, '
-                               f'got {liquid_level!r}')
-    if liquid_level == system.h_s:
-        return config
-    leveled = system.with_liquid_level(liquid_level)
-    result = _with_liquid(config, leveled, rest_volume(leveled))
-    eta_c = result.design.critical_angle
-    if eta_c <= 0.0:
-        raise DescriptionError('liquid_level', f'{liquid_level!r} m leaves eta_c = '
-                               f'{eta_c:.4g} rad: no margin to the rim')
-    return result
-
-
-def at_volume(config: ModelConfig, volume: float) -> ModelConfig:
-    """``config`` with ``volume`` V of liquid left (a pour's end state): eta_c(V).
-
-    The twin of :func:`at_liquid_level` for a tilted tank that poured: the liquid's parameters
-    follow V (:func:`~slosh_model.outpouring.system_at_volume`, docs/OUTPOURING.md) and eta_c
-    moves by eq. (7)'s difference. The controller's model after a pour and the tuner's
-    ``volume[]`` request both use it.
-
-    Raises
-    ------
-    ValueError
-        ``volume`` outside (0, the rest volume].
-    """
-    check_volume(volume, config.system)
-    return _with_liquid(config, system_at_volume(config.system, volume), volume)
-
-
-def _with_liquid(config: ModelConfig, system: PouringSystem, volume: float) -> ModelConfig:
-    """``config`` with ``system`` (holding ``volume``) and eta_c moved to that volume."""
-    eta_c = critical_angle_at_volume(config.system, config.design.critical_angle, volume)
-    return replace(config, system=system, design=replace(config.design, critical_angle=eta_c))
-
-
 def _mapping(raw: Any, key: str, *, allowed: Sequence[str],
              required: Sequence[str] = ()) -> Mapping[str, Any]:
     if not isinstance(raw, Mapping):
@@ -605,61 +561,17 @@ def _vector(table: Mapping[str, Any], name: str, section: str, size: int) -> tup
     return tuple(_finite(item, f'{key}[{index}]') for index, item in enumerate(value))
 
 
-def show(description: Description) -> str:
-    """Render the description resolved, as YAML a loader reads back, derived values annotated.
+def initial_state(preset: str = 'section_iv', config: ModelConfig | None = None
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Return (q, dq) of a named preset, each (4,): ``'section_iv'`` or ``'rest'``.
 
-    Each derived value carries ``# derived: <equation>``; a given l_p or eta_c carries what
-    its equation would give, so a reader sees both.
+    ``config`` defaults to the packaged YAML.
     """
-    config = description.config
-    system = config.system
-    notes = {key: f'derived: {DERIVATIONS[key]}' for key in description.derived}
-    checks = {
-        'table1.l_p': ('eq. (2)', pendulum_length(system.h_s, system.R, system.g)),
-        'table1.m_p': ('rho R W h_s', liquid_mass(system.liquid_density, system.R,
-                                                  system.tank_depth, system.h_s)),
-        'design.critical_angle': ('eq. (7)', critical_angle(system.h_t, system.h_s, system.R)),
-        'design.max_imag': ('sqrt(g / l_p) x the margin', derived_max_imag(system)),
-    }
-    design = config.design
-    if 'design.torque_limits' not in description.derived:
-        try:
-            checks['design.torque_limits'] = ('the motion rule', list(motion_rule_limits(
-                system, asdict(design), config.grasp_path, config.initial_values,
-                config.joint_map, None if 'design.motor_limits' in description.derived
-                else design.motor_limits)))
-        except DescriptionError as error:
-            notes['design.torque_limits'] = f'given (the motion rule refuses: {error})'
-    for key, (name, value) in checks.items():
-        shown = ('[' + ', '.join(f'{v:.6g}' for v in value) + ']' if isinstance(value, list)
-                 else f'{value:.6g}')
-        notes.setdefault(key, f'given ({name} gives {shown})')
-    lines = [f'# pouring-system description resolved from {description.source}',
-             f'# model_id: {description.model_id}']
-    document = description.as_dict()
-    joint_map = document.pop('joint_map')
-    _emit(document, '', 0, notes, lines)
-    lines.append('joint_map:  # model angle = sign * robot angle + offset; '
-                 'robot torque = sign * tau')
-    lines += [f"  - {{name: {json.dumps(joint['name'])}, sign: {_format(joint['sign'])}, "
-              f"offset: {_format(joint['offset'])}}}" for joint in joint_map]
-    return '\n'.join(lines) + '\n'
-
-
-def _emit(node: Mapping[str, Any], prefix: str, depth: int, notes: Mapping[str, str],
-          lines: list[str]) -> None:
-    for name, value in node.items():
-        key = f'{prefix}{name}'
-        indent = '  ' * depth
-        if isinstance(value, Mapping):
-            lines.append(f'{indent}{name}:')
-            _emit(value, f'{key}.', depth + 1, notes, lines)
-            continue
-        note = f'  # {notes[key]}' if key in notes else ''
-        lines.append(f'{indent}{name}: {_format(value)}{note}')
-
-
-def _format(value: Any) -> str:
-    if isinstance(value, list):
-        return '[' + ', '.join(_format(item) for item in value) + ']'
-    return repr(float(value))
+    values = (config or load_config()).initial_values
+    q = np.array(values.section_iv_q)
+    if preset == 'section_iv':
+        return q, np.array(values.section_iv_q_dot)
+    if preset == 'rest':
+        q[2:] = 0.0
+        return q, np.zeros(4)
+    raise ValueError(f'preset must be one of {INITIAL_STATE_PRESETS}, got {preset!r}')

@@ -38,9 +38,8 @@ from pathlib import Path
 
 import numpy as np
 
-from slosh_model.description import DescriptionError
 from slosh_model.joint_space import joint_coordinates
-from slosh_model.parameters import JointMap
+from slosh_model.parameters import DescriptionError, JointMap
 
 PARALLEL_TOLERANCE = 1e-9
 """|sin| of the angle between two joint axes that still counts as parallel."""
@@ -96,7 +95,7 @@ def read_arm(urdf: str | Path, joints: Sequence[str],
         are not parallel and horizontal.
     """
     try:
-        import pinocchio as pin
+        import pinocchio as pin  # lazy: heavy and optional, only from-urdf needs it
     except ImportError:
         raise DescriptionError('from-urdf', "needs Pinocchio: pip install pin (it is in "
                                "requirements/requirements.txt)") from None

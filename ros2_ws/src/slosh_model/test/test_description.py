@@ -10,22 +10,22 @@ import numpy as np
 import pytest
 import yaml
 
+from slosh_model.cli import show
 from slosh_model.description import (
     DERIVATIONS,
     MAX_IMAG_MARGIN,
     DescriptionError,
-    at_liquid_level,
     derived_max_imag,
+    load_config,
     load_description,
     model_id,
     resolve_description,
-    show,
 )
 from slosh_model.dynamics import chain_coefficients
 from slosh_model.joint_space import motor_torques
+from slosh_model.liquid import at_liquid_level
 from slosh_model.parameters import (
     critical_angle,
-    load_config,
     parameter_file_path,
     pendulum_length,
     shipped_systems,

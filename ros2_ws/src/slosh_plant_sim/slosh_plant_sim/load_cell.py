@@ -6,8 +6,8 @@ liquid's accelerations, the jet's momentum) are neglected, so the reading is wha
 shows once the tank is still. The noise is white and Gaussian, with standard deviation
 ``noise`` times the full-tank weight ``(m_t + rho R W h_t) g``, drawn from a generator seeded
 with ``seed`` so that a run is reproducible. The weights are ``slosh_model.outpouring``'s
-:func:`~slosh_model.outpouring.static_weight` and
-:func:`~slosh_model.outpouring.full_tank_weight`, which the controller uses too.
+:func:`~slosh_model.liquid.static_weight` and
+:func:`~slosh_model.liquid.full_tank_weight`, which the controller uses too.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from slosh_model.outpouring import full_tank_weight, static_weight
+from slosh_model.liquid import full_tank_weight, static_weight
 from slosh_model.parameters import PouringSystem
 
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from slosh_model.outpouring import full_tank_weight, static_weight
-from slosh_model.parameters import load_config
+from slosh_model.description import load_config
+from slosh_model.liquid import full_tank_weight, static_weight
 from slosh_plant_sim.load_cell import LoadCell
 
 SYSTEM = load_config().system

@@ -28,7 +28,7 @@ constraints and detuned corners; step 5 stays the paper's gains with the step.
 
 For the pour's end state (docs/OUTPOURING.md) the node tunes at a reduced volume (its
 ``config`` then has the liquid parameters and eta_c at that volume, the controller's
-:func:`slosh_model.description.at_volume`) and the request's
+:func:`slosh_model.liquid.at_volume`) and the request's
 ``backward_start_angle`` starts the backward tilt at the pouring angle, past eta_c, where
 (8) and (9) count from the stream's stop on (:mod:`slosh_tuner.verification`).
 
@@ -46,7 +46,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from slosh_controller.closed_loop.linear import LINEAR_MODELS
-from slosh_model.parameters import ModelConfig, load_config
+from slosh_model.description import load_config
+from slosh_model.parameters import ModelConfig
 from slosh_model.tank_reference import TANK_REFERENCES, ShapingParameters
 from slosh_tuner.diagnosis import linear_bound, nonlinear_bound
 from slosh_tuner.evaluation import LinearEvaluation, evaluate_linear, make_problem
