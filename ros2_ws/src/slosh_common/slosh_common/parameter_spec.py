@@ -130,6 +130,18 @@ class _Settings:
 
     SPECS: dict[str, ParameterSpec] = {}
 
+    @classmethod
+    def from_values(cls, values: Mapping[str, Any]) -> Any:
+        """Build from parameter name -> value; missing names take the spec default.
+
+        Values are coerced by their specs; names the table does not hold are ignored.
+        """
+        return cls().merged(values)
+
+    def values(self) -> dict[str, Any]:
+        """Parameter name -> value, in table order (the inverse of :meth:`from_values`)."""
+        return {name: getattr(self, settings_field(name)) for name in self.SPECS}
+
     def merged(self, changes: Mapping[str, Any]) -> Any:
         """Return a copy with ``changes`` applied (coerced by their specs; foreign names pass)."""
         values = {f.name: getattr(self, f.name) for f in fields(self)}
@@ -145,13 +157,15 @@ def settings_field(parameter: str) -> str:
 
 
 def settings_base(name: str, specs: Sequence[ParameterSpec]) -> type:
-    """Make a frozen dataclass with one field per spec (its default), plus ``merged(changes)``.
+    """Make a frozen dataclass with one field per spec (its coerced default).
 
-    Subclass it to add derived properties; the field list is the table itself, so a new
-    :class:`ParameterSpec` row is a new settings field (:func:`settings_field` names it).
+    It has ``merged(changes)``, ``from_values(values)`` and ``values()`` (parameter names
+    both ways). Subclass it to add derived properties; the field list is the table itself,
+    so a new :class:`ParameterSpec` row is a new settings field (:func:`settings_field`
+    names it).
     """
     by_name = {spec.name: spec for spec in specs}
     return make_dataclass(
-        name, [(settings_field(spec.name), spec.type, field(default=spec.default))
-               for spec in specs],
+        name, [(settings_field(spec.name), spec.type,
+                field(default=spec.coerce(spec.default))) for spec in specs],
         bases=(_Settings,), namespace={'SPECS': by_name}, frozen=True)

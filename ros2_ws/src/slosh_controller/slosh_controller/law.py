@@ -47,6 +47,7 @@ from slosh_model.dynamics import (
 )
 from slosh_model.joint_space import motor_torques
 from slosh_model.parameters import PouringSystem
+from slosh_model.tank_reference import TankLoop
 from slosh_model.trajectories import ArmTrajectory, HoldPosition, JointReference, quintic_blend
 
 AntiwindupStrategy = Literal['back_calculation', 'conditional_integration', 'none']
@@ -117,6 +118,15 @@ class LawSettings:
         for name in ('p', 'i', 'd'):
             if not np.all(np.isfinite(getattr(self.gains, name))):
                 raise ValueError(f'gains.{name} must be finite')
+
+    def tank_loop(self) -> TankLoop:
+        """Return the tank row of eqs. (3)-(4) these settings run, for a shaped reference.
+
+        The one place the law's settings become a :class:`~slosh_model.tank_reference.TankLoop`
+        (scalar gains only).
+        """
+        return TankLoop(k1=self.k1, k2=self.k2, p=float(self.gains.p), i=float(self.gains.i),
+                        d=float(self.gains.d))
 
     @property
     def motor_limit_values(self) -> tuple[float, float, float]:

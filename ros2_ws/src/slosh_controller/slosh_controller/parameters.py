@@ -16,13 +16,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
 from functools import lru_cache
 from typing import Any
 
 import numpy as np
 
-from slosh_common.parameter_spec import ParameterSpec, check_all
+from slosh_common.parameter_spec import ParameterSpec, check_all, settings_base
 from slosh_controller.law import ANTIWINDUP_STRATEGIES, LawSettings, PidGains
 from slosh_model.parameters import DEFAULT_JOINT_NAMES, ModelConfig, load_config
 from slosh_model.pour_design import DEFAULT_FLOW_RATE
@@ -35,7 +34,7 @@ from slosh_model.tank_reference import (
 )
 
 _DESIGN = load_config().design
-_F1, _F2, _F3 = _DESIGN.paper_gains
+_PAPER = PidGains.from_paper(*_DESIGN.paper_gains)
 
 EXECUTORS: tuple[str, ...] = ('events', 'multi_threaded')
 VOLUME_FEEDBACKS: tuple[str, ...] = ('model', 'load_cell')
@@ -46,18 +45,18 @@ Measured on 2 cores beside the 1 kHz plant and an observer (bench/bench_controll
 of the states unanswered against 0.19 % with normal scheduling (docs/BENCHMARKS.md)."""
 
 PARAMETERS: tuple[ParameterSpec, ...] = (
-    ParameterSpec('gains.p', float, float(_F1),
+    ParameterSpec('gains.p', float, float(_PAPER.p),
                   "PID proportional gain on e_t = q_dt - q_t, eq. (4); the paper's f1 "
                   '(w3 in rad per rad of e_t). Live: next cycle.', unit='1',
                   minimum=-1e3, maximum=1e3,
                   constraints='closed loop linearized at q_t0 = -eta_c must be stable'),
-    ParameterSpec('gains.i', float, float(_F3),
+    ParameterSpec('gains.i', float, float(_PAPER.i),
                   "PID integral gain on the integral of e_t, eq. (4); the paper's f3. "
                   'Live: next cycle, bumpless (the state is the integral term i * int e_t, '
                   'as in control_toolbox).', unit='1/s',
                   minimum=-1e3, maximum=1e3,
                   constraints='closed loop linearized at q_t0 = -eta_c must be stable'),
-    ParameterSpec('gains.d', float, float(_F2),
+    ParameterSpec('gains.d', float, float(_PAPER.d),
                   "PID derivative gain on de_t/dt, eq. (4); the paper's f2. Live: next cycle.",
                   unit='s', minimum=-1e3, maximum=1e3,
                   constraints='closed loop linearized at q_t0 = -eta_c must be stable'),
@@ -183,63 +182,19 @@ GAIN_NAMES = ('gains.p', 'gains.i', 'gains.d', 'k1', 'k2')
 """Parameters the stability rule depends on."""
 
 
-@dataclass(frozen=True)
-class ControllerSettings:
-    """All parameter values in force, as one immutable object swapped in a single step."""
+class ControllerSettings(settings_base('ControllerSettingsFields', PARAMETERS)):
+    """All parameter values in force, as one immutable object swapped in a single step.
 
-    gain_p: float
-    gain_i: float
-    gain_d: float
-    k1: float
-    k2: float
-    torque_limits: tuple[float, float, float]
-    motor_limits: tuple[float, float, float]
-    joint_names: tuple[str, str, str]
-    settle_tolerance: float
-    settle_rate_tolerance: float
-    settle_dwell: float
-    default_tilt_timeout: float
-    state_timeout: float
-    nominal_period: float
-    antiwindup_strategy: str
-    tracking_time_constant: float
-    derivative_on_measurement: bool
-    status_decimation: int
-    feedback_period: float
-    tank_reference: str
-    zvd_forward: tuple[float, float, float]
-    zvd_backward: tuple[float, float, float]
-    state_queue_depth: int
-    executor: str
-    realtime_priority: int
-    autostart: bool
-    volume_feedback: str
-    load_cell_noise: float
-    pour_flow_rate: float
-    pour_timeout: float
-
-    @classmethod
-    def from_values(cls, values: Mapping[str, Any]) -> ControllerSettings:
-        """Build from parameter name -> value; missing names take the spec default."""
-        merged = {spec.name: spec.coerce(values.get(spec.name, spec.default))
-                  for spec in PARAMETERS}
-        kwargs = {_field_name(name): value for name, value in merged.items()}
-        return cls(**kwargs)
-
-    def values(self) -> dict[str, Any]:
-        """Parameter name -> value (the inverse of :meth:`from_values`)."""
-        return {_parameter_name(f.name): getattr(self, f.name) for f in fields(self)}
-
-    def merged(self, changes: Mapping[str, Any]) -> ControllerSettings:
-        """Return a copy with ``changes`` (parameter names) applied; others are ignored."""
-        values = self.values()
-        values.update({k: v for k, v in changes.items() if k in _BY_NAME})
-        return ControllerSettings.from_values(values)
+    One field per row of :data:`PARAMETERS` (``gains.p`` -> ``gains_p``, ``zvd.forward`` ->
+    ``zvd_forward``: :func:`~slosh_common.parameter_spec.settings_field`), made by the same
+    :func:`~slosh_common.parameter_spec.settings_base` as the plant's settings;
+    ``from_values``, ``values`` and ``merged`` speak parameter names.
+    """
 
     @property
     def gains(self) -> PidGains:
-        """The PID gains of eq. (4)."""
-        return PidGains(p=self.gain_p, i=self.gain_i, d=self.gain_d)
+        """The PID gains of eq. (4), ``gains.p``, ``gains.i``, ``gains.d`` by name."""
+        return PidGains(p=self.gains_p, i=self.gains_i, d=self.gains_d)
 
     @property
     def shaping(self) -> tuple[ShapingParameters, ShapingParameters]:
@@ -247,8 +202,8 @@ class ControllerSettings:
         return (ShapingParameters(*self.zvd_forward), ShapingParameters(*self.zvd_backward))
 
     def tank_loop(self) -> TankLoop:
-        """Return the law's tank row and PID gains, which a shaped reference is designed for."""
-        return TankLoop(k1=self.k1, k2=self.k2, p=self.gain_p, i=self.gain_i, d=self.gain_d)
+        """Return the law's tank row and PID, which a shaped reference is designed for."""
+        return self.law_settings().tank_loop()
 
     def law_settings(self) -> LawSettings:
         """Build the :class:`~slosh_controller.law.LawSettings` of these values."""
@@ -258,23 +213,6 @@ class ControllerSettings:
                            antiwindup_strategy=self.antiwindup_strategy,
                            tracking_time_constant=self.tracking_time_constant,
                            derivative_on_measurement=self.derivative_on_measurement)
-
-
-_PREFIXES = (('gains.', 'gain_'), ('zvd.', 'zvd_'), ('pour.', 'pour_'),
-             ('load_cell.', 'load_cell_'))
-
-
-def _field_name(parameter: str) -> str:
-    for dotted, field_prefix in _PREFIXES:
-        parameter = parameter.replace(dotted, field_prefix)
-    return parameter
-
-
-def _parameter_name(field_name: str) -> str:
-    for dotted, field_prefix in _PREFIXES:
-        if field_name.startswith(field_prefix):
-            return dotted + field_name[len(field_prefix):]
-    return field_name
 
 
 @lru_cache(maxsize=32)
@@ -314,8 +252,9 @@ def validate(changes: Mapping[str, Any], current: ControllerSettings,
         return reason
     candidate = current.merged(own)
     if any(name in own for name in GAIN_NAMES):
-        reason = unstable_reason(candidate.gain_p, candidate.gain_i, candidate.gain_d,
-                                 candidate.k1, candidate.k2, config)
+        gains = candidate.gains
+        reason = unstable_reason(gains.p, gains.i, gains.d, candidate.k1, candidate.k2,
+                                 config)
         if reason:
             return reason
     for name in ('zvd.forward', 'zvd.backward'):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -10,9 +11,9 @@ import pytest
 import yaml
 
 from slosh_common.model_parameters import design_defaults
-from slosh_common.parameter_spec import markdown_table
+from slosh_common.parameter_spec import markdown_table, settings_field
 from slosh_controller.closed_loop import forward_tilt
-from slosh_controller.law import hold_reference
+from slosh_controller.law import PidGains, hold_reference
 from slosh_controller.parameters import PARAMETERS, ControllerSettings, validate
 from slosh_controller.tilt_action import (
     BACKWARD,
@@ -49,7 +50,7 @@ def test_config_yaml_matches_the_spec():
 
 def test_defaults_are_the_papers():
     # Paper (Section IV): f1 = 1.8566 -> p, f2 = 2.4191 -> d, f3 = 0.5634 -> i.
-    assert (CURRENT.gain_p, CURRENT.gain_i, CURRENT.gain_d) == (1.8566, 0.5634, 2.4191)
+    assert CURRENT.gains == PidGains(p=1.8566, i=0.5634, d=2.4191)
     assert (CURRENT.k1, CURRENT.k2) == (11.0, 30.0)
     assert CURRENT.torque_limits == (572.79, 191.69, 12.96)
     assert '| `gains.p` |' in markdown_table(PARAMETERS)
@@ -78,6 +79,16 @@ def test_validate_rejects_with_reason(changes, words):
         assert word in reason, reason
 
 
+def test_settings_are_the_table_one_field_per_parameter():
+    """ControllerSettings is generated from PARAMETERS (settings_base), names both ways."""
+    assert [f.name for f in dataclasses.fields(CURRENT)] == [
+        settings_field(spec.name) for spec in PARAMETERS]
+    assert list(CURRENT.values()) == [spec.name for spec in PARAMETERS]
+    assert ControllerSettings.from_values(CURRENT.values()) == CURRENT
+    assert CURRENT.gains_p == CURRENT.gains.p == CURRENT.law_settings().gains.p
+    assert CURRENT.tank_loop().p == CURRENT.gains.p
+
+
 def test_validate_merges_over_the_current_set():
     # i < 0 alone: checked together with the current p and d, which the reason names...
     reason = validate({'gains.i': -1.0}, CURRENT)
@@ -85,7 +96,7 @@ def test_validate_merges_over_the_current_set():
     # ...and a name the node does not own is not its business.
     assert validate({'use_sim_time': True}, CURRENT) == ''
     merged = CURRENT.merged({'gains.p': 2.0, 'gains.i': 0.5, 'gains.d': 2.5})
-    assert merged.law_settings().gains.p == 2.0 and merged.gain_i == 0.5
+    assert merged.law_settings().gains.p == 2.0 and merged.gains.i == 0.5
 
 
 def test_forward_defaults_are_section_iv():
