@@ -131,7 +131,6 @@ class ControllerNode(LifecycleNode):
         # first: it gives the defaults of gains.*, k1, k2 and torque_limits.
         self._model = declare_model_parameters(self, refuse=self._level_refusal,
                                                on_change=self._use_model)
-        self._config = self._model.config
         values = declare_parameters(self, description_defaults(PARAMETERS,
                                                                design_defaults(self._config)))
         reason = validate(values, ControllerSettings.from_values({}), self._config)
@@ -142,7 +141,7 @@ class ControllerNode(LifecycleNode):
         self.add_post_set_parameters_callback(self._post_set_parameters)
         self._scheduling = 'normal'
         self.get_logger().info(
-            f'gains p={s.gain_p:g} i={s.gain_i:g} d={s.gain_d:g}, k1={s.k1:g}, k2={s.k2:g}, '
+            f'gains p={s.gains_p:g} i={s.gains_i:g} d={s.gains_d:g}, k1={s.k1:g}, k2={s.k2:g}, '
             f'torque_limits={list(s.torque_limits)}, joints={list(s.joint_names)}, '
             f'executor={s.executor}')
         self.get_logger().info(describe(self._model))
@@ -236,13 +235,13 @@ class ControllerNode(LifecycleNode):
 
     def _build(self) -> None:
         """Create what configure makes, from the description and the parameters in force."""
-        s = self._settings
-        self._config = self._model.config
-        self._law = ControlCycle(self._config.system, s.law_settings())
-        self._input = StateInput(s.joint_names, s.nominal_period, self._config.joint_map)
+        s, config = self._settings, self._model.config
+        self._law = ControlCycle(config.system, s.law_settings())
+        self._input = StateInput(s.joint_names, s.nominal_period, config.joint_map)
         self._decoder = JointStateDecoder()
         self._encoder = Float64ArrayEncoder(3)
-        self._supervisor = TiltSupervisor(self._law, self._config, lambda: self._settings,
+        # The supervisor holds the model in force; the servers and the node read it there.
+        self._supervisor = TiltSupervisor(self._law, config, lambda: self._settings,
                                           self.get_logger().info,
                                           log_error=self.get_logger().error)
         self._warm_up()
@@ -267,10 +266,10 @@ class ControllerNode(LifecycleNode):
         own(self.create_subscription(JointState, '/joint_states', self._on_joint_state,
                                      state_qos, callback_group=control, raw=True),
             self.destroy_subscription)
-        self._tilt_server = own(TiltServer(self, self._supervisor, self._config,
+        self._tilt_server = own(TiltServer(self, self._supervisor,
                                            lambda: self._settings, lambda: self._stale,
                                            self._lifecycle_refusal), TiltServer.destroy)
-        self._pour_server = own(PourServer(self, self._supervisor, self._config,
+        self._pour_server = own(PourServer(self, self._supervisor,
                                            lambda: self._settings, lambda: self._stale,
                                            self._input, control, self._use_model,
                                            self._lifecycle_refusal), PourServer.destroy)
@@ -314,6 +313,12 @@ class ControllerNode(LifecycleNode):
         self._law.i_term = 0.0
 
     # -- parameters --------------------------------------------------------------------------
+    @property
+    def _config(self) -> ModelConfig:
+        """The model in force: the supervisor's once configured, else the description's."""
+        supervisor = self._supervisor
+        return self._model.config if supervisor is None else supervisor.config
+
     def _level_refusal(self) -> str:
         """Refuse a new liquid_level during a Tilt or Pour goal (the reason, or '')."""
         supervisor = self._supervisor
@@ -330,8 +335,7 @@ class ControllerNode(LifecycleNode):
         if not self._configured:
             return
         self._law.use_system(config.system)
-        self._supervisor.config = self._tilt_server.config = self._config = config
-        self._pour_server.config = config
+        self._supervisor.config = config  # the one holder (the servers read it there)
         self.get_logger().info(f'model: h_s = {config.system.h_s:.5g} m, eta_c = '
                                f'{config.design.critical_angle:.5g} rad')
 

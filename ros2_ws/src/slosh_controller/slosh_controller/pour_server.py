@@ -54,13 +54,12 @@ LOAD_CELL_TOPIC = '/slosh_plant_sim/load_cell'
 class PourServer:
     """The Pour action server of ``node`` and its load-cell reader, feeding ``supervisor``."""
 
-    def __init__(self, node: Node, supervisor: TiltSupervisor, config: ModelConfig,
+    def __init__(self, node: Node, supervisor: TiltSupervisor,
                  settings: Callable[[], ControllerSettings], stale: Callable[[], bool],
                  state: StateInput, control_group: CallbackGroup,
                  use_model: Callable[[ModelConfig], None], inactive: Callable[[], str]
                  ) -> None:
-        self._node, self._supervisor, self.config = node, supervisor, config
-        """The model in force: its volume is the contents."""
+        self._node, self._supervisor = node, supervisor
         self._settings, self._stale, self._state = settings, stale, state
         self._inactive = inactive
         # After a pour the node's model switches to the volume left (parameters, eta_c(V)).
@@ -73,10 +72,15 @@ class PourServer:
         self._goal_count = 0
         if settings().volume_feedback == 'load_cell':
             self._subscribe()
-        warm_up_design(config)
+        warm_up_design(self.config)
         self._server = ActionServer(node, Pour, '~/pour', execute_callback=self._execute,
                                     cancel_callback=self._on_cancel,
                                     callback_group=ReentrantCallbackGroup())
+
+    @property
+    def config(self) -> ModelConfig:
+        """The model in force (the supervisor's): its volume is the contents."""
+        return self._supervisor.config
 
     def destroy(self) -> None:
         """Destroy the action server and the load-cell reader (the node's cleanup)."""

@@ -113,6 +113,8 @@ class TiltSupervisor:
                  on_volume: Callable[[float], None] = lambda volume: None,
                  log_error: Callable[[str], None] | None = None) -> None:
         self._law, self.config, self._settings = law, config, settings
+        """The controller model in force (a new level or the volume left after a pour is set
+        here, once): the node and its Tilt and Pour servers read it from here."""
         self._log, self._clock, self.on_volume = log, clock, on_volume
         """Receives the estimated volume left when a pour ends."""
         self._log_error = log if log_error is None else log_error

@@ -40,16 +40,20 @@ from slosh_msgs.action import Tilt
 class TiltServer:
     """The Tilt action server of ``node``, feeding ``supervisor``."""
 
-    def __init__(self, node: Node, supervisor: TiltSupervisor, config: ModelConfig,
+    def __init__(self, node: Node, supervisor: TiltSupervisor,
                  settings: Callable[[], ControllerSettings], stale: Callable[[], bool],
                  inactive: Callable[[], str]) -> None:
-        self._node, self._supervisor, self.config = node, supervisor, config
-        """The description in force: goal defaults (-eta_c, the grasp path) come from it."""
+        self._node, self._supervisor = node, supervisor
         self._settings, self._stale, self._inactive = settings, stale, inactive
         self._goal_count = 0
         self._server = ActionServer(node, Tilt, '~/tilt', execute_callback=self._execute,
                                     cancel_callback=self._on_cancel,
                                     callback_group=ReentrantCallbackGroup())
+
+    @property
+    def config(self) -> ModelConfig:
+        """The model in force (the supervisor's): goal defaults (-eta_c, the grasp path)."""
+        return self._supervisor.config
 
     def destroy(self) -> None:
         """Destroy the action server (the node's cleanup)."""
