@@ -123,10 +123,14 @@ class LawSettings:
         """Return the tank row of eqs. (3)-(4) these settings run, for a shaped reference.
 
         The one place the law's settings become a :class:`~slosh_model.tank_reference.TankLoop`
-        (scalar gains only).
+        (scalar gains only), with every option of the tank row the feed-forward depends on:
+        ``derivative_on_measurement`` changes the PID's output along the motion. The
+        saturation and the anti-windup strategy act only when u_3 saturates, which the
+        feed-forward does not model.
         """
         return TankLoop(k1=self.k1, k2=self.k2, p=float(self.gains.p), i=float(self.gains.i),
-                        d=float(self.gains.d))
+                        d=float(self.gains.d),
+                        derivative_on_measurement=self.derivative_on_measurement)
 
     @property
     def motor_limit_values(self) -> tuple[float, float, float]:

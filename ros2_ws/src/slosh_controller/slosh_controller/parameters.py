@@ -110,7 +110,8 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
                   'Back-calculation time constant T_t (antiwindup_strategy = '
                   'back_calculation).', unit='s', minimum=1e-6, maximum=1e3),
     ParameterSpec('derivative_on_measurement', bool, False,
-                  'PID derivative on -dq_t instead of de_t/dt (same for a constant target).'),
+                  'PID derivative on -dq_t instead of de_t/dt (same for a constant target; '
+                  "the 'zvd' reference is designed for either)."),
     ParameterSpec('status_decimation', int, 100,
                   'Publish ~/status every N control cycles (default 100: 10 Hz at 1 kHz; '
                   '1 = every cycle, e.g. for a recording in lockstep).',

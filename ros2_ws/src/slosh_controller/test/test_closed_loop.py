@@ -15,8 +15,10 @@ import numpy as np
 import pytest
 
 from slosh_controller.closed_loop import backward_tilt, forward_tilt, simulate_tilt
-from slosh_controller.law import PidGains
+from slosh_controller.law import PhaseReference, PidGains
+from slosh_controller.parameters import ControllerSettings
 from slosh_model.parameters import load_config
+from slosh_model.tank_reference import design_tilt_reference
 
 PAPER_GAINS = PidGains.from_paper(1.8566, 2.4191, 0.5634)
 ETA_C = 0.404
@@ -148,3 +150,46 @@ def test_an_off_axis_arm_tracks_with_its_own_model():
     assert matched.saturated_steps == 0
     assert matched.arm_tracking_rms < 1e-4  # the 1 kHz hold's floor, as for Table I
     assert dropped.arm_tracking_rms > 10.0 * matched.arm_tracking_rms
+
+
+@pytest.fixture(scope='module')
+def shaped_tracking():
+    """Max |q_t - q_d,t| (rad) of the 'zvd' tilts per (direction, derivative_on_measurement).
+
+    The controller's own path: its settings give the law and the TankLoop the reference is
+    designed for (``ControllerSettings.tank_loop``), so an option the design ignores shows.
+    """
+    config = load_config()
+    deviations = {}
+    for measurement in (False, True):
+        settings = ControllerSettings.from_values({'tank_reference': 'zvd',
+                                                   'derivative_on_measurement': measurement})
+        for scenario, shaping in zip((forward_tilt(config), backward_tilt(config)),
+                                     settings.shaping):
+            reference = design_tilt_reference(config.system, settings.tank_loop(),
+                                              float(scenario.q0[2]),
+                                              scenario.reference.tank.target, shaping)
+            shaped = dataclasses.replace(
+                scenario, reference=PhaseReference(scenario.reference.arm, reference))
+            run = simulate_tilt(settings.gains, shaped, config=config,
+                                settings=settings.law_settings())
+            motion = reference.motion(run.t)[0]
+            deviations[scenario.name, measurement] = (
+                float(np.max(np.abs(run.q[:, 2] - motion))), bool(run.constraints_held))
+    return deviations
+
+
+@pytest.mark.parametrize('name', ['forward', 'backward'])
+def test_zvd_tracks_its_motion_with_derivative_on_measurement(shaped_tracking, name):
+    """The 'zvd' command is designed for the PID the law runs, either derivative option.
+
+    With the derivative on -dq_t the PID's output along the motion is ``p e + i int e -
+    d dq_d,t``, not ``p e + i int e + d de``: a command designed for the latter leaves the
+    tank 0.22 rad (forward, which then spills) and 0.29 rad (backward) off the motion.
+    """
+    default, default_held = shaped_tracking[name, False]
+    measured, measured_held = shaped_tracking[name, True]
+    print(f'\n{name}: max|q_t - q_d,t| {default:.3g} rad (derivative on error), '
+          f'{measured:.3g} rad (on measurement)')
+    assert default_held and measured_held
+    assert measured <= default + 1e-3

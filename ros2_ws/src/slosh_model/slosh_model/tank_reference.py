@@ -13,9 +13,10 @@ eq. (4). With ``w_3 = PID(e_t)`` alone the integral of ``e_t`` has to carry the 
    ``d2q_t = -k1 dq_t - k2 q_t + k2 w_3``, so ``q_t`` follows ``q_d,t`` exactly (with an exact
    inverse-dynamics model) when ``w_3 = q_d,t + (k1 dq_d,t + d2q_d,t) / k2``. The PID of
    eq. (4) produces that ``w_3`` when ``e_t = q_c - q_t`` solves
-   ``d de + p e + i int e = w_3`` along the motion: the command is ``q_c = q_d,t + e``
-   (:class:`TankLoop`). The law and its gains stay those of the paper; only the reference
-   changes, so the controller still never reads the liquid.
+   ``d de + p e + i int e = w_3`` along the motion (with the law's
+   ``derivative_on_measurement``, ``p e + i int e - d dq_d,t = w_3``): the command is
+   ``q_c = q_d,t + e`` (:class:`TankLoop`). The law and its gains stay those of the paper;
+   only the reference changes, so the controller still never reads the liquid.
 
 Why ZVD of a smooth profile rather than a trajectory optimization: the tilt itself is a weak
 exciter (the pendulum pivots only ``l_t`` = 3.3 cm below the CR), the closed form makes the
@@ -133,9 +134,12 @@ def pendulum_mode(system: PouringSystem, tank_angle: float) -> tuple[float, floa
 
 @dataclass(frozen=True)
 class TankLoop:
-    """The tank row of eqs. (3)-(4) as the reference sees it: k1, k2 and the PID gains.
+    """The tank row of eqs. (3)-(4) as the reference sees it: k1, k2 and the PID.
 
     ``p``, ``i``, ``d`` are control_toolbox's names for the paper's f1, f3, f2.
+    ``derivative_on_measurement`` is the law's option of that name: the PID's derivative term
+    acts on ``-dq_t`` instead of ``de_t`` (``slosh_controller.law.LawSettings``, which builds
+    this loop with ``tank_loop()``).
     """
 
     k1: float
@@ -143,34 +147,58 @@ class TankLoop:
     p: float
     i: float
     d: float
+    derivative_on_measurement: bool = False
 
     def __post_init__(self) -> None:
-        """Reject gains the command cannot use: it solves ``d de + p e + i int e = w_3``."""
+        """Reject gains the command cannot use (it solves for ``int e``, see :meth:`command`)."""
         for name in ('k1', 'k2', 'p', 'i', 'd'):
             value = getattr(self, name)
             if not math.isfinite(value):
                 raise ValueError(f'TankLoop.{name} must be finite, got {value!r}')
-        if self.k2 <= 0.0 or self.d <= 0.0:
+        if self.derivative_on_measurement:
+            if self.k2 <= 0.0 or self.p <= 0.0:
+                raise ValueError('TankLoop with derivative_on_measurement needs k2 > 0 and '
+                                 f'p > 0, got k2={self.k2}, p={self.p}')
+        elif self.k2 <= 0.0 or self.d <= 0.0:
             raise ValueError(f'TankLoop needs k2 > 0 and d > 0, got k2={self.k2}, d={self.d}')
 
     @property
     def slowest_rate(self) -> float:
-        """Decay rate (1/s) of the PID's own modes, roots of ``d s^2 + p s + i``."""
-        return float(-np.max(np.roots([self.d, self.p, self.i]).real))
+        """Decay rate (1/s) of the command's own modes: roots of ``d s^2 + p s + i``.
+
+        With ``derivative_on_measurement``: the root of ``p s + i``.
+        """
+        polynomial = [self.p, self.i] if self.derivative_on_measurement else [
+            self.d, self.p, self.i]
+        return float(-np.max(np.roots(polynomial).real))
 
     def command(self, t: np.ndarray, motion: np.ndarray, rate: np.ndarray,
                 acceleration: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Command q_c and its rate on the grid ``t`` for a desired tank motion (rad, rad/s).
 
-        The feed-forward ``w_3 = q_d + (k1 dq_d + d2q_d) / k2`` is produced by the PID when
-        ``z = int e`` solves ``d z'' + p z' + i z = w_3`` with ``z(0) = 0``; ``e(0)`` is chosen
-        so that ``de(0) = 0``. Then ``q_c = q_d + e``, ``dq_c = dq_d + de``.
+        The feed-forward of eq. (3)'s tank row is ``w_3 = q_d + (k1 dq_d + d2q_d) / k2``;
+        eq. (4) produces it along the motion (``q_t = q_d``) when ``z = int e`` solves
+
+        - ``d z'' + p z' + i z = w_3`` (derivative on ``e``), ``z(0) = 0``, ``e(0)`` chosen so
+          that ``de(0) = 0``;
+        - ``p z' + i z = w_3 + d dq_d`` (``derivative_on_measurement``: the derivative term
+          is ``-d dq_t = -d dq_d``), ``z(0) = 0``.
+
+        Then ``q_c = q_d + e``, ``dq_c = dq_d + de``. With ``derivative_on_measurement`` the
+        law does not read ``dq_c``; ``de`` is then the grid's central difference of ``e``.
         """
         w3 = motion + (self.k1 * rate + acceleration) / self.k2
+        dt = float(t[1] - t[0])
+        if self.derivative_on_measurement:
+            drive = w3 + self.d * rate
+            integral, = _linear_response(np.array([[-self.i / self.p]]), 1.0 / self.p, drive,
+                                         dt, np.zeros(1))
+            error = (drive - self.i * integral) / self.p
+            return motion + error, rate + np.gradient(error, dt)
         matrix = np.array([[0.0, 1.0], [-self.i / self.d, -self.p / self.d]])
         error0 = w3[0] / self.p if self.p != 0.0 else 0.0
-        integral, error = _second_order_response(matrix, 1.0 / self.d, w3, float(t[1] - t[0]),
-                                                 np.array([0.0, error0]))
+        integral, error = _linear_response(matrix, 1.0 / self.d, w3, dt,
+                                           np.array([0.0, error0]))
         error_rate = (w3 - self.p * error - self.i * integral) / self.d
         return motion + error, rate + error_rate
 
@@ -322,32 +350,33 @@ def design_tilt_reference(system: PouringSystem, loop: TankLoop | None, start: f
                                frequency=frequency, damping=damping, delay=parameters.delay,
                                offset=parameters.offset, shaper=parameters.shaper, loop=loop)
 
-def _second_order_response(matrix: np.ndarray, gain: float, u: np.ndarray, dt: float,
-                           x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """States of ``x' = matrix x + [0, gain] u`` on a uniform grid, u linear between samples.
+def _linear_response(matrix: np.ndarray, gain: float, u: np.ndarray, dt: float,
+                     x0: np.ndarray) -> np.ndarray:
+    """States (n, N) of ``x' = matrix x + [0, ..., gain] u`` (n = 1 or 2 states) on a grid.
 
-    Exact first-order-hold discretization (the augmented matrix exponential),
-    ``x[n] = Ad x[n-1] + B0 u[n-1] + B1 u[n]``, run in the modal coordinates of ``Ad`` as
-    two first-order filters (``scipy.signal.lfilter``), i.e. vectorized.
+    ``u`` is linear between the samples: exact first-order-hold discretization (the augmented
+    matrix exponential), ``x[n] = Ad x[n-1] + B0 u[n-1] + B1 u[n]``, run in the modal
+    coordinates of ``Ad`` as first-order filters (``scipy.signal.lfilter``), i.e. vectorized.
     """
-    augmented = np.zeros((4, 4))
-    augmented[:2, :2] = matrix * dt
-    augmented[1, 2] = gain * dt
-    augmented[2, 3] = 1.0
+    size = matrix.shape[0]
+    augmented = np.zeros((size + 2, size + 2))
+    augmented[:size, :size] = matrix * dt
+    augmented[size - 1, size] = gain * dt
+    augmented[size, size + 1] = 1.0
     exponential = expm(augmented)
-    transition, first, second = exponential[:2, :2], exponential[:2, 2], exponential[:2, 3]
-    drive = np.zeros((2, u.size))
+    transition = exponential[:size, :size]
+    first, second = exponential[:size, size], exponential[:size, size + 1]
+    drive = np.zeros((size, u.size))
     drive[:, 1:] = np.outer(first - second, u[:-1]) + np.outer(second, u[1:])
     poles, modes = np.linalg.eig(transition)
-    if abs(poles[0] - poles[1]) < 1e-9 * max(1.0, abs(poles[0])):
+    if size == 2 and abs(poles[0] - poles[1]) < 1e-9 * max(1.0, abs(poles[0])):
         states = np.empty((2, u.size))  # repeated pole: no modal form, run the recursion
         states[:, 0] = x0
         for n in range(1, u.size):
             states[:, n] = transition @ states[:, n - 1] + drive[:, n]
-        return states[0], states[1]
+        return states
     modal_drive = np.linalg.solve(modes, drive.astype(complex))
     modal_start = np.linalg.solve(modes, x0.astype(complex))
     modal = np.array([signal.lfilter([1.0], [1.0, -poles[k]], modal_drive[k],
-                                     zi=[modal_start[k]])[0] for k in range(2)])
-    states = (modes @ modal).real
-    return states[0], states[1]
+                                     zi=[modal_start[k]])[0] for k in range(size)])
+    return (modes @ modal).real

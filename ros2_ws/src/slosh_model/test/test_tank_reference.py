@@ -96,9 +96,14 @@ def test_linear_pendulum_residual_under_the_shaped_tilt_is_below_one_percent(kin
     assert ratio == pytest.approx(reference.impulses.residual_vibration(off, ZETA), rel=1e-3)
 
 
-def test_command_makes_the_tank_loop_track_the_motion():
-    """Eq. (3)'s tank row with eq. (4), integrated independently, follows q_d,t."""
-    loop = TankLoop(k1=CONFIG.design.k1, k2=CONFIG.design.k2, p=1.8566, i=0.5634, d=2.4191)
+@pytest.mark.parametrize('derivative_on_measurement', [False, True])
+def test_command_makes_the_tank_loop_track_the_motion(derivative_on_measurement):
+    """Eq. (3)'s tank row with eq. (4), integrated independently, follows q_d,t.
+
+    With ``derivative_on_measurement`` the PID's derivative term is ``-d dq_t``.
+    """
+    loop = TankLoop(k1=CONFIG.design.k1, k2=CONFIG.design.k2, p=1.8566, i=0.5634, d=2.4191,
+                    derivative_on_measurement=derivative_on_measurement)
     reference = ShapedTankReference(start=-ETA_C, target=0.0, duration=1.0, frequency=OMEGA,
                                     damping=ZETA, delay=0.3, loop=loop)
 
@@ -106,7 +111,8 @@ def test_command_makes_the_tank_loop_track_the_motion():
         q, rate, integral = x
         command, command_rate = reference(t)
         error = command - q
-        w3 = loop.p * error + loop.d * (command_rate - rate) + loop.i * integral
+        error_rate = -rate if derivative_on_measurement else command_rate - rate
+        w3 = loop.p * error + loop.d * error_rate + loop.i * integral
         return [rate, -loop.k1 * rate - loop.k2 * q + loop.k2 * w3, error]
 
     t = np.linspace(0.0, 6.0, 601)
@@ -114,8 +120,10 @@ def test_command_makes_the_tank_loop_track_the_motion():
                          atol=1e-12, max_step=1e-3)
     desired, _, _ = reference.motion(t)
     np.testing.assert_allclose(solution.y[0], desired, atol=2e-5)
-    # The step's command is the target; this one starts where the tank is held.
-    assert reference(0.0)[1] == pytest.approx(0.0, abs=1e-9)
+    # The step's command is the target; this one starts where the tank is held (at rest: on
+    # measurement the law reads no command rate, and z(0) = 0 fixes e(0), hence de(0)).
+    if not derivative_on_measurement:
+        assert reference(0.0)[1] == pytest.approx(0.0, abs=1e-9)
     assert reference(1e3)[0] == pytest.approx(0.0, abs=1e-6)
 
 
@@ -145,6 +153,13 @@ def test_bad_parameters_are_rejected(changes):
 def test_loop_without_derivative_gain_is_rejected():
     with pytest.raises(ValueError, match='d > 0'):
         TankLoop(k1=11.0, k2=30.0, p=1.0, i=0.5, d=0.0)
+
+
+def test_loop_with_derivative_on_measurement_needs_a_proportional_gain_only():
+    """On measurement the command solves ``p z' + i z = w_3 + d dq_d``: p > 0, any d."""
+    TankLoop(k1=11.0, k2=30.0, p=1.0, i=0.5, d=0.0, derivative_on_measurement=True)
+    with pytest.raises(ValueError, match='p > 0'):
+        TankLoop(k1=11.0, k2=30.0, p=0.0, i=0.5, d=2.0, derivative_on_measurement=True)
 
 
 def test_pendulum_mode_is_eq_1_linearized():
