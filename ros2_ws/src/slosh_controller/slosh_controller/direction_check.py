@@ -26,7 +26,11 @@ or Pour goal, in plant time, and fires on either of two rules:
    residual of tens of rad/s^2. The rule judges only a moving tank, ``|dq_t| >=
    AGAINST_RATE`` on both rates of the difference: a still one (at rest, or held by a
    driver's brakes while the controller was late, whatever the law commands) says nothing of
-   the sign, and the filter starts again from 0 when the tank moves.
+   the sign, and the filter starts again from 0 when the tank moves. Nor does the interval
+   after a gap of states (states went unanswered, ``StateInput.after_gap``): the driver held
+   an older command or braked a moving tank meanwhile, not the law's torque (a realtime loop
+   on a loaded machine, e.g. a FIFO controller throttled for 50 ms); the filter starts again
+   from 0 there too.
 
 Why neither fires on a correct controller: the tank follows its command through the
 inverse-dynamics PD and the PID; it moves away from it only briefly, pushed by an initial
@@ -85,7 +89,7 @@ class AgainstCommandCheck:
         """rad/s^2: the largest |filtered residual| so far (for studies and tests)."""
 
     def update(self, phase_time: float, tank_error: float, tank_rate: float,
-               tank_acceleration: float) -> bool:
+               tank_acceleration: float, after_gap: bool = False) -> bool:
         """Account one cycle; True when the tank moves against the command.
 
         Parameters
@@ -93,15 +97,16 @@ class AgainstCommandCheck:
         phase_time : float, s. tank_error : float, rad — e_t = q_dt - q_t.
         tank_rate : float, rad/s — the measured dq_t.
         tank_acceleration : float, rad/s^2 — what the law commands from this cycle on.
+        after_gap : bool — states went unanswered since the last cycle (rule 2 skips it).
         """
-        residual_fires = self._residual(phase_time, tank_rate, tank_acceleration)
+        residual_fires = self._residual(phase_time, tank_rate, tank_acceleration, after_gap)
         return self._runs_away(phase_time, tank_error, tank_rate) or residual_fires
 
-    def _residual(self, phase_time: float, tank_rate: float,
-                  tank_acceleration: float) -> bool:
+    def _residual(self, phase_time: float, tank_rate: float, tank_acceleration: float,
+                  after_gap: bool) -> bool:
         interval = phase_time - self._last_time  # nan at the first cycle
-        if min(abs(tank_rate), abs(self._last_rate)) < AGAINST_RATE:
-            self.residual = 0.0  # a still tank (at rest, or braked) says nothing of the sign
+        if after_gap or min(abs(tank_rate), abs(self._last_rate)) < AGAINST_RATE:
+            self.residual = 0.0  # not the law's torque, or a still tank: nothing of the sign
         elif interval > 0.0:
             measured = (tank_rate - self._last_rate) / interval
             weight = min(interval / RESIDUAL_TIME_CONSTANT, 1.0)

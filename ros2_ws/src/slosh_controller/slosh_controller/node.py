@@ -386,7 +386,8 @@ class ControllerNode(LifecycleNode):
         if state.period is not None and cost > state.period * 1e9:
             self._late += 1
         self._cycles += 1
-        self._supervisor.end_cycle(phase_time, state.q_bar, state.q_bar_dot, state.dt)
+        self._supervisor.end_cycle(phase_time, state.q_bar, state.q_bar_dot, state.dt,
+                                  state.after_gap)
         if resumed or self._cycles % self._settings.status_decimation == 0:
             self._publish_status(state.stamp_ns, phase_time)
         self._cycle_ns[self._cycles % CYCLE_WINDOW] = cost

@@ -57,6 +57,9 @@ class StateInput:
         self.period: float | None = None
         """s: the driver's state period as seen here (None before two states)."""
         self.skipped_states = 0
+        self.after_gap = False
+        """True when states were skipped just before the last valid one (a stamp gap of more
+        than ``SKIP_RATIO`` periods): the driver ran that long without this reader's answers."""
         self._names: tuple[str, ...] | None = None
         self._indices = (0, 0, 0)
 
@@ -89,6 +92,7 @@ class StateInput:
         theta = (s1 * theta[0] + o1, s2 * theta[1] + o2, s3 * theta[2] + o3)
         rate = (s1 * rate[0], s2 * rate[1], s3 * rate[2])
         last = self.stamp_ns
+        self.after_gap = False
         if last is not None:
             if stamp_ns <= last:
                 return f'stamp {stamp_ns} ns not newer than the last valid one {last}'
@@ -112,6 +116,7 @@ class StateInput:
             self.period = interval
         else:
             self.skipped_states += round(interval / period) - 1
+            self.after_gap = True
 
 
 __all__ = ['StateInput']

@@ -178,15 +178,19 @@ class TiltSupervisor:
         return (stamp_ns - self._time_base_ns) * 1e-9
 
     def end_cycle(self, phase_time: float, q_bar: tuple[float, float, float],
-                  q_bar_dot: tuple[float, float, float], dt: float) -> None:
-        """Account the law's output of this cycle to the running job, if any."""
+                  q_bar_dot: tuple[float, float, float], dt: float,
+                  after_gap: bool = False) -> None:
+        """Account the law's output of this cycle to the running job, if any.
+
+        ``after_gap``: states went unanswered just before this one (``StateInput.after_gap``).
+        """
         phase = self.phase
         if phase is None:
             return
         check, law = self._direction, self._law
         tank_error = float(law.tracking_error[2])
         if check.update(phase_time, tank_error, q_bar_dot[2],
-                        float(law.output['tank_acceleration'])):
+                        float(law.output['tank_acceleration']), after_gap):
             self._log_error(f'{self.job.label} ({self.job.request.name}): {AGAINST_COMMAND} '
                             f'(q_t = {q_bar[2]:.4f} rad, e_t = {tank_error:.4f} rad, dq_t = '
                             f'{q_bar_dot[2]:.4f} rad/s, acceleration residual '

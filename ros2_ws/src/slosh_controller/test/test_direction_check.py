@@ -98,6 +98,23 @@ def test_a_tank_held_by_brakes_while_the_law_accelerates_it_never_fires():
     assert check.largest_residual == 0.0
 
 
+def test_a_tank_braked_while_states_went_unanswered_never_fires():
+    # A realtime loop on a loaded machine: the tank turns at -1.2 rad/s as commanded, then
+    # 51 ms of states go unanswered and the driver's brakes slow it to -0.2 rad/s (~20 rad/s^2
+    # against the law's 0). The next state comes after the gap: its interval is not the law's.
+    times = [k * DT for k in range(100)] + [0.15 + k * DT for k in range(100)]
+    rates = [-1.2] * 100 + [-0.2] * 100
+    after_gap = [k == 100 for k in range(200)]
+
+    def fires(gated: bool) -> bool:
+        check = AgainstCommandCheck()
+        return any(check.update(t, 0.05, rate, 0.0, gated and gap)
+                   for t, rate, gap in zip(times, rates, after_gap))
+
+    assert not fires(gated=True)
+    assert fires(gated=False)  # judged as the law's interval it looks like a wrong sign
+
+
 def test_an_acceleration_as_commanded_is_no_residual():
     check = AgainstCommandCheck()
     for k in range(1000):  # ddq_t = 40 rad/s^2, exactly as commanded

@@ -55,9 +55,12 @@ def test_other_joints_in_any_order_are_ignored():
 
 def test_stamp_gaps_count_the_states_never_taken():
     state = StateInput(JOINTS, 1e-3)
+    gaps = []
     for stamp_ms in (0, 2, 4, 6, 12, 14, 20, 21, 22):  # a 500 Hz driver, then 1 kHz
         assert state.read(list(JOINTS), THETA, RATE, stamp_ms * 1_000_000) is None
+        gaps.append(state.after_gap)
     assert state.skipped_states == 2 + 2  # 6 -> 12 and 14 -> 20 ms at 2 ms
+    assert gaps == [False, False, False, False, True, False, True, False, False]
     assert state.period == pytest.approx(1e-3) and state.dt == pytest.approx(1e-3)
 
 
