@@ -320,6 +320,7 @@ class JointStateDecoder:
     stamp_ns : int, ns — its stamp, sec * 10**9 + nanosec.
     position : tuple[float, ...] — its positions, as many as it holds (maybe not len(names)).
     velocity : tuple[float, ...] — its velocities, maybe none (legal; the caller decides).
+    effort : tuple[float, ...] — its efforts, maybe none (a driver's torques in force).
     """
 
     def __init__(self) -> None:
@@ -327,6 +328,7 @@ class JointStateDecoder:
         self.stamp_ns: int = 0
         self.position: tuple[float, ...] = ()
         self.velocity: tuple[float, ...] = ()
+        self.effort: tuple[float, ...] = ()
         self._names_section: bytes | None = None
         """The little-endian bytes :attr:`names` was read from: count to the last NUL."""
         self._shape: _JointStateShape | None = None
@@ -337,7 +339,6 @@ class JointStateDecoder:
 
         Returns None and sets the attributes, or returns a one-line reason why `data` is not a
         well-formed JointState (see the module docstring) and changes nothing. Never raises.
-        The effort is checked, not kept.
         """
         if len(data) < _HEADER_SIZE:
             return f'malformed JointState: {len(data)} bytes, no encapsulation header'
@@ -366,6 +367,7 @@ class JointStateDecoder:
         self.stamp_ns = _stamp_ns(*_STAMP.unpack_from(data, _HEADER_SIZE))
         self.position = values[1:velocity_count]
         self.velocity = values[velocity_count + 1:effort_count]
+        self.effort = values[effort_count + 1:]
         return True
 
     def _read_little_endian(self, data: bytes) -> None:
@@ -395,7 +397,7 @@ class JointStateDecoder:
             _arrays_layout(arrays_offset, counts), counts)
         self.names, self._names_section = names, section
         self.stamp_ns = _stamp_ns(sec, nanosec)
-        self.position, self.velocity = position, velocity
+        self.position, self.velocity, self.effort = position, velocity, effort
 
     def _read_with_rmw(self, data: bytes) -> None:
         message = _deserialize_with_rmw(data, JointState)
@@ -406,6 +408,7 @@ class JointStateDecoder:
         stamp = message.header.stamp
         self.stamp_ns = _stamp_ns(stamp.sec, stamp.nanosec)
         self.position, self.velocity = tuple(message.position), tuple(message.velocity)
+        self.effort = tuple(message.effort)
 
 
 def encode_clock(sec: int, nanosec: int) -> bytes:

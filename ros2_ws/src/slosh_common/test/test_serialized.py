@@ -139,7 +139,9 @@ def assert_read_as(decoder: JointStateDecoder, msg: JointState) -> None:
     assert decoder.stamp_ns == msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
     assert bits(decoder.position) == bits(msg.position)
     assert bits(decoder.velocity) == bits(msg.velocity)
+    assert bits(decoder.effort) == bits(msg.effort)
     assert type(decoder.position) is tuple and type(decoder.velocity) is tuple
+    assert type(decoder.effort) is tuple
 
 
 def assert_same_joint_state(actual: JointState, expected: JointState) -> None:
@@ -187,7 +189,7 @@ def test_empty_velocity_and_effort_are_legal():
     decoder = JointStateDecoder()
     msg = joint_state(['joint_1', 'joint_2'], [0.5, 0.25])
     assert decoder.read(serialize_message(msg)) is None
-    assert (decoder.position, decoder.velocity) == ((0.5, 0.25), ())
+    assert (decoder.position, decoder.velocity, decoder.effort) == ((0.5, 0.25), (), ())
 
 
 def test_the_decoders_accept_rmws_trailing_slack_and_no_more():
@@ -249,8 +251,8 @@ def test_the_decoders_read_what_the_encoders_write():
     decoder = JointStateDecoder()
     encoder = JointStateEncoder(['joint_1', 'joint_2'], 'base')
     assert decoder.read(encoder.encode(3, 4, [1.0, 2.0], [3.0, 4.0], [5.0, 6.0])) is None
-    assert_read_as(decoder, joint_state(['joint_1', 'joint_2'], [1.0, 2.0], [3.0, 4.0], [],
-                                        3, 4))
+    assert_read_as(decoder, joint_state(['joint_1', 'joint_2'], [1.0, 2.0], [3.0, 4.0],
+                                        [5.0, 6.0], 3, 4))
     assert decode_float64_array(Float64ArrayEncoder(2).encode([-1.5, 2.5])) == (-1.5, 2.5)
     assert decode_float64_array(Float64ArrayEncoder(0).encode([])) == ()
 

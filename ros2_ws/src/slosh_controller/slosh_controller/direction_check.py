@@ -12,7 +12,8 @@ or Pour goal, in plant time, and fires on either of two rules:
    rad since the run began, and in which the tank has not slowed down: ``|dq_t|`` at least
    its value at the run's first cycle. A wrong sign feeds the error back positively, so the
    tank speeds away; an overshoot past a target (a fast step response's, however large) is
-   braked by the law from the crossing on and never fires.
+   braked by the law from the crossing on and never fires. A cycle not on the law's torque
+   (see rule 2) breaks the run: a driver that held a late command let the tank run on.
 2. *The tank accelerates against the law's command.* Eq. (3) commands the tank's
    acceleration: with the model's D-bar, C-bar, G-bar the tank moves as ``ddq_t = v_3``
    (plus the share of a clamped u_3, ``law_kernel``'s ``tank_acceleration``); only the
@@ -26,11 +27,12 @@ or Pour goal, in plant time, and fires on either of two rules:
    residual of tens of rad/s^2. The rule judges only a moving tank, ``|dq_t| >=
    AGAINST_RATE`` on both rates of the difference: a still one (at rest, or held by a
    driver's brakes while the controller was late, whatever the law commands) says nothing of
-   the sign, and the filter starts again from 0 when the tank moves. Nor does the interval
-   after a gap of states (states went unanswered, ``StateInput.after_gap``): the driver held
-   an older command or braked a moving tank meanwhile, not the law's torque (a realtime loop
-   on a loaded machine, e.g. a FIFO controller throttled for 50 ms); the filter starts again
-   from 0 there too.
+   the sign, and the filter starts again from 0 when the tank moves. Nor does an interval
+   that did not run on the law's torque: after a gap of states (states went unanswered,
+   ``StateInput.after_gap``), or while a driver that echoes its commands in the state's
+   effort (:class:`TorqueEcho`) reports another tank torque than the last one sent. The
+   driver then held an older command (a late one, on a loaded machine) or braked; the
+   filter starts again from 0 there too.
 
 Why neither fires on a correct controller: the tank follows its command through the
 inverse-dynamics PD and the PID; it moves away from it only briefly, pushed by an initial
@@ -89,7 +91,7 @@ class AgainstCommandCheck:
         """rad/s^2: the largest |filtered residual| so far (for studies and tests)."""
 
     def update(self, phase_time: float, tank_error: float, tank_rate: float,
-               tank_acceleration: float, after_gap: bool = False) -> bool:
+               tank_acceleration: float, law_torque: bool = True) -> bool:
         """Account one cycle; True when the tank moves against the command.
 
         Parameters
@@ -97,15 +99,16 @@ class AgainstCommandCheck:
         phase_time : float, s. tank_error : float, rad — e_t = q_dt - q_t.
         tank_rate : float, rad/s — the measured dq_t.
         tank_acceleration : float, rad/s^2 — what the law commands from this cycle on.
-        after_gap : bool — states went unanswered since the last cycle (rule 2 skips it).
+        law_torque : bool — the interval since the last cycle ran on the law's torque (else
+        rule 1 breaks its run and rule 2 skips it).
         """
-        residual_fires = self._residual(phase_time, tank_rate, tank_acceleration, after_gap)
-        return self._runs_away(phase_time, tank_error, tank_rate) or residual_fires
+        residual_fires = self._residual(phase_time, tank_rate, tank_acceleration, law_torque)
+        return self._runs_away(phase_time, tank_error, tank_rate, law_torque) or residual_fires
 
     def _residual(self, phase_time: float, tank_rate: float, tank_acceleration: float,
-                  after_gap: bool) -> bool:
+                  law_torque: bool) -> bool:
         interval = phase_time - self._last_time  # nan at the first cycle
-        if after_gap or min(abs(tank_rate), abs(self._last_rate)) < AGAINST_RATE:
+        if not law_torque or min(abs(tank_rate), abs(self._last_rate)) < AGAINST_RATE:
             self.residual = 0.0  # not the law's torque, or a still tank: nothing of the sign
         elif interval > 0.0:
             measured = (tank_rate - self._last_rate) / interval
@@ -116,8 +119,9 @@ class AgainstCommandCheck:
         self._last_acceleration = tank_acceleration
         return abs(self.residual) > RESIDUAL_LIMIT
 
-    def _runs_away(self, phase_time: float, tank_error: float, tank_rate: float) -> bool:
-        if tank_error * tank_rate >= 0.0 or abs(tank_rate) < AGAINST_RATE:
+    def _runs_away(self, phase_time: float, tank_error: float, tank_rate: float,
+                   law_torque: bool) -> bool:
+        if not law_torque or tank_error * tank_rate >= 0.0 or abs(tank_rate) < AGAINST_RATE:
             self._since = math.nan
             return False
         if math.isnan(self._since):
@@ -131,5 +135,40 @@ class AgainstCommandCheck:
         return phase_time - self._since >= AGAINST_TIME and growth > ERROR_GROWTH
 
 
+class TorqueEcho:
+    """Whether the tank ran on the law's torque, from the effort a driver reports.
+
+    The plant, like a driver that reports the command in force as the effort, echoes the
+    tank torque it holds in each state. Once a state's tank effort has equalled the torque
+    sent last (exactly: the float64 goes through unchanged), the driver is known to echo, and
+    from then on a state whose effort differs says that the law's torque was not in force (a
+    late command, the brakes). A driver that reports no effort, or a measured one that never
+    equals the command, is never known to echo: every interval counts as the law's.
+    """
+
+    def __init__(self) -> None:
+        self.echoes = False
+        """True once a state's tank effort equalled the torque sent before it."""
+        self._sent = math.nan
+        self._last_in_force = True
+
+    def in_force(self, reported: float) -> bool:
+        """Take a state's tank effort; True if the interval before it ran on the law's torque.
+
+        The interval between two states runs on the torque of one of them (the one just
+        answered, or the one before, as the driver steps before or after the answer), so both
+        must report the torque sent.
+        """
+        matches = reported == self._sent
+        self.echoes = self.echoes or matches
+        in_force = matches or not self.echoes
+        both, self._last_in_force = in_force and self._last_in_force, in_force
+        return both
+
+    def sent(self, torque: float) -> None:
+        """Note the tank torque just published (robot convention, N m)."""
+        self._sent = torque
+
+
 __all__ = ['AGAINST_COMMAND', 'AGAINST_RATE', 'AGAINST_TIME', 'ERROR_GROWTH',
-           'RESIDUAL_LIMIT', 'RESIDUAL_TIME_CONSTANT', 'AgainstCommandCheck']
+           'RESIDUAL_LIMIT', 'RESIDUAL_TIME_CONSTANT', 'AgainstCommandCheck', 'TorqueEcho']

@@ -86,6 +86,7 @@ from slosh_common.ros_parameters import declare_parameters, parameter_changes
 from slosh_common.scheduling import set_fifo_priority
 from slosh_common.serialized import Float64ArrayEncoder, JointStateDecoder
 from slosh_common.spin import events_executor, run_nodes, spin_until_shutdown
+from slosh_controller.direction_check import TorqueEcho
 from slosh_controller.law import ControlCycle
 from slosh_controller.parameters import PARAMETERS, ControllerSettings, validate
 from slosh_controller.pour_server import PourServer
@@ -238,6 +239,7 @@ class ControllerNode(LifecycleNode):
         s, config = self._settings, self._model.config
         self._law = ControlCycle(config.system, s.law_settings())
         self._input = StateInput(s.joint_names, s.nominal_period, config.joint_map)
+        self._echo = TorqueEcho()
         self._decoder = JointStateDecoder()
         self._encoder = Float64ArrayEncoder(3)
         # The supervisor holds the model in force; the servers and the node read it there.
@@ -361,7 +363,7 @@ class ControllerNode(LifecycleNode):
         reason = decoded.read(data)
         if reason is None:
             reason = state.read(decoded.names, decoded.position, decoded.velocity,
-                                decoded.stamp_ns)
+                                decoded.stamp_ns, decoded.effort)
         if reason is not None:
             self._rejected_states += 1
             self._last_rejection = reason
@@ -381,13 +383,16 @@ class ControllerNode(LifecycleNode):
                                     f'({law.output}): no command sent',
                                     throttle_duration_sec=1.0)
             return
-        self._command_pub.publish(self._encoder.encode(state.robot_effort(law.effort)))
+        law_torque = self._echo.in_force(state.tank_effort) and not state.after_gap
+        command = state.robot_effort(law.effort)
+        self._command_pub.publish(self._encoder.encode(command))
+        self._echo.sent(float(command[2]))
         cost = time.perf_counter_ns() - begin
         if state.period is not None and cost > state.period * 1e9:
             self._late += 1
         self._cycles += 1
         self._supervisor.end_cycle(phase_time, state.q_bar, state.q_bar_dot, state.dt,
-                                  state.after_gap)
+                                  law_torque)
         if resumed or self._cycles % self._settings.status_decimation == 0:
             self._publish_status(state.stamp_ns, phase_time)
         self._cycle_ns[self._cycles % CYCLE_WINDOW] = cost

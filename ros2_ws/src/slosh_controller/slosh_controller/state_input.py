@@ -60,6 +60,8 @@ class StateInput:
         self.after_gap = False
         """True when states were skipped just before the last valid one (a stamp gap of more
         than ``SKIP_RATIO`` periods): the driver ran that long without this reader's answers."""
+        self.tank_effort = math.nan
+        """The tank joint's effort in the last valid state, robot convention (nan: none)."""
         self._names: tuple[str, ...] | None = None
         self._indices = (0, 0, 0)
 
@@ -69,8 +71,12 @@ class StateInput:
         self.dt = self.nominal_period
 
     def read(self, names: Sequence[str], position: Sequence[float],
-             velocity: Sequence[float], stamp_ns: int) -> str | None:
-        """Take one state; the reason to skip it, or None (then the fields are set)."""
+             velocity: Sequence[float], stamp_ns: int,
+             effort: Sequence[float] = ()) -> str | None:
+        """Take one state; the reason to skip it, or None (then the fields are set).
+
+        ``effort`` may be empty (a driver that reports none); the tank's is kept as it is.
+        """
         names = tuple(names)
         if names != self._names:  # the joints are mapped again only when the names change
             try:
@@ -98,6 +104,7 @@ class StateInput:
                 return f'stamp {stamp_ns} ns not newer than the last valid one {last}'
             self._count_skips((stamp_ns - last) * 1e-9)
         self.stamp_ns = stamp_ns
+        self.tank_effort = float(effort[k]) if len(effort) == count else math.nan
         self.q_bar = arm_tank_coordinates(*theta)
         self.q_bar_dot = arm_tank_coordinates(*rate)
         return None

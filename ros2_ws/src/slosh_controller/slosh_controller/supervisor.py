@@ -179,10 +179,11 @@ class TiltSupervisor:
 
     def end_cycle(self, phase_time: float, q_bar: tuple[float, float, float],
                   q_bar_dot: tuple[float, float, float], dt: float,
-                  after_gap: bool = False) -> None:
+                  law_torque: bool = True) -> None:
         """Account the law's output of this cycle to the running job, if any.
 
-        ``after_gap``: states went unanswered just before this one (``StateInput.after_gap``).
+        ``law_torque``: the interval before this state ran on the law's torque (no gap of
+        states, and the driver's echo agrees; ``direction_check``).
         """
         phase = self.phase
         if phase is None:
@@ -190,7 +191,7 @@ class TiltSupervisor:
         check, law = self._direction, self._law
         tank_error = float(law.tracking_error[2])
         if check.update(phase_time, tank_error, q_bar_dot[2],
-                        float(law.output['tank_acceleration']), after_gap):
+                        float(law.output['tank_acceleration']), law_torque):
             self._log_error(f'{self.job.label} ({self.job.request.name}): {AGAINST_COMMAND} '
                             f'(q_t = {q_bar[2]:.4f} rad, e_t = {tank_error:.4f} rad, dq_t = '
                             f'{q_bar_dot[2]:.4f} rad/s, acceleration residual '

@@ -74,7 +74,7 @@ class Loop:
         phase_time = self.supervisor.begin_cycle(state.stamp_ns, state.q_bar, state.dt)
         assert self.law(state.q_bar, state.q_bar_dot, phase_time, state.dt)
         self.supervisor.end_cycle(phase_time, state.q_bar, state.q_bar_dot, state.dt,
-                                 state.after_gap)
+                                 not state.after_gap)
         tau = np.asarray(self.robot.signs) * self.input.robot_effort(self.law.effort)
         u = joint_space.generalized_forces(tau)
         step = self.period * (1.0 + self.jitter * self.rng.uniform(-1.0, 1.0))

@@ -20,6 +20,7 @@ from slosh_controller.direction_check import (
     RESIDUAL_LIMIT,
     RESIDUAL_TIME_CONSTANT,
     AgainstCommandCheck,
+    TorqueEcho,
 )
 from slosh_controller.supervisor import ABORTED, SUCCEEDED
 from slosh_controller.tilt_action import BACKWARD, FORWARD
@@ -108,11 +109,47 @@ def test_a_tank_braked_while_states_went_unanswered_never_fires():
 
     def fires(gated: bool) -> bool:
         check = AgainstCommandCheck()
-        return any(check.update(t, 0.05, rate, 0.0, gated and gap)
+        return any(check.update(t, 0.05, rate, 0.0, not (gated and gap))
                    for t, rate, gap in zip(times, rates, after_gap))
 
     assert not fires(gated=True)
     assert fires(gated=False)  # judged as the law's interval it looks like a wrong sign
+
+
+def test_a_run_away_on_a_late_command_is_not_the_law_s():
+    # The driver holds a late command: the tank speeds away from its command (rule 1's
+    # series of a wrong sign), but every cycle reports another torque than the one sent.
+    errors = [0.1 + 0.0005 * k for k in range(400)]
+    rates = [-0.5 - 0.001 * k for k in range(400)]
+    assert feed(AgainstCommandCheck(), errors, rates, [0.0] * 400) is not None
+    check = AgainstCommandCheck()
+    assert not any(check.update(k * DT, e, r, (rates[min(k + 1, 399)] - r) / DT, False)
+                   for k, (e, r) in enumerate(zip(errors, rates)))
+
+
+def test_the_echo_says_when_the_law_s_torque_was_not_in_force():
+    echo = TorqueEcho()
+    # The plant's states echo the torque sent before them; one arrives late (the state after
+    # it still reports 2.0), then the brakes hold 7.5 for two states.
+    sent = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0]
+    reported = [0.0, 1.0, 2.0, 2.0, 4.0, 7.5, 7.5, 7.0]
+    in_force = [echo.in_force(reported[0])]
+    for torque, effort in zip(sent, reported[1:]):
+        echo.sent(torque)
+        in_force.append(echo.in_force(effort))
+    assert echo.echoes
+    # A state that differs, and the one after it (its interval ran on the older torque).
+    assert in_force == [True, True, True, False, False, False, False, False]
+
+
+@pytest.mark.parametrize('reported', [math.nan, 'measured'])
+def test_a_driver_that_never_echoes_leaves_every_interval_to_the_check(reported):
+    echo = TorqueEcho()
+    for k in range(100):  # no effort (nan), or a measured one: never the command exactly
+        effort = reported if reported is math.nan else k + 0.01
+        assert echo.in_force(effort)
+        echo.sent(float(k))
+    assert not echo.echoes
 
 
 def test_an_acceleration_as_commanded_is_no_residual():

@@ -64,6 +64,18 @@ def test_stamp_gaps_count_the_states_never_taken():
     assert state.period == pytest.approx(1e-3) and state.dt == pytest.approx(1e-3)
 
 
+def test_the_tank_effort_is_kept_in_the_robot_s_convention_or_nan():
+    state = reader()
+    names = ['gripper', 'tank_joint', 'arm_joint_2', 'arm_joint_1']
+    assert state.read(names, [9.9, THETA[2], THETA[1], THETA[0]],
+                      [0.0, RATE[2], RATE[1], RATE[0]], 1_002_000_000, [0.5, -3.25, 1.0, 2.0]
+                      ) is None
+    assert state.tank_effort == -3.25
+    assert state.read(names, [9.9, THETA[2], THETA[1], THETA[0]],
+                      [0.0, RATE[2], RATE[1], RATE[0]], 1_003_000_000) is None
+    assert math.isnan(state.tank_effort)  # a driver that reports no effort
+
+
 def test_restart_accepts_any_stamp_and_forgets_the_interval():
     state = reader()
     assert state.read(list(JOINTS), THETA, RATE, 1_002_000_000) is None
