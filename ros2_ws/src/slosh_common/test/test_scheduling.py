@@ -23,10 +23,11 @@ def policies():
     return {task: os.sched_getscheduler(int(task)) for task in os.listdir('/proc/self/task')}
 under_fifo = policies()
 set_normal_scheduling(whole_process=sys.argv[1] == 'process')
+after = policies()  # while the workers live: an ending thread leaves /proc/self/task
 stop.set()
 print(json.dumps({'scheduling': scheduling, 'problem': problem,
                   'main': str(threading.get_native_id()), 'policies': under_fifo,
-                  'after': policies()}))
+                  'after': after}))
 '''
 
 
